@@ -1,0 +1,50 @@
+cmake_minimum_required(VERSION 3.20)
+project(granpack VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(GRANPACK_NATIVE "Optimize for the build machine's processor (-march=native)" ON)
+option(GRANPACK_BUILD_TESTS "Build the GoogleTest suites" ON)
+
+# -O3 for Release; no -ffast-math: results must be bit-reproducible across thread counts.
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(GRANPACK_NATIVE)
+  include(CheckCXXCompilerFlag)
+  check_cxx_compiler_flag(-march=native GRANPACK_HAS_MARCH_NATIVE)
+  if(GRANPACK_HAS_MARCH_NATIVE)
+    # -ffp-contract=off keeps FMA contraction from changing results between builds.
+    add_compile_options(-march=native -ffp-contract=off)
+  endif()
+endif()
+
+find_package(TBB REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+set(HDF5_PREFER_PARALLEL OFF)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(MPI COMPONENTS CXX)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(GSL REQUIRED IMPORTED_TARGET gsl)
+find_path(RANDOM123_INCLUDE_DIR Random123/philox.h REQUIRED)
+find_path(CLI11_INCLUDE_DIR CLI/CLI.hpp REQUIRED)
+find_package(fmt REQUIRED)
+
+add_subdirectory(core)
+add_subdirectory(protocols)
+add_subdirectory(analysis)
+add_subdirectory(apps)
+add_subdirectory(bench)
+
+if(GRANPACK_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,110 @@
+// report.json and the plots a researcher would put in a paper, drawn by gnuplot.
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include "analysis/analyze.hpp"
+#include "analysis/fits.hpp"
+#include "core/fsync.hpp"
+
+namespace granpack::analysis {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+bool have_gnuplot() { return std::system("command -v gnuplot > /dev/null 2>&1") == 0; }
+
+void write_columns(const fs::path& path, const std::vector<std::vector<double>>& cols) {
+  std::ofstream out(path);
+  if (cols.empty()) return;
+  for (size_t i = 0; i < cols[0].size(); ++i) {
+    for (size_t c = 0; c < cols.size(); ++c) out << (c ? " " : "") << (i < cols[c].size() ? cols[c][i] : 0.0);
+    out << "\n";
+  }
+}
+
+std::vector<double> vec(const json& j) { return j.get<std::vector<double>>(); }
+
+bool run_gnuplot(const fs::path& dir, const std::string& script) {
+  const fs::path path = dir / "plots.gp";
+  std::ofstream(path) << script;
+  const std::string cmd = "cd '" + dir.string() + "' && gnuplot plots.gp > gnuplot.log 2>&1";
+  return std::system(cmd.c_str()) == 0;
+}
+
+}  // namespace
+
+void write_report(const json& report, const std::vector<Snapshot>&, const std::string& dir_s, bool plots) {
+  const fs::path dir(dir_s);
+  fs::create_directories(dir);
+  json r = report;
+  if (plots && !have_gnuplot()) {
+    r["plots"] = "skipped: gnuplot not found";
+    plots = false;
+  }
+  if (plots) {
+    // Data files for the plots, kept beside them so the figures can be redrawn.
+    const auto& st = report["stress_zz"];
+    const double height = report["height"];
+    std::vector<double> h, sig, jan, mjan, vc;
+    const auto z = vec(st["z"]), s = vec(st["sigma"]);
+    const auto& f = report["fits"];
+    const bool fitted = f.contains("rho_g");
+    for (size_t k = 0; k < z.size(); ++k) {
+      if (z[k] > height) continue;
+      const double d = height - z[k];
+      h.push_back(d);
+      sig.push_back(s[k]);
+      if (fitted) {
+        const double rg = f["rho_g"], sat = f["sigma_saturation"];
+        jan.push_back(janssen(sat / rg, f["janssen"]["l"], rg, d));
+        mjan.push_back(janssen(sat / rg, f["modified_janssen"]["l"], rg, d));
+        vc.push_back(vanel_clement(f["vanel_clement"]["a"], f["vanel_clement"]["l"], rg, d));
+      }
+    }
+    write_columns(dir / "stress.dat", fitted ? std::vector<std::vector<double>>{h, sig, jan, mjan, vc}
+                                             : std::vector<std::vector<double>>{h, sig});
+    write_columns(dir / "phi_radial.dat", {vec(report["phi_radial"]["r"]), vec(report["phi_radial"]["phi"])});
+    const auto& fd = report["force_distributions"];
+    for (const char* pop : {"bulk", "side_wall", "base"}) {
+      write_columns(dir / (std::string("pfn_") + pop + ".dat"), {vec(fd[pop]["fn"]["x"]), vec(fd[pop]["fn"]["p"])});
+      write_columns(dir / (std::string("pft_") + pop + ".dat"), {vec(fd[pop]["ft"]["x"]), vec(fd[pop]["ft"]["p"])});
+    }
+    const auto& zt = report["zeta"];
+    for (const char* reg : {"saturated", "hydrostatic"})
+      for (const char* pop : {"bulk", "side_wall"})
+        write_columns(dir / (std::string("zeta_") + reg + "_" + pop + ".dat"),
+                      {vec(zt[reg][pop]["x"]), vec(zt[reg][pop]["p"])});
+
+    std::string gp = "set terminal pngcairo size 900,650 font 'Sans,12'\nset grid\n";
+    gp += "set output 'stress.png'\nset xlabel 'depth h = z_0 - z  [d]'\nset ylabel 'sigma_{zz}  [m g / d^2]'\n";
+    gp += "set key left top\n";
+    if (fitted)
+      gp += "plot 'stress.dat' u 1:2 w p pt 7 ps 0.8 t 'simulation', '' u 1:3 w l lw 2 t 'Janssen', "
+            "'' u 1:4 w l lw 2 t 'modified Janssen', '' u 1:5 w l lw 2 dt 2 t 'Vanel-Clement'\n";
+    else
+      gp += "plot 'stress.dat' u 1:2 w lp pt 7 ps 0.8 t 'simulation'\n";
+    gp += "set output 'phi_radial.png'\nset xlabel 'r  [d]'\nset ylabel 'phi(r)'\nunset key\n"
+          "plot 'phi_radial.dat' u 1:2 w l lw 2\n";
+    gp += "set output 'force_distributions.png'\nset logscale y\nset xlabel 'f = F / <F>'\nset ylabel 'P(f)'\n"
+          "set key right top\nset yrange [1e-4:*]\n"
+          "plot 'pfn_bulk.dat' u 1:($2>0?$2:1/0) w lp pt 7 ps 0.6 t 'f_n bulk', "
+          "'pfn_side_wall.dat' u 1:($2>0?$2:1/0) w lp pt 5 ps 0.6 t 'f_n side wall', "
+          "'pfn_base.dat' u 1:($2>0?$2:1/0) w lp pt 9 ps 0.6 t 'f_n base', "
+          "'pft_bulk.dat' u 1:($2>0?$2:1/0) w l dt 2 t 'f_t bulk', "
+          "'pft_side_wall.dat' u 1:($2>0?$2:1/0) w l dt 2 t 'f_t side wall'\n";
+    gp += "unset logscale y\nset yrange [0:1.05]\nset output 'zeta.png'\nset xlabel 'zeta = F_t / (mu F_n)'\n"
+          "set ylabel 'P(zeta) / max'\nset key left top\n"
+          "plot 'zeta_saturated_bulk.dat' w l lw 2 t 'bulk, depth-independent', "
+          "'zeta_saturated_side_wall.dat' w l lw 2 t 'side wall, depth-independent', "
+          "'zeta_hydrostatic_bulk.dat' w l dt 2 lw 2 t 'bulk, top', "
+          "'zeta_hydrostatic_side_wall.dat' w l dt 2 lw 2 t 'side wall, top'\n";
+    r["plots"] = run_gnuplot(dir, gp) ? json::array({"stress.png", "phi_radial.png", "force_distributions.png", "zeta.png"})
+                                      : json("failed: see gnuplot.log");
+  }
+  write_file_atomically((dir / "report.json").string(), r.dump(2) + "\n");
+}
+
+}  // namespace granpack::analysis

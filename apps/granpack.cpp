@@ -1,0 +1,142 @@
+// The granpack command line: a thin layer over the protocols and analysis libraries.
+//   granpack run CAMPAIGN.json [--out DIR] [--threads N] [--resume]
+//   granpack validate CAMPAIGN.json
+//   granpack analyze SNAPSHOT.h5 [SNAPSHOT.h5 ...] [--out DIR]
+//   granpack info FILE.h5
+#include <tbb/global_control.h>
+#include <tbb/task_arena.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <thread>
+
+#include "analysis/analyze.hpp"
+#include "core/checkpoint.hpp"
+#include "core/errors.hpp"
+#include "core/h5io.hpp"
+#include "core/snapshot.hpp"
+#include "protocols/campaign.hpp"
+#include "protocols/phase.hpp"
+#include "protocols/runner.hpp"
+
+namespace fs = std::filesystem;
+using namespace granpack;
+
+namespace {
+
+int cmd_validate(const std::string& file) {
+  const CampaignConfig c = load_campaign(file);
+  std::printf("%s: valid campaign \"%s\" with %zu phases:", file.c_str(), c.name.c_str(), c.phases.size());
+  for (const auto& p : c.phases) std::printf(" %s", p->label().c_str());
+  std::printf("\n");
+  return 0;
+}
+
+int cmd_run(const std::string& file, std::string out, int threads, bool resume) {
+  const CampaignConfig c = load_campaign(file);
+  RunOptions o;
+  o.out_dir = out.empty() ? c.output_dir : out;
+  o.resume = resume;
+  o.progress_line = isatty(STDERR_FILENO) != 0;
+  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  o.threads = threads > 0 ? threads : cores;
+  // Compute in an arena of o.threads; one more slot for the checkpoint writer beside it.
+  tbb::global_control limit(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(o.threads) + 1);
+  tbb::task_arena compute(o.threads);
+  int rc = 0;
+  compute.execute([&] { rc = run_campaign(c, o); });
+  std::fprintf(stderr, "granpack: campaign \"%s\" %s; outputs in %s\n", c.name.c_str(),
+               rc == 0 ? "completed" : "completed, but a relax phase hit its time limit", o.out_dir.c_str());
+  return rc;
+}
+
+int cmd_analyze(const std::vector<std::string>& files, std::string out) {
+  std::vector<Snapshot> snaps;
+  for (const auto& f : files) snaps.push_back(read_snapshot(f));
+  if (out.empty()) out = (fs::path(files[0]).parent_path() / ("report-" + fs::path(files[0]).stem().string())).string();
+  const auto report = analysis::analyze(snaps);
+  analysis::write_report(report, snaps, out);
+  std::printf("%s: %zu snapshot(s), %.0f particles, phi_bulk %.4f, n_c(core) %.3f, force balance residual %.2e\n",
+              (fs::path(out) / "report.json").c_str(), snaps.size(), report["particles"].get<double>(),
+              report["phi_bulk"].get<double>(), report["coordination_core"].get<double>(),
+              report["force_balance"]["residual"].get<double>());
+  return 0;
+}
+
+int cmd_info(const std::string& file) {
+  auto f = h5::File::open_read(file);
+  if (f.has_attr("format") && f.attr_string("format") == "granpack-checkpoint") {
+    f.close();
+    const Checkpoint c = read_checkpoint_file(file);
+    size_t touching = 0;
+    for (auto t : c.state.pairs.touching) touching += t;
+    std::printf("%s: granpack checkpoint\n  step %lld  time %.6g  phase index %lld\n  particles %zu  pair contacts %zu\n"
+                "  phase progress %s\n",
+                file.c_str(), static_cast<long long>(c.meta.step),
+                static_cast<double>(c.meta.step) * nlohmann::json::parse(c.meta.campaign).value("timestep", 1e-4),
+                static_cast<long long>(c.meta.phase_index), c.state.particles.size(), touching,
+                c.meta.phase_progress.c_str());
+    return 0;
+  }
+  f.close();
+  const Snapshot s = read_snapshot(file);
+  size_t walls = 0, base = 0, frozen = 0;
+  for (const auto& c : s.contacts) walls += c.j == kSideWallId, base += c.j == kBaseId;
+  for (size_t k = 0; k < s.particles.size(); ++k) frozen += s.particles.is_frozen(k);
+  std::printf("%s: granpack snapshot (format %lld)\n  phase %s  step %lld  time %.6g\n  particles %zu (%zu frozen)  "
+              "container radius %g\n  contacts %zu (%zu side wall, %zu base)\n",
+              file.c_str(), static_cast<long long>(kSnapshotFormatVersion), s.phase.c_str(),
+              static_cast<long long>(s.step), s.time, s.particles.size(), frozen, s.container_radius,
+              s.contacts.size(), walls, base);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"granpack: discrete-element simulation of granular packings in silos"};
+  app.require_subcommand(1);
+  std::string campaign, out;
+  int threads = 0;
+  bool resume = false;
+  auto* run = app.add_subcommand("run", "run a campaign's phases");
+  run->add_option("campaign", campaign, "campaign JSON file")->required();
+  run->add_option("--out", out, "output directory (default: the campaign's output.dir)");
+  run->add_option("--threads", threads, "worker threads (default: all cores)")->check(CLI::PositiveNumber);
+  run->add_flag("--resume", resume, "continue from the newest valid checkpoint in the output directory");
+  auto* validate = app.add_subcommand("validate", "check a campaign without running it");
+  validate->add_option("campaign", campaign, "campaign JSON file")->required();
+  std::vector<std::string> snapshots;
+  auto* analyze = app.add_subcommand("analyze", "measurements of a stored snapshot (several are averaged)");
+  analyze->add_option("snapshot", snapshots, "snapshot HDF5 file(s)")->required();
+  analyze->add_option("--out", out, "report directory");
+  std::string file;
+  auto* info = app.add_subcommand("info", "what a checkpoint or snapshot holds");
+  info->add_option("file", file, "HDF5 file")->required();
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);
+    return rc == 0 ? 0 : 2;
+  }
+  try {
+    if (*run) return cmd_run(campaign, out, threads, resume);
+    if (*validate) return cmd_validate(campaign);
+    if (*analyze) return cmd_analyze(snapshots, out);
+    if (*info) return cmd_info(file);
+  } catch (const InputError& e) {
+    std::fprintf(stderr, "granpack: error: %s\n", e.what());
+    return 2;
+  } catch (const InstabilityError& e) {
+    std::fprintf(stderr, "granpack: unstable: %s; the last good checkpoint is kept\n", e.what());
+    return 3;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "granpack: error: %s\n", e.what());
+    return 1;
+  }
+  return 1;
+}

@@ -1,0 +1,3 @@
+# Tools for the validation and benchmark scripts (not part of the library).
+add_executable(granpack-compare-dump compare_dump.cpp)
+target_link_libraries(granpack-compare-dump PRIVATE granpack::core)

@@ -1,0 +1,292 @@
+#include "core/checkpoint.hpp"
+
+#include <zlib.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "core/errors.hpp"
+#include "core/fsync.hpp"
+#include "core/h5io.hpp"
+#include "core/snapshot.hpp"
+
+namespace granpack {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int64_t kCheckpointVersion = 1;
+
+std::vector<double> flatten_forces(const std::vector<ContactForce>& v) {
+  std::vector<double> out;
+  out.reserve(9 * v.size());
+  for (const auto& c : v)
+    for (const Vec3* x : {&c.fn, &c.ft, &c.n_cross_ft}) {
+      out.push_back(x->x);
+      out.push_back(x->y);
+      out.push_back(x->z);
+    }
+  return out;
+}
+
+std::vector<ContactForce> unflatten_forces(const std::vector<double>& v) {
+  std::vector<ContactForce> out(v.size() / 9);
+  for (size_t k = 0; k < out.size(); ++k) {
+    const double* d = &v[9 * k];
+    out[k] = {{d[0], d[1], d[2]}, {d[3], d[4], d[5]}, {d[6], d[7], d[8]}};
+  }
+  return out;
+}
+
+std::string checkpoint_name(int64_t step) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "ckpt-%012lld.h5", static_cast<long long>(step));
+  return buf;
+}
+
+}  // namespace
+
+void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
+  const std::string tmp = path + ".tmp";
+  try {
+    auto f = h5::File::create(tmp);
+    const auto& s = c.state;
+    const auto& p = s.particles;
+    f.write("/particles/id", p.id);
+    f.write("/particles/position", flatten(p.position), 3);
+    f.write("/particles/velocity", flatten(p.velocity), 3);
+    f.write("/particles/angular_velocity", flatten(p.angular_velocity), 3);
+    f.write("/particles/diameter", p.diameter);
+    f.write("/particles/mass", p.mass);
+    f.write("/particles/force", flatten(p.force), 3);
+    f.write("/particles/torque", flatten(p.torque), 3);
+    if (p.has_frozen()) f.write("/particles/frozen", p.frozen);
+    if (p.has_wall_history()) {
+      f.write("/particles/wall_shear_side", flatten(p.wall_shear_side), 3);
+      f.write("/particles/wall_shear_base", flatten(p.wall_shear_base), 3);
+    }
+    f.write("/pairs/i", s.pairs.i);
+    f.write("/pairs/j", s.pairs.j);
+    f.write("/pairs/touching", s.pairs.touching);
+    f.write("/pairs/result", flatten_forces(s.pairs.result), 9);
+    if (!s.pairs.shear.empty()) f.write("/pairs/shear", flatten(s.pairs.shear), 3);
+    f.write("/walls/side", flatten_forces(s.walls.side), 9);
+    f.write("/walls/base", flatten_forces(s.walls.base), 9);
+    f.write("/walls/side_touching", s.walls.side_touching);
+    f.write("/walls/base_touching", s.walls.base_touching);
+    f.write("/neighbor/positions_at_build", flatten(s.positions_at_build), 3);
+    f.set_attr("format", std::string("granpack-checkpoint"));
+    f.set_attr("format_version", kCheckpointVersion);
+    f.set_attr("step", s.step);
+    f.set_attr("drag", s.drag);
+    f.set_attr("max_overlap", s.max_overlap);
+    f.set_attr("set_up", static_cast<int64_t>(s.set_up));
+    f.set_attr("phase_index", c.meta.phase_index);
+    f.set_attr("phase_progress", c.meta.phase_progress);
+    f.set_attr("runner_state", c.meta.runner_state);
+    f.set_attr("campaign", c.meta.campaign);
+    f.flush();
+    f.close();
+    fsync_path(tmp);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(tmp, ec);  // never leave a partial file behind
+    throw;
+  }
+  fs::rename(tmp, path);
+  fsync_parent_dir(path);
+}
+
+Checkpoint read_checkpoint_file(const std::string& path) {
+  auto f = h5::File::open_read(path);
+  if (!f.has_attr("format") || f.attr_string("format") != "granpack-checkpoint")
+    throw InputError(path + ": not a granpack checkpoint");
+  if (f.attr_int("format_version") != kCheckpointVersion)
+    throw InputError(path + ": unsupported checkpoint format_version " + std::to_string(f.attr_int("format_version")));
+  Checkpoint c;
+  auto& s = c.state;
+  auto& p = s.particles;
+  p.id = f.read<int64_t>("/particles/id");
+  p.position = unflatten(f.read<double>("/particles/position", 3));
+  p.velocity = unflatten(f.read<double>("/particles/velocity", 3));
+  p.angular_velocity = unflatten(f.read<double>("/particles/angular_velocity", 3));
+  p.diameter = f.read<double>("/particles/diameter");
+  p.mass = f.read<double>("/particles/mass");
+  p.force = unflatten(f.read<double>("/particles/force", 3));
+  p.torque = unflatten(f.read<double>("/particles/torque", 3));
+  if (f.exists("/particles/frozen")) p.frozen = f.read<uint8_t>("/particles/frozen");
+  if (f.exists("/particles/wall_shear_side")) {
+    p.wall_shear_side = unflatten(f.read<double>("/particles/wall_shear_side", 3));
+    p.wall_shear_base = unflatten(f.read<double>("/particles/wall_shear_base", 3));
+  }
+  const size_t n = p.id.size();
+  for (size_t len : {p.position.size(), p.velocity.size(), p.angular_velocity.size(), p.diameter.size(),
+                     p.mass.size(), p.force.size(), p.torque.size()})
+    if (len != n) throw InputError(path + ": particle datasets have different lengths");
+  s.pairs.i = f.read<uint32_t>("/pairs/i");
+  s.pairs.j = f.read<uint32_t>("/pairs/j");
+  s.pairs.touching = f.read<uint8_t>("/pairs/touching");
+  s.pairs.result = unflatten_forces(f.read<double>("/pairs/result", 9));
+  if (f.exists("/pairs/shear")) s.pairs.shear = unflatten(f.read<double>("/pairs/shear", 3));
+  const size_t m = s.pairs.i.size();
+  if (s.pairs.j.size() != m || s.pairs.touching.size() != m || s.pairs.result.size() != m ||
+      (!s.pairs.shear.empty() && s.pairs.shear.size() != m))
+    throw InputError(path + ": pair datasets have different lengths");
+  for (size_t k = 0; k < m; ++k)
+    if (s.pairs.i[k] >= n || s.pairs.j[k] >= n) throw InputError(path + ": pair index out of range");
+  build_pair_entries(p, s.pairs);
+  s.walls.side = unflatten_forces(f.read<double>("/walls/side", 9));
+  s.walls.base = unflatten_forces(f.read<double>("/walls/base", 9));
+  s.walls.side_touching = f.read<uint8_t>("/walls/side_touching");
+  s.walls.base_touching = f.read<uint8_t>("/walls/base_touching");
+  s.positions_at_build = unflatten(f.read<double>("/neighbor/positions_at_build", 3));
+  s.step = f.attr_int("step");
+  s.drag = f.attr_double("drag");
+  s.max_overlap = f.attr_double("max_overlap");
+  s.set_up = f.attr_int("set_up") != 0;
+  c.meta.step = s.step;
+  c.meta.phase_index = f.attr_int("phase_index");
+  c.meta.phase_progress = f.attr_string("phase_progress");
+  c.meta.runner_state = f.attr_string("runner_state");
+  c.meta.campaign = f.attr_string("campaign");
+  return c;
+}
+
+uint32_t file_crc32(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path + ": cannot read");
+  uLong crc = crc32(0L, Z_NULL, 0);
+  std::vector<char> buf(1 << 20);
+  while (in) {
+    in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
+    const auto got = in.gcount();
+    if (got > 0) crc = crc32(crc, reinterpret_cast<const Bytef*>(buf.data()), static_cast<uInt>(got));
+  }
+  return static_cast<uint32_t>(crc);
+}
+
+CheckpointStore::CheckpointStore(std::string dir, int keep, int max_in_flight)
+    : dir_(std::move(dir)), keep_(keep), max_in_flight_(max_in_flight), arena_(1, 0) {
+  fs::create_directories(dir_);
+}
+
+CheckpointStore::~CheckpointStore() { drain(); }
+
+void CheckpointStore::submit(std::shared_ptr<const Checkpoint> c) {
+  {
+    std::unique_lock lock(mutex_);
+    cv_.wait(lock, [&] { return in_flight_ < max_in_flight_; });  // back-pressure
+    ++in_flight_;
+  }
+  arena_.enqueue([this, c] {
+    try {
+      write_one(*c);
+      ++written_;
+    } catch (const std::exception& e) {
+      std::lock_guard lock(mutex_);
+      errors_.push_back("checkpoint at step " + std::to_string(c->meta.step) + " was not written: " + e.what());
+    }
+    std::lock_guard lock(mutex_);
+    --in_flight_;
+    cv_.notify_all();
+  });
+}
+
+void CheckpointStore::drain() {
+  std::unique_lock lock(mutex_);
+  cv_.wait(lock, [&] { return in_flight_ == 0; });
+}
+
+std::vector<std::string> CheckpointStore::take_errors() {
+  std::lock_guard lock(mutex_);
+  std::vector<std::string> out;
+  out.swap(errors_);
+  return out;
+}
+
+namespace {
+nlohmann::json read_manifest(const std::string& dir) {
+  const fs::path path = fs::path(dir) / "manifest.json";
+  std::ifstream in(path);
+  if (!in) return nlohmann::json{{"checkpoints", nlohmann::json::array()}};
+  return nlohmann::json::parse(in);  // throws when damaged
+}
+}  // namespace
+
+// Runs on the writer only: files, manifest and pruning are never touched concurrently.
+void CheckpointStore::write_one(const Checkpoint& c) {
+  const std::string name = checkpoint_name(c.meta.step);
+  const std::string path = (fs::path(dir_) / name).string();
+  write_checkpoint_file(path, c);
+  nlohmann::json manifest;
+  try {
+    manifest = read_manifest(dir_);
+  } catch (...) {
+    manifest = {{"checkpoints", nlohmann::json::array()}};
+  }
+  auto& list = manifest["checkpoints"];
+  nlohmann::json kept = nlohmann::json::array();
+  for (const auto& e : list)
+    if (e.value("file", "") != name) kept.push_back(e);
+  kept.push_back({{"file", name},
+                  {"step", c.meta.step},
+                  {"phase_index", c.meta.phase_index},
+                  {"bytes", static_cast<int64_t>(fs::file_size(path))},
+                  {"crc32", file_crc32(path)}});
+  std::sort(kept.begin(), kept.end(), [](const auto& a, const auto& b) { return a["step"] < b["step"]; });
+  std::vector<std::string> drop;
+  while (static_cast<int>(kept.size()) > keep_) {
+    drop.push_back(kept.front()["file"]);
+    kept.erase(kept.begin());
+  }
+  manifest["checkpoints"] = kept;
+  manifest["format"] = "granpack-checkpoint-manifest";
+  write_file_atomically((fs::path(dir_) / "manifest.json").string(), manifest.dump(2) + "\n");
+  for (const auto& f : drop) {
+    std::error_code ec;
+    fs::remove(fs::path(dir_) / f, ec);
+  }
+}
+
+std::optional<Checkpoint> CheckpointStore::load_newest_valid(
+    const std::function<void(const std::string&)>& note) const {
+  std::vector<std::pair<int64_t, nlohmann::json>> candidates;  // newest first
+  try {
+    const auto manifest = read_manifest(dir_);
+    for (const auto& e : manifest.at("checkpoints")) candidates.emplace_back(e.at("step").get<int64_t>(), e);
+  } catch (const std::exception& e) {
+    note("checkpoint manifest " + (fs::path(dir_) / "manifest.json").string() +
+         " is damaged; looking for checkpoint files instead");
+    if (fs::exists(dir_))
+      for (const auto& ent : fs::directory_iterator(dir_)) {
+        const std::string fname = ent.path().filename().string();
+        if (fname.rfind("ckpt-", 0) == 0 && ent.path().extension() == ".h5")
+          candidates.emplace_back(std::atoll(fname.c_str() + 5), nlohmann::json{{"file", fname}});
+      }
+  }
+  std::sort(candidates.begin(), candidates.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  for (const auto& [step, e] : candidates) {
+    const std::string path = (fs::path(dir_) / e.at("file").get<std::string>()).string();
+    try {
+      if (!fs::exists(path)) throw std::runtime_error("the file is missing");
+      if (e.contains("bytes") && static_cast<int64_t>(fs::file_size(path)) != e["bytes"].get<int64_t>())
+        throw std::runtime_error("its size " + std::to_string(fs::file_size(path)) + " differs from the manifest's " +
+                                 std::to_string(e["bytes"].get<int64_t>()) + " (truncated?)");
+      if (e.contains("crc32") && file_crc32(path) != e["crc32"].get<uint32_t>())
+        throw std::runtime_error("its CRC-32 differs from the manifest's (corrupted)");
+      Checkpoint c = read_checkpoint_file(path);
+      if (c.meta.step != step) throw std::runtime_error("it holds step " + std::to_string(c.meta.step));
+      return c;
+    } catch (const std::exception& ex) {
+      note("checkpoint " + path + " is not usable: " + ex.what() + "; trying an older one");
+    }
+  }
+  return std::nullopt;
+}
+
+}  // namespace granpack

@@ -1,0 +1,120 @@
+#pragma once
+// Spring-dashpot contact laws (SPEC.md section 2) as small value types with a pure
+// evaluation: geometry, relative kinematics and the tangential history go in, the force
+// and the updated history come out. The arithmetic follows the operation order of
+// LAMMPS' gran/hooke/history and gran/hertz/history so that both codes round alike.
+#include <cmath>
+
+#include "core/vec3.hpp"
+
+namespace granpack {
+
+enum class LawKind { hooke, hertz };
+
+struct ContactParams {
+  LawKind law = LawKind::hooke;
+  double kn = 2.0e5;
+  double kt = 2.0e5 * 2.0 / 7.0;
+  double gamma_n = 50.0;
+  double gamma_t = 0.0;
+  double mu = 0.5;
+  double mu_wall = 0.5;
+
+  bool has_friction() const { return mu > 0.0 || mu_wall > 0.0; }
+};
+
+// One contact as the law sees it. For a wall, the partner is the wall's contact point:
+// radsum = R_i, wsum = R_i w_i, vr = v_i, meff = m_i.
+struct ContactInput {
+  Vec3 del;             // r_i - r_j
+  double rsq;           // |del|^2, below radsum^2
+  double radsum;        // contact distance
+  double scale_length;  // d of the Hertz factor sqrt(delta/d): mean diameter of the pair
+  Vec3 vr;              // v_i - v_j
+  Vec3 wsum;            // R_i w_i + R_j w_j
+  double meff;
+};
+
+// Force on i (j receives the opposite) and n x F_t, from which both torques follow:
+// T_i = -R_i (n x F_t), T_j = -R_j (n x F_t).
+struct ContactForce {
+  Vec3 fn;
+  Vec3 ft;
+  Vec3 n_cross_ft;
+};
+
+struct HookeFactor {
+  static double scale(double, double) { return 1.0; }
+};
+struct HertzFactor {
+  static double scale(double overlap, double d) { return std::sqrt(overlap / d); }
+};
+
+// kFriction = false is the frictionless law: no history is read or written.
+template <class Factor, bool kFriction>
+class SpringDashpot {
+ public:
+  SpringDashpot(double kn, double kt, double gamma_n, double gamma_t, double mu)
+      : kn_(kn), kt_(kt), gamma_n_(gamma_n), gamma_t_(gamma_t), mu_(mu) {}
+
+  double mu() const { return mu_; }
+
+  // shear: the elastic tangential displacement s, advanced by v_t dt when update_shear.
+  ContactForce evaluate(const ContactInput& in, Vec3& shear, double dt, bool update_shear) const {
+    const Vec3& del = in.del;
+    const double r = std::sqrt(in.rsq);
+    const double rinv = 1.0 / r;
+    const double rsqinv = 1.0 / in.rsq;
+    const double vnnr = dot(in.vr, del);
+    const double damp = in.meff * gamma_n_ * vnnr * rsqinv;
+    const double poly = Factor::scale(in.radsum - r, in.scale_length);
+    const double ccel = (kn_ * (in.radsum - r) * rinv - damp) * poly;
+
+    ContactForce out;
+    out.fn = del * ccel;
+    if constexpr (!kFriction) {
+      return out;
+    } else {
+      const Vec3 vn = del * (vnnr * rsqinv);
+      const Vec3 vt = in.vr - vn;
+      const Vec3 wr = in.wsum * rinv;
+      const Vec3 vtr{vt.x - (del.z * wr.y - del.y * wr.z), vt.y - (del.x * wr.z - del.z * wr.x),
+                     vt.z - (del.y * wr.x - del.x * wr.y)};
+      if (update_shear) shear += vtr * dt;
+      const double shrmag = norm(shear);
+      // Keep s in the tangent plane (projection without rescaling, as LAMMPS does).
+      if (update_shear) shear -= del * (dot(shear, del) * rsqinv);
+
+      const double mg = in.meff * gamma_t_;
+      Vec3 fs = -poly * (kt_ * shear + mg * vtr);
+      const double fs_mag = norm(fs);
+      const double fn_cap = mu_ * std::fabs(ccel * r);
+      if (fs_mag > fn_cap) {
+        if (shrmag != 0.0) {
+          const double ratio = fn_cap / fs_mag;
+          shear = ratio * (shear + (mg / kt_) * vtr) - (mg / kt_) * vtr;
+          fs *= ratio;
+        } else {
+          fs = Vec3{};
+        }
+      }
+      out.ft = fs;
+      out.n_cross_ft = rinv * cross(del, fs);
+      return out;
+    }
+  }
+
+ private:
+  double kn_, kt_, gamma_n_, gamma_t_, mu_;
+};
+
+// Binary Hookean contact time and restitution for effective mass meff (SPEC.md 2).
+inline double hooke_contact_time(double kn, double gamma_n, double meff) {
+  const double w2 = kn / meff - gamma_n * gamma_n / 4.0;
+  return w2 > 0.0 ? M_PI / std::sqrt(w2) : INFINITY;
+}
+inline double hooke_restitution(double kn, double gamma_n, double meff) {
+  return std::exp(-gamma_n * hooke_contact_time(kn, gamma_n, meff) / 2.0);
+}
+
+}  // namespace granpack

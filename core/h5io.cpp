@@ -1,0 +1,183 @@
+#include "core/h5io.hpp"
+
+#include <mutex>
+
+#include "core/errors.hpp"
+
+namespace granpack::h5 {
+
+namespace {
+
+void quiet_errors() {
+  static std::once_flag once;
+  std::call_once(once, [] { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); });
+}
+
+template <class T>
+hid_t native_type();
+template <>
+hid_t native_type<double>() { return H5T_NATIVE_DOUBLE; }
+template <>
+hid_t native_type<int64_t>() { return H5T_NATIVE_INT64; }
+template <>
+hid_t native_type<uint8_t>() { return H5T_NATIVE_UINT8; }
+template <>
+hid_t native_type<uint32_t>() { return H5T_NATIVE_UINT32; }
+template <>
+hid_t native_type<int32_t>() { return H5T_NATIVE_INT32; }
+
+[[noreturn]] void fail(const std::string& path, const std::string& what) {
+  throw InputError(path + ": " + what);
+}
+
+}  // namespace
+
+File File::create(const std::string& path) {
+  quiet_errors();
+  hid_t id = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  if (id < 0) fail(path, "cannot create the HDF5 file");
+  return File(id, path);
+}
+
+File File::open_read(const std::string& path) {
+  quiet_errors();
+  hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  if (id < 0) fail(path, "cannot open as an HDF5 file (missing, truncated or not HDF5)");
+  return File(id, path);
+}
+
+File::~File() { close(); }
+
+void File::close() {
+  if (id_ >= 0) H5Fclose(id_);
+  id_ = -1;
+}
+
+void File::flush() {
+  if (H5Fflush(id_, H5F_SCOPE_GLOBAL) < 0) fail(path_, "cannot flush");
+}
+
+template <class T>
+void File::write(const std::string& name, const std::vector<T>& data, size_t cols) {
+  hsize_t dims[2] = {static_cast<hsize_t>(cols == 0 ? 0 : data.size() / cols), static_cast<hsize_t>(cols)};
+  hid_t space = H5Screate_simple(cols == 1 ? 1 : 2, dims, nullptr);
+  hid_t lcpl = H5Pcreate(H5P_LINK_CREATE);
+  H5Pset_create_intermediate_group(lcpl, 1);
+  hid_t ds = H5Dcreate2(id_, name.c_str(), native_type<T>(), space, lcpl, H5P_DEFAULT, H5P_DEFAULT);
+  H5Pclose(lcpl);
+  herr_t st = ds < 0 ? -1 : H5Dwrite(ds, native_type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data());
+  if (ds >= 0) H5Dclose(ds);
+  H5Sclose(space);
+  if (st < 0) fail(path_, "cannot write dataset " + name);
+}
+
+bool File::exists(const std::string& name) const {
+  // Check each path component so that a missing group is not an error.
+  size_t pos = 0;
+  while ((pos = name.find('/', pos + 1)) != std::string::npos)
+    if (H5Lexists(id_, name.substr(0, pos).c_str(), H5P_DEFAULT) <= 0) return false;
+  return H5Lexists(id_, name.c_str(), H5P_DEFAULT) > 0;
+}
+
+template <class T>
+std::vector<T> File::read(const std::string& name, size_t cols) const {
+  if (!exists(name)) fail(path_, "has no dataset " + name);
+  hid_t ds = H5Dopen2(id_, name.c_str(), H5P_DEFAULT);
+  if (ds < 0) fail(path_, "cannot open dataset " + name);
+  hid_t space = H5Dget_space(ds);
+  const int rank = H5Sget_simple_extent_ndims(space);
+  hsize_t dims[2] = {0, 1};
+  H5Sget_simple_extent_dims(space, dims, nullptr);
+  H5Sclose(space);
+  const size_t expect_rank = cols == 1 ? 1 : 2;
+  if (rank != static_cast<int>(expect_rank) || (rank == 2 && dims[1] != cols)) {
+    H5Dclose(ds);
+    fail(path_, "dataset " + name + " has the wrong shape (expected " +
+                    (cols == 1 ? std::string("(N)") : "(N," + std::to_string(cols) + ")") + ")");
+  }
+  std::vector<T> out(static_cast<size_t>(dims[0]) * cols);
+  herr_t st = H5Dread(ds, native_type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data());
+  H5Dclose(ds);
+  if (st < 0) fail(path_, "cannot read dataset " + name + " (damaged file?)");
+  return out;
+}
+
+template void File::write<double>(const std::string&, const std::vector<double>&, size_t);
+template void File::write<int64_t>(const std::string&, const std::vector<int64_t>&, size_t);
+template void File::write<uint8_t>(const std::string&, const std::vector<uint8_t>&, size_t);
+template void File::write<uint32_t>(const std::string&, const std::vector<uint32_t>&, size_t);
+template void File::write<int32_t>(const std::string&, const std::vector<int32_t>&, size_t);
+template std::vector<double> File::read<double>(const std::string&, size_t) const;
+template std::vector<int64_t> File::read<int64_t>(const std::string&, size_t) const;
+template std::vector<uint8_t> File::read<uint8_t>(const std::string&, size_t) const;
+template std::vector<uint32_t> File::read<uint32_t>(const std::string&, size_t) const;
+template std::vector<int32_t> File::read<int32_t>(const std::string&, size_t) const;
+
+namespace {
+void write_attr(const std::string& path, hid_t file, const std::string& name, hid_t type, const void* v) {
+  if (H5Aexists(file, name.c_str()) > 0) H5Adelete(file, name.c_str());
+  hid_t space = H5Screate(H5S_SCALAR);
+  hid_t a = H5Acreate2(file, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT);
+  herr_t st = a < 0 ? -1 : H5Awrite(a, type, v);
+  if (a >= 0) H5Aclose(a);
+  H5Sclose(space);
+  if (st < 0) fail(path, "cannot write attribute " + name);
+}
+}  // namespace
+
+void File::set_attr(const std::string& name, int64_t v) { write_attr(path_, id_, name, H5T_NATIVE_INT64, &v); }
+void File::set_attr(const std::string& name, double v) { write_attr(path_, id_, name, H5T_NATIVE_DOUBLE, &v); }
+void File::set_attr(const std::string& name, const std::string& v) {
+  hid_t type = H5Tcopy(H5T_C_S1);
+  H5Tset_size(type, v.size() + 1);
+  H5Tset_strpad(type, H5T_STR_NULLTERM);
+  write_attr(path_, id_, name, type, v.c_str());
+  H5Tclose(type);
+}
+
+bool File::has_attr(const std::string& name) const { return H5Aexists(id_, name.c_str()) > 0; }
+
+namespace {
+hid_t open_attr(const std::string& path, hid_t file, const std::string& name) {
+  if (H5Aexists(file, name.c_str()) <= 0) fail(path, "has no attribute " + name);
+  hid_t a = H5Aopen(file, name.c_str(), H5P_DEFAULT);
+  if (a < 0) fail(path, "cannot open attribute " + name);
+  return a;
+}
+}  // namespace
+
+int64_t File::attr_int(const std::string& name) const {
+  hid_t a = open_attr(path_, id_, name);
+  int64_t v = 0;
+  herr_t st = H5Aread(a, H5T_NATIVE_INT64, &v);
+  H5Aclose(a);
+  if (st < 0) fail(path_, "cannot read attribute " + name);
+  return v;
+}
+
+double File::attr_double(const std::string& name) const {
+  hid_t a = open_attr(path_, id_, name);
+  double v = 0;
+  herr_t st = H5Aread(a, H5T_NATIVE_DOUBLE, &v);
+  H5Aclose(a);
+  if (st < 0) fail(path_, "cannot read attribute " + name);
+  return v;
+}
+
+std::string File::attr_string(const std::string& name) const {
+  hid_t a = open_attr(path_, id_, name);
+  hid_t type = H5Aget_type(a);
+  const size_t size = H5Tget_size(type);
+  std::string v(size, '\0');
+  hid_t mem = H5Tcopy(H5T_C_S1);
+  H5Tset_size(mem, size);
+  herr_t st = H5Aread(a, mem, v.data());
+  H5Tclose(mem);
+  H5Tclose(type);
+  H5Aclose(a);
+  if (st < 0) fail(path_, "cannot read attribute " + name);
+  while (!v.empty() && v.back() == '\0') v.pop_back();
+  return v;
+}
+
+}  // namespace granpack::h5

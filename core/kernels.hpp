@@ -1,0 +1,220 @@
+#pragma once
+// The per-step kernels, each templated on the features a scene has so that a scene
+// instantiates only the machinery it needs (no history without friction, no frozen
+// checks without frozen particles, no drag term without drag). Each kernel writes only
+// its own outputs; per-particle sums run over a fixed order (pairs by partner id, then
+// side wall, base, body forces), so results do not depend on the thread count.
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/contact_law.hpp"
+#include "core/neighbor.hpp"
+#include "core/particles.hpp"
+
+namespace granpack {
+
+// Per-particle results of the wall contacts (side wall and base).
+struct WallContacts {
+  std::vector<ContactForce> side, base;
+  std::vector<uint8_t> side_touching, base_touching;
+  void resize(size_t n) {
+    side.assign(n, ContactForce{});
+    base.assign(n, ContactForce{});
+    side_touching.assign(n, 0);
+    base_touching.assign(n, 0);
+  }
+};
+
+constexpr size_t kGrain = 1024;
+
+inline double max_of(double a, double b) { return a > b ? a : b; }
+
+// Evaluates every listed pair; returns the largest overlap over the pair's mean diameter.
+template <class Law, bool kFriction, bool kFrozen>
+double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt, bool update_shear) {
+  return tbb::parallel_reduce(
+      tbb::blocked_range<size_t>(0, pl.size(), kGrain), 0.0,
+      [&](const tbb::blocked_range<size_t>& r, double worst) {
+        for (size_t k = r.begin(); k < r.end(); ++k) {
+          const uint32_t a = pl.i[k], b = pl.j[k];
+          const Vec3 del = p.position[a] - p.position[b];
+          const double rsq = norm2(del);
+          const double ra = 0.5 * p.diameter[a], rb = 0.5 * p.diameter[b];
+          const double radsum = ra + rb;
+          if (rsq >= radsum * radsum) {
+            pl.touching[k] = 0;
+            pl.result[k] = ContactForce{};
+            if constexpr (kFriction) pl.shear[k] = Vec3{};
+            continue;
+          }
+          const double ma = p.mass[a], mb = p.mass[b];
+          double meff = ma * mb / (ma + mb);
+          if constexpr (kFrozen) {
+            if (p.frozen[a]) meff = mb;
+            if (p.frozen[b]) meff = ma;
+          }
+          ContactInput in{del, rsq, radsum, radsum, p.velocity[a] - p.velocity[b],
+                          ra * p.angular_velocity[a] + rb * p.angular_velocity[b], meff};
+          Vec3 unused;
+          Vec3& shear = kFriction ? pl.shear[k] : unused;
+          pl.result[k] = law.evaluate(in, shear, dt, update_shear);
+          pl.touching[k] = 1;
+          worst = max_of(worst, (radsum - std::sqrt(rsq)) / radsum);
+        }
+        return worst;
+      },
+      max_of);
+}
+
+// Side wall (cylinder of radius R) and base plane z = 0 against every mobile particle.
+template <class Law, bool kFriction, bool kFrozen>
+double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double R, double dt,
+                      bool update_shear) {
+  return tbb::parallel_reduce(
+      tbb::blocked_range<size_t>(0, p.size(), kGrain), 0.0,
+      [&](const tbb::blocked_range<size_t>& r, double worst) {
+        for (size_t k = r.begin(); k < r.end(); ++k) {
+          if constexpr (kFrozen) {
+            if (p.frozen[k]) continue;
+          }
+          const Vec3 x = p.position[k];
+          const double rad = 0.5 * p.diameter[k];
+          ContactInput in{Vec3{}, 0.0, rad, p.diameter[k], p.velocity[k], rad * p.angular_velocity[k],
+                          p.mass[k]};
+          // Side wall: contact point on the cylinder, normal pointing inward.
+          const double rho = std::sqrt(x.x * x.x + x.y * x.y);
+          const double gap = R - rho;
+          if (gap < rad && rho > 0.0) {
+            in.del = Vec3{-gap / rho * x.x, -gap / rho * x.y, 0.0};
+            in.rsq = norm2(in.del);
+            Vec3 unused;
+            Vec3& shear = kFriction ? p.wall_shear_side[k] : unused;
+            w.side[k] = law.evaluate(in, shear, dt, update_shear);
+            w.side_touching[k] = 1;
+            worst = max_of(worst, (rad - gap) / p.diameter[k]);
+          } else {
+            w.side[k] = ContactForce{};
+            w.side_touching[k] = 0;
+            if constexpr (kFriction) p.wall_shear_side[k] = Vec3{};
+          }
+          // Base plane z = 0, normal +z.
+          if (x.z < rad) {
+            in.del = Vec3{0.0, 0.0, x.z};
+            in.rsq = x.z * x.z;
+            Vec3 unused;
+            Vec3& shear = kFriction ? p.wall_shear_base[k] : unused;
+            w.base[k] = law.evaluate(in, shear, dt, update_shear);
+            w.base_touching[k] = 1;
+            worst = max_of(worst, (rad - x.z) / p.diameter[k]);
+          } else {
+            w.base[k] = ContactForce{};
+            w.base_touching[k] = 0;
+            if constexpr (kFriction) p.wall_shear_base[k] = Vec3{};
+          }
+        }
+        return worst;
+      },
+      max_of);
+}
+
+// Sums each particle's contact forces and torques in canonical order.
+template <bool kFriction, bool kWalls>
+void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w) {
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, p.size(), kGrain), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t k = r.begin(); k < r.end(); ++k) {
+      Vec3 f, t;
+      for (uint32_t e = pl.offsets[k]; e < pl.offsets[k + 1]; ++e) {
+        const int32_t entry = pl.entries[e];
+        const ContactForce& c = pl.result[entry >= 0 ? entry : ~entry];
+        if (entry >= 0) {
+          f += c.fn;
+          if constexpr (kFriction) f += c.ft;
+        } else {
+          f -= c.fn;
+          if constexpr (kFriction) f -= c.ft;
+        }
+        if constexpr (kFriction) t += c.n_cross_ft;
+      }
+      if constexpr (kWalls) {
+        f += w.side[k].fn;
+        f += w.base[k].fn;
+        if constexpr (kFriction) {
+          f += w.side[k].ft;
+          f += w.base[k].ft;
+          t += w.side[k].n_cross_ft;
+          t += w.base[k].n_cross_ft;
+        }
+      }
+      p.force[k] = f;
+      if constexpr (kFriction) p.torque[k] = -(0.5 * p.diameter[k]) * t;
+      else p.torque[k] = Vec3{};
+    }
+  });
+}
+
+// Gravity -m g z and Stokes drag -b v, each compiled in only when the scene has it.
+template <bool kGravity, bool kDrag>
+void apply_body_forces(ParticleStore& p, double g, double b) {
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, p.size(), kGrain), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t k = r.begin(); k < r.end(); ++k) {
+      if constexpr (kGravity) p.force[k].z += p.mass[k] * -g;
+      if constexpr (kDrag) p.force[k] -= b * p.velocity[k];
+    }
+  });
+}
+
+// Velocity Verlet as LAMMPS nve/sphere: half kick of v, drift of x, half kick of w.
+template <bool kFrozen>
+void integrate_first_half(ParticleStore& p, double dt) {
+  const double dtf = 0.5 * dt;
+  const double dtfrotate = dtf / 0.4;
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, p.size(), kGrain), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t k = r.begin(); k < r.end(); ++k) {
+      if constexpr (kFrozen) {
+        if (p.frozen[k]) continue;
+      }
+      const double dtfm = dtf / p.mass[k];
+      p.velocity[k] += dtfm * p.force[k];
+      p.position[k] += dt * p.velocity[k];
+      const double rad = 0.5 * p.diameter[k];
+      const double dtirotate = dtfrotate / (rad * rad * p.mass[k]);
+      p.angular_velocity[k] += dtirotate * p.torque[k];
+    }
+  });
+}
+
+// Second half kick. Returns true when every particle is finite (and, with a container,
+// has not left it: centre further out than one radius beyond the side wall or base).
+template <bool kFrozen>
+bool integrate_second_half(ParticleStore& p, double dt, double container_radius) {
+  const double dtf = 0.5 * dt;
+  const double dtfrotate = dtf / 0.4;
+  return tbb::parallel_reduce(
+      tbb::blocked_range<size_t>(0, p.size(), kGrain), true,
+      [&](const tbb::blocked_range<size_t>& r, bool ok) {
+        for (size_t k = r.begin(); k < r.end(); ++k) {
+          if constexpr (kFrozen) {
+            if (p.frozen[k]) continue;
+          }
+          const double dtfm = dtf / p.mass[k];
+          p.velocity[k] += dtfm * p.force[k];
+          const double rad = 0.5 * p.diameter[k];
+          const double dtirotate = dtfrotate / (rad * rad * p.mass[k]);
+          p.angular_velocity[k] += dtirotate * p.torque[k];
+          const Vec3& x = p.position[k];
+          const double sum = x.x + x.y + x.z + p.velocity[k].x + p.velocity[k].y + p.velocity[k].z +
+                             p.angular_velocity[k].x + p.angular_velocity[k].y + p.angular_velocity[k].z;
+          ok = ok && std::isfinite(sum);
+          if (container_radius > 0.0)
+            ok = ok && x.x * x.x + x.y * x.y < (container_radius + rad) * (container_radius + rad) && x.z > -rad;
+        }
+        return ok;
+      },
+      [](bool a, bool b) { return a && b; });
+}
+
+}  // namespace granpack

@@ -1,0 +1,200 @@
+#include "core/neighbor.hpp"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <unordered_map>
+
+namespace granpack {
+
+size_t PairList::bytes() const {
+  auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
+  return b(i) + b(j) + b(shear) + b(result) + b(touching) + b(offsets) + b(entries);
+}
+
+bool NeighborFinder::needs_rebuild(const ParticleStore& p) const {
+  if (x_at_build_.size() != p.size()) return true;
+  const double limit2 = 0.25 * skin_ * skin_;
+  return tbb::parallel_reduce(
+      tbb::blocked_range<size_t>(0, p.size(), 4096), false,
+      [&](const tbb::blocked_range<size_t>& r, bool moved) {
+        for (size_t k = r.begin(); k < r.end() && !moved; ++k)
+          moved = norm2(p.position[k] - x_at_build_[k]) > limit2;
+        return moved;
+      },
+      [](bool a, bool b) { return a || b; });
+}
+
+namespace {
+
+struct CellGrid {
+  Vec3 lo;
+  double cell = 1.0;
+  int nx = 1, ny = 1, nz = 1;
+  std::vector<uint32_t> start;  // first sorted index of each cell, size cells+1
+
+  int coord(double v, double l, int n) const {
+    int c = static_cast<int>((v - l) / cell);
+    return std::clamp(c, 0, n - 1);
+  }
+  size_t index(const Vec3& x) const {
+    return (static_cast<size_t>(coord(x.z, lo.z, nz)) * ny + coord(x.y, lo.y, ny)) * nx +
+           coord(x.x, lo.x, nx);
+  }
+};
+
+CellGrid make_grid(const ParticleStore& p, double cell) {
+  CellGrid g;
+  Vec3 lo{INFINITY, INFINITY, INFINITY}, hi{-INFINITY, -INFINITY, -INFINITY};
+  for (const Vec3& x : p.position) {
+    lo = {std::min(lo.x, x.x), std::min(lo.y, x.y), std::min(lo.z, x.z)};
+    hi = {std::max(hi.x, x.x), std::max(hi.y, x.y), std::max(hi.z, x.z)};
+  }
+  g.lo = lo;
+  g.cell = cell;
+  auto count = [&](double span) { return std::max(1, static_cast<int>(span / cell)); };
+  g.nx = count(hi.x - lo.x);
+  g.ny = count(hi.y - lo.y);
+  g.nz = count(hi.z - lo.z);
+  return g;
+}
+
+}  // namespace
+
+void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_history) {
+  ++rebuilds_;
+  const size_t n = p.size();
+
+  // Tangential history of the old list, keyed by (lower id, higher id).
+  std::unordered_map<uint64_t, Vec3> history;
+  auto key = [](int64_t a, int64_t b) { return (static_cast<uint64_t>(a) << 32) | static_cast<uint64_t>(b); };
+  if (with_history) {
+    history.reserve(pairs.size());
+    for (size_t k = 0; k < pairs.size(); ++k)
+      if (pairs.touching[k]) history.emplace(key(p.id[pairs.i[k]], p.id[pairs.j[k]]), pairs.shear[k]);
+  }
+
+  double dmax = 0.0;
+  for (double d : p.diameter) dmax = std::max(dmax, d);
+  CellGrid grid = make_grid(p, std::max(dmax + skin_, 1e-12));
+  const size_t ncells = static_cast<size_t>(grid.nx) * grid.ny * grid.nz;
+
+  // Counting sort by cell; stable, so the order depends only on positions.
+  std::vector<uint32_t> cell_of(n);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 4096), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t k = r.begin(); k < r.end(); ++k) cell_of[k] = static_cast<uint32_t>(grid.index(p.position[k]));
+  });
+  grid.start.assign(ncells + 1, 0);
+  for (uint32_t c : cell_of) ++grid.start[c + 1];
+  std::partial_sum(grid.start.begin(), grid.start.end(), grid.start.begin());
+  std::vector<uint32_t> order(n);
+  {
+    std::vector<uint32_t> fill(grid.start.begin(), grid.start.end() - 1);
+    for (size_t k = 0; k < n; ++k) order[fill[cell_of[k]]++] = static_cast<uint32_t>(k);
+  }
+  p.permute(order);
+
+  // Pair search in fixed chunks, concatenated in chunk order: thread-count independent.
+  constexpr size_t kChunk = 512;
+  const size_t nchunks = (n + kChunk - 1) / kChunk;
+  std::vector<std::vector<std::pair<uint32_t, uint32_t>>> found(nchunks);
+  const bool frozen = p.has_frozen();
+  tbb::parallel_for(size_t{0}, nchunks, [&](size_t c) {
+    auto& out = found[c];
+    for (size_t a = c * kChunk; a < std::min(n, (c + 1) * kChunk); ++a) {
+      const Vec3 xa = p.position[a];
+      const int cx = grid.coord(xa.x, grid.lo.x, grid.nx);
+      const int cy = grid.coord(xa.y, grid.lo.y, grid.ny);
+      const int cz = grid.coord(xa.z, grid.lo.z, grid.nz);
+      for (int z = std::max(0, cz - 1); z <= std::min(grid.nz - 1, cz + 1); ++z)
+        for (int y = std::max(0, cy - 1); y <= std::min(grid.ny - 1, cy + 1); ++y)
+          for (int x = std::max(0, cx - 1); x <= std::min(grid.nx - 1, cx + 1); ++x) {
+            const size_t cell = (static_cast<size_t>(z) * grid.ny + y) * grid.nx + x;
+            for (uint32_t b = grid.start[cell]; b < grid.start[cell + 1]; ++b) {
+              if (p.id[b] <= p.id[a]) continue;
+              if (frozen && p.frozen[a] && p.frozen[b]) continue;
+              const double cut = 0.5 * (p.diameter[a] + p.diameter[b]) + skin_;
+              if (norm2(xa - p.position[b]) < cut * cut) out.emplace_back(static_cast<uint32_t>(a), b);
+            }
+          }
+    }
+  });
+
+  size_t total = 0;
+  for (const auto& f : found) total += f.size();
+  pairs.i.resize(total);
+  pairs.j.resize(total);
+  {
+    size_t w = 0;
+    for (const auto& f : found)
+      for (const auto& [a, b] : f) {
+        pairs.i[w] = a;
+        pairs.j[w] = b;
+        ++w;
+      }
+  }
+  pairs.result.assign(total, ContactForce{});
+  pairs.touching.assign(total, 0);
+  if (with_history) {
+    pairs.shear.assign(total, Vec3{});
+    for (size_t k = 0; k < total; ++k) {
+      auto it = history.find(key(p.id[pairs.i[k]], p.id[pairs.j[k]]));
+      if (it != history.end()) {
+        pairs.shear[k] = it->second;
+        pairs.touching[k] = 1;
+      }
+    }
+  } else {
+    pairs.shear.clear();
+  }
+
+  build_pair_entries(p, pairs);
+  x_at_build_ = p.position;
+}
+
+// Per-particle pair entries, sorted by partner id so the force sum order is canonical.
+void build_pair_entries(const ParticleStore& p, PairList& pairs) {
+  const size_t n = p.size();
+  const size_t total = pairs.size();
+  pairs.offsets.assign(n + 1, 0);
+  for (size_t k = 0; k < total; ++k) {
+    ++pairs.offsets[pairs.i[k] + 1];
+    ++pairs.offsets[pairs.j[k] + 1];
+  }
+  std::partial_sum(pairs.offsets.begin(), pairs.offsets.end(), pairs.offsets.begin());
+  pairs.entries.resize(2 * total);
+  {
+    std::vector<uint32_t> fill(pairs.offsets.begin(), pairs.offsets.end() - 1);
+    for (size_t k = 0; k < total; ++k) {
+      pairs.entries[fill[pairs.i[k]]++] = static_cast<int32_t>(k);
+      pairs.entries[fill[pairs.j[k]]++] = ~static_cast<int32_t>(k);
+    }
+  }
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 1024), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t a = r.begin(); a < r.end(); ++a) {
+      auto partner = [&](int32_t e) { return e >= 0 ? p.id[pairs.j[e]] : p.id[pairs.i[~e]]; };
+      std::sort(pairs.entries.begin() + pairs.offsets[a], pairs.entries.begin() + pairs.offsets[a + 1],
+                [&](int32_t x, int32_t y) { return partner(x) < partner(y); });
+    }
+  });
+
+}
+
+std::vector<std::pair<int64_t, int64_t>> brute_force_pairs(const ParticleStore& p, double skin) {
+  std::vector<std::pair<int64_t, int64_t>> out;
+  for (size_t a = 0; a < p.size(); ++a)
+    for (size_t b = a + 1; b < p.size(); ++b) {
+      if (p.is_frozen(a) && p.is_frozen(b)) continue;
+      const double cut = 0.5 * (p.diameter[a] + p.diameter[b]) + skin;
+      if (norm2(p.position[a] - p.position[b]) < cut * cut)
+        out.emplace_back(std::min(p.id[a], p.id[b]), std::max(p.id[a], p.id[b]));
+    }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+}  // namespace granpack

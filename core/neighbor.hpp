@@ -1,0 +1,56 @@
+#pragma once
+// Cell binning plus a Verlet pair list with a skin. At each rebuild particles are
+// reordered by cell (z-major), pairs are stored once with the lower id first, and the
+// tangential history of surviving contacts is carried over by the pair's id key.
+#include <cstdint>
+#include <vector>
+
+#include "core/contact_law.hpp"
+#include "core/particles.hpp"
+
+namespace granpack {
+
+struct PairList {
+  std::vector<uint32_t> i, j;         // storage indices; id[i] < id[j]
+  std::vector<Vec3> shear;            // tangential history per pair (friction only)
+  std::vector<ContactForce> result;   // force of the last evaluation (zero when apart)
+  std::vector<uint8_t> touching;      // contact at the last evaluation
+  // Per particle, its pairs sorted by partner id: entry e >= 0 means the particle is i of
+  // pair e, entry ~e (negative) that it is j. offsets has size()+1 entries.
+  std::vector<uint32_t> offsets;
+  std::vector<int32_t> entries;
+
+  size_t size() const { return i.size(); }
+  size_t bytes() const;
+};
+
+class NeighborFinder {
+ public:
+  explicit NeighborFinder(double skin) : skin_(skin) {}
+
+  double skin() const { return skin_; }
+  // True when some particle moved more than half the skin since the last rebuild.
+  bool needs_rebuild(const ParticleStore& p) const;
+  // Reorders the particles by cell and rebuilds the pairs; keeps history when asked.
+  void rebuild(ParticleStore& p, PairList& pairs, bool with_history);
+  long rebuild_count() const { return rebuilds_; }
+  // Forces a rebuild at the next check (after particles were replaced).
+  void invalidate() { x_at_build_.clear(); }
+
+  // Restore the positions of the last rebuild (for an exact resume).
+  const std::vector<Vec3>& positions_at_build() const { return x_at_build_; }
+  void set_positions_at_build(std::vector<Vec3> x) { x_at_build_ = std::move(x); }
+
+ private:
+  double skin_;
+  std::vector<Vec3> x_at_build_;
+  long rebuilds_ = 0;
+};
+
+// Rebuilds the per-particle entries (offsets, entries) of a pair list from its pairs.
+void build_pair_entries(const ParticleStore& p, PairList& pairs);
+
+// Brute-force O(N^2) list of pairs closer than cutoff + skin; the oracle for tests.
+std::vector<std::pair<int64_t, int64_t>> brute_force_pairs(const ParticleStore& p, double skin);
+
+}  // namespace granpack

@@ -1,0 +1,76 @@
+#include "core/particles.hpp"
+
+#include <algorithm>
+
+namespace granpack {
+
+void ParticleStore::enable_frozen() {
+  if (!has_frozen()) frozen.assign(size(), 0);
+}
+
+void ParticleStore::enable_wall_history() {
+  if (!has_wall_history()) {
+    wall_shear_side.assign(size(), Vec3{});
+    wall_shear_base.assign(size(), Vec3{});
+  }
+}
+
+void ParticleStore::append(const NewParticle& p) {
+  id.push_back(p.id);
+  position.push_back(p.position);
+  velocity.push_back(p.velocity);
+  angular_velocity.push_back(p.angular_velocity);
+  diameter.push_back(p.diameter);
+  mass.push_back(p.mass);
+  force.push_back(Vec3{});
+  torque.push_back(Vec3{});
+  if (p.frozen) enable_frozen();
+  if (has_frozen()) frozen.push_back(p.frozen ? 1 : 0);
+  if (has_wall_history()) {
+    wall_shear_side.push_back(Vec3{});
+    wall_shear_base.push_back(Vec3{});
+  }
+}
+
+namespace {
+template <class T>
+void permute_vector(std::vector<T>& v, const std::vector<uint32_t>& order) {
+  std::vector<T> out(order.size());
+  for (size_t k = 0; k < order.size(); ++k) out[k] = v[order[k]];
+  v.swap(out);
+}
+template <class T>
+void filter_vector(std::vector<T>& v, const std::vector<uint8_t>& keep) {
+  size_t w = 0;
+  for (size_t r = 0; r < v.size(); ++r)
+    if (keep[r]) v[w++] = v[r];
+  v.resize(w);
+}
+}  // namespace
+
+void ParticleStore::permute(const std::vector<uint32_t>& order) {
+  for_each_field([&](const char*, FieldSync, auto& field) { permute_vector(field, order); });
+}
+
+void ParticleStore::filter(const std::vector<uint8_t>& keep) {
+  for_each_field([&](const char*, FieldSync, auto& field) { filter_vector(field, keep); });
+}
+
+int64_t ParticleStore::max_id() const {
+  return id.empty() ? 0 : *std::max_element(id.begin(), id.end());
+}
+
+size_t ParticleStore::mobile_count() const {
+  if (!has_frozen()) return size();
+  return static_cast<size_t>(std::count(frozen.begin(), frozen.end(), uint8_t{0}));
+}
+
+size_t ParticleStore::bytes() const {
+  auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
+  size_t total = 0;
+  auto* self = const_cast<ParticleStore*>(this);
+  self->for_each_field([&](const char*, FieldSync, auto& field) { total += b(field); });
+  return total;
+}
+
+}  // namespace granpack

@@ -1,0 +1,321 @@
+#include "core/simulation.hpp"
+
+#include <tbb/parallel_reduce.h>
+
+#include <algorithm>
+#include <map>
+#include <unordered_map>
+#include <sstream>
+
+#include "core/errors.hpp"
+
+namespace granpack {
+
+Simulation::Simulation(SceneConfig config, ParticleStore particles)
+    : config_(std::move(config)), particles_(std::move(particles)), neighbors_(config_.skin) {
+  friction_ = config_.contact.has_friction();
+  if (friction_ && config_.container) particles_.enable_wall_history();
+  build_graph();
+}
+
+void Simulation::particles_changed() {
+  if (friction_ && config_.container) particles_.enable_wall_history();
+  set_up_ = false;
+  build_graph();  // the frozen feature may have appeared
+}
+
+void Simulation::insert(const std::vector<ParticleStore::NewParticle>& added) {
+  const bool had_frozen = particles_.has_frozen();
+  for (const auto& a : added) {
+    particles_.append(a);
+    Vec3& f = particles_.force.back();
+    f = Vec3{0.0, 0.0, a.mass * -config_.gravity};
+    f -= config_.drag * a.velocity;
+  }
+  if (particles_.has_frozen() != had_frozen) build_graph();
+  // The neighbor finder sees the size change and rebuilds at the next step.
+}
+
+void Simulation::replace_particles(ParticleStore particles) {
+  particles_ = std::move(particles);
+  pairs_ = PairList{};
+  walls_ = WallContacts{};
+  neighbors_.invalidate();
+  particles_changed();
+}
+
+void Simulation::restore_contact_history(const std::vector<ContactRecord>& records) {
+  if (!friction_) return;
+  if (neighbors_.needs_rebuild(particles_)) neighbors_.rebuild(particles_, pairs_, friction_);
+  std::unordered_map<int64_t, size_t> index;
+  for (size_t k = 0; k < particles_.size(); ++k) index.emplace(particles_.id[k], k);
+  std::map<std::pair<int64_t, int64_t>, Vec3> pair_shear;
+  for (const auto& r : records) {
+    auto it = index.find(r.i);
+    if (it == index.end()) continue;
+    if (r.j == kSideWallId && particles_.has_wall_history()) particles_.wall_shear_side[it->second] = r.shear;
+    else if (r.j == kBaseId && particles_.has_wall_history()) particles_.wall_shear_base[it->second] = r.shear;
+    else if (r.j >= 0) pair_shear[{std::min(r.i, r.j), std::max(r.i, r.j)}] = r.shear;
+  }
+  for (size_t k = 0; k < pairs_.size(); ++k) {
+    auto it = pair_shear.find({particles_.id[pairs_.i[k]], particles_.id[pairs_.j[k]]});
+    if (it != pair_shear.end()) {
+      pairs_.shear[k] = it->second;
+      pairs_.touching[k] = 1;
+    }
+  }
+}
+
+SimulationState Simulation::capture() const {
+  SimulationState s;
+  s.particles = particles_;
+  s.pairs = pairs_;
+  s.walls = walls_;
+  s.positions_at_build = neighbors_.positions_at_build();
+  s.step = step_;
+  s.drag = config_.drag;
+  s.max_overlap = max_overlap_;
+  s.set_up = set_up_;
+  return s;
+}
+
+void Simulation::restore(SimulationState s) {
+  particles_ = std::move(s.particles);
+  pairs_ = std::move(s.pairs);
+  walls_ = std::move(s.walls);
+  neighbors_.set_positions_at_build(std::move(s.positions_at_build));
+  step_ = s.step;
+  config_.drag = s.drag;
+  max_overlap_ = s.max_overlap;
+  if (friction_ && config_.container) particles_.enable_wall_history();
+  build_graph();
+  set_up_ = s.set_up;
+}
+
+void Simulation::set_drag(double b) {
+  if (b == config_.drag) return;
+  config_.drag = b;
+  build_graph();
+}
+
+namespace {
+
+template <class Law, bool kFriction>
+std::function<double()> pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, const bool& update,
+                                   bool frozen) {
+  if (frozen) return [&p, &pl, law, dt, &update] { return evaluate_pairs<Law, kFriction, true>(p, pl, law, dt, update); };
+  return [&p, &pl, law, dt, &update] { return evaluate_pairs<Law, kFriction, false>(p, pl, law, dt, update); };
+}
+
+template <class Law, bool kFriction>
+std::function<double()> wall_stage(ParticleStore& p, WallContacts& w, Law law, double R, double dt,
+                                   const bool& update, bool frozen) {
+  if (frozen)
+    return [&p, &w, law, R, dt, &update] { return evaluate_walls<Law, kFriction, true>(p, w, law, R, dt, update); };
+  return [&p, &w, law, R, dt, &update] { return evaluate_walls<Law, kFriction, false>(p, w, law, R, dt, update); };
+}
+
+template <class Factor>
+void make_contact_stages(const ContactParams& c, bool friction, ParticleStore& p, PairList& pl,
+                         WallContacts& w, const std::optional<Container>& box, double dt, const bool& update,
+                         bool frozen, std::function<double()>& pairs, std::function<double()>& walls) {
+  if (friction) {
+    using Law = SpringDashpot<Factor, true>;
+    pairs = pair_stage<Law, true>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu), dt, update, frozen);
+    if (box)
+      walls = wall_stage<Law, true>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu_wall), box->radius, dt,
+                                    update, frozen);
+  } else {
+    using Law = SpringDashpot<Factor, false>;
+    pairs = pair_stage<Law, false>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), dt, update, frozen);
+    if (box)
+      walls = wall_stage<Law, false>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), box->radius, dt, update,
+                                     frozen);
+  }
+}
+
+}  // namespace
+
+void Simulation::add_force_stages(StepGraph& g) {
+  const bool frozen = particles_.has_frozen();
+  const bool walls = config_.container.has_value();
+  std::function<double()> pair_fn, wall_fn;
+  if (config_.contact.law == LawKind::hooke)
+    make_contact_stages<HookeFactor>(config_.contact, friction_, particles_, pairs_, walls_, config_.container,
+                                     config_.dt, update_shear_, frozen, pair_fn, wall_fn);
+  else
+    make_contact_stages<HertzFactor>(config_.contact, friction_, particles_, pairs_, walls_, config_.container,
+                                     config_.dt, update_shear_, frozen, pair_fn, wall_fn);
+
+  g.add({"neighbors", {}, {"positions"}, {"pair_list"}, [this] {
+           if (neighbors_.needs_rebuild(particles_)) neighbors_.rebuild(particles_, pairs_, friction_);
+           if (walls_.side.size() != particles_.size()) walls_.resize(particles_.size());
+         }});
+  g.add({"pair_forces", {"pair_list"}, {}, {"pair_contacts"}, [this, pair_fn] { pair_overlap_ = pair_fn(); }});
+  if (walls)
+    g.add({"wall_forces", {"pair_list"}, {}, {"wall_contacts"}, [this, wall_fn] { wall_overlap_ = wall_fn(); }});
+
+  const bool body = config_.gravity != 0.0 || config_.drag != 0.0;
+  std::vector<std::string> gather_out{"contact_forces"};
+  if (!body) gather_out.push_back("forces");
+  std::function<void()> gather;
+  if (friction_ && walls) gather = [this] { gather_forces<true, true>(particles_, pairs_, walls_); };
+  else if (friction_) gather = [this] { gather_forces<true, false>(particles_, pairs_, walls_); };
+  else if (walls) gather = [this] { gather_forces<false, true>(particles_, pairs_, walls_); };
+  else gather = [this] { gather_forces<false, false>(particles_, pairs_, walls_); };
+  g.add({"gather", {"pair_contacts"}, {"wall_contacts"}, gather_out, [this, gather] {
+           gather();
+           max_overlap_ = std::max(pair_overlap_, wall_overlap_);
+         }});
+
+  if (body) {
+    const double gr = config_.gravity, b = config_.drag;
+    std::function<void()> fn;
+    std::string name;
+    if (gr != 0.0 && b != 0.0) fn = [this, gr, b] { apply_body_forces<true, true>(particles_, gr, b); }, name = "body_forces(gravity,drag)";
+    else if (gr != 0.0) fn = [this, gr, b] { apply_body_forces<true, false>(particles_, gr, b); }, name = "body_forces(gravity)";
+    else fn = [this, gr, b] { apply_body_forces<false, true>(particles_, gr, b); }, name = "body_forces(drag)";
+    g.add({name, {"contact_forces"}, {}, {"forces"}, fn});
+  }
+}
+
+void Simulation::build_graph() {
+  graph_ = std::make_unique<StepGraph>();
+  force_graph_ = std::make_unique<StepGraph>();
+  const bool frozen = particles_.has_frozen();
+  const double dt = config_.dt;
+  const double R = config_.container ? config_.container->radius : 0.0;
+
+  if (frozen) graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] { integrate_first_half<true>(particles_, dt); }});
+  else graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] { integrate_first_half<false>(particles_, dt); }});
+  add_force_stages(*graph_);
+  if (frozen)
+    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { sound_ = integrate_second_half<true>(particles_, dt, R); }});
+  else
+    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { sound_ = integrate_second_half<false>(particles_, dt, R); }});
+  graph_->compile();
+
+  add_force_stages(*force_graph_);
+  force_graph_->compile();
+}
+
+void Simulation::setup() {
+  update_shear_ = false;
+  force_graph_->run();
+  update_shear_ = true;
+  set_up_ = true;
+  check_sound(true);
+}
+
+void Simulation::step(int64_t n) {
+  if (!set_up_) setup();
+  for (int64_t s = 0; s < n; ++s) {
+    graph_->run();
+    ++step_;
+    check_sound(sound_);
+  }
+}
+
+void Simulation::check_sound(bool finite_and_inside) const {
+  if (finite_and_inside && max_overlap_ <= config_.max_overlap) return;
+  std::ostringstream msg;
+  msg << "numerical instability at step " << step_ << " (t = " << time() << "): ";
+  const auto& p = particles_;
+  const double R = config_.container ? config_.container->radius : 0.0;
+  for (size_t k = 0; k < p.size(); ++k) {
+    const Vec3& x = p.position[k];
+    const Vec3& v = p.velocity[k];
+    const double rad = 0.5 * p.diameter[k];
+    if (!std::isfinite(x.x + x.y + x.z + v.x + v.y + v.z)) {
+      msg << "particle " << p.id[k] << " has a non-finite position or velocity";
+      throw InstabilityError(msg.str());
+    }
+    if (R > 0.0 && (std::hypot(x.x, x.y) >= R + rad || x.z <= -rad)) {
+      msg << "particle " << p.id[k] << " left the container at (" << x.x << ", " << x.y << ", " << x.z << ")";
+      throw InstabilityError(msg.str());
+    }
+  }
+  if (max_overlap_ > config_.max_overlap) {
+    msg << "an overlap of " << max_overlap_ << " d exceeds the bound " << config_.max_overlap
+        << " d (contacts too soft for the load, or the time step too large)";
+    throw InstabilityError(msg.str());
+  }
+  msg << "non-finite angular velocity";
+  throw InstabilityError(msg.str());
+}
+
+double Simulation::kinetic_energy() const {
+  const auto& p = particles_;
+  // Deterministic: a simple partitioner with a fixed grain splits the range the same way
+  // whatever the thread count.
+  return tbb::parallel_deterministic_reduce(
+      tbb::blocked_range<size_t>(0, p.size(), kGrain), 0.0,
+      [&](const tbb::blocked_range<size_t>& r, double sum) {
+        for (size_t k = r.begin(); k < r.end(); ++k) {
+          const double rad = 0.5 * p.diameter[k];
+          sum += 0.5 * p.mass[k] * norm2(p.velocity[k]) +
+                 0.5 * (0.4 * p.mass[k] * rad * rad) * norm2(p.angular_velocity[k]);
+        }
+        return sum;
+      },
+      [](double a, double b) { return a + b; }, tbb::simple_partitioner());
+}
+
+double Simulation::kinetic_energy_per_particle() const {
+  const size_t n = particles_.mobile_count();
+  return n == 0 ? 0.0 : kinetic_energy() / static_cast<double>(n);
+}
+
+std::vector<ContactRecord> Simulation::contacts() const {
+  const auto& p = particles_;
+  std::vector<ContactRecord> out;
+  for (size_t k = 0; k < pairs_.size(); ++k) {
+    if (!pairs_.touching[k]) continue;
+    const uint32_t a = pairs_.i[k], b = pairs_.j[k];
+    const Vec3 del = p.position[a] - p.position[b];
+    const double r = norm(del);
+    const Vec3 n = del * (1.0 / r);
+    const double overlap = 0.5 * (p.diameter[a] + p.diameter[b]) - r;
+    const Vec3 point = p.position[a] - (0.5 * p.diameter[a] - 0.5 * overlap) * n;
+    const auto& c = pairs_.result[k];
+    out.push_back({p.id[a], p.id[b], c.fn, c.ft, point, friction_ ? pairs_.shear[k] : Vec3{}});
+  }
+  if (config_.container && walls_.side.size() == p.size()) {
+    const double R = config_.container->radius;
+    for (size_t k = 0; k < p.size(); ++k) {
+      const Vec3 x = p.position[k];
+      if (walls_.side_touching[k]) {
+        const double rho = std::hypot(x.x, x.y);
+        const Vec3 point{x.x * R / rho, x.y * R / rho, x.z};
+        out.push_back({p.id[k], kSideWallId, walls_.side[k].fn, walls_.side[k].ft, point,
+                       friction_ ? p.wall_shear_side[k] : Vec3{}});
+      }
+      if (walls_.base_touching[k])
+        out.push_back({p.id[k], kBaseId, walls_.base[k].fn, walls_.base[k].ft, Vec3{x.x, x.y, 0.0},
+                       friction_ ? p.wall_shear_base[k] : Vec3{}});
+    }
+  }
+  std::sort(out.begin(), out.end(), [](const ContactRecord& x, const ContactRecord& y) {
+    if (x.i != y.i) return x.i < y.i;
+    // walls (negative j) after the particle partners
+    const bool xw = x.j < 0, yw = y.j < 0;
+    if (xw != yw) return yw;
+    return xw ? x.j > y.j : x.j < y.j;
+  });
+  return out;
+}
+
+double largest_safe_timestep(const ContactParams& c, double lightest_mass) {
+  const double meff = 0.5 * lightest_mass;
+  const double undamped = M_PI * std::sqrt(meff / c.kn);
+  double tc = hooke_contact_time(c.kn, c.gamma_n, meff);
+  if (!std::isfinite(tc)) tc = undamped;  // overdamped: the elastic time scale still applies
+  tc = std::min(tc, undamped * 2.0);
+  // Explicit damping is stable for dt * gamma < 2; keep a factor 10 margin like t_c/10.
+  double dt = tc / 10.0;
+  const double gmax = std::max(c.gamma_n, c.gamma_t);
+  if (gmax > 0.0) dt = std::min(dt, 0.2 / gmax);
+  return dt;
+}
+
+}  // namespace granpack

@@ -1,0 +1,127 @@
+#pragma once
+// A simulation of one rank: the particles, the scene (contact law, walls, body forces),
+// the pair list and the step graph assembled for exactly the features the scene has.
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/container.hpp"
+#include "core/contact_law.hpp"
+#include "core/kernels.hpp"
+#include "core/neighbor.hpp"
+#include "core/particles.hpp"
+#include "core/step_graph.hpp"
+
+namespace granpack {
+
+struct SceneConfig {
+  ContactParams contact;
+  std::optional<Container> container;
+  double gravity = 1.0;
+  double drag = 0.0;           // Stokes coefficient b of -b v
+  double dt = 1.0e-4;
+  double skin = 0.2;           // Verlet skin, in d
+  double max_overlap = 0.2;    // an overlap beyond this (over d) stops the run
+};
+
+// One contact as written to a snapshot (j = -1 side wall, -2 base).
+struct ContactRecord {
+  int64_t i, j;
+  Vec3 force_normal, force_tangential, point, shear;
+};
+
+constexpr int64_t kSideWallId = -1;
+constexpr int64_t kBaseId = -2;
+
+// Everything that determines the future of a run, copied at a step boundary: what a
+// checkpoint holds. Restoring it continues the run to the bit.
+struct SimulationState {
+  ParticleStore particles;  // in storage order
+  PairList pairs;
+  WallContacts walls;
+  std::vector<Vec3> positions_at_build;
+  int64_t step = 0;
+  double drag = 0.0;
+  double max_overlap = 0.0;
+  bool set_up = false;
+};
+
+class Simulation {
+ public:
+  Simulation(SceneConfig config, ParticleStore particles);
+  Simulation(const Simulation&) = delete;
+  Simulation& operator=(const Simulation&) = delete;
+
+  const SceneConfig& config() const { return config_; }
+  const ParticleStore& particles() const { return particles_; }
+  // Mutable access for protocols; call particles_changed() after adding or removing.
+  ParticleStore& mutable_particles() { return particles_; }
+  void particles_changed();
+
+  const PairList& pairs() const { return pairs_; }
+  const WallContacts& walls() const { return walls_; }
+  NeighborFinder& neighbor_finder() { return neighbors_; }
+  PairList& mutable_pairs() { return pairs_; }
+
+  // Append particles at rest or moving, not touching anything: their force is the body
+  // force, so the next half kick is exact without a separate force evaluation.
+  void insert(const std::vector<ParticleStore::NewParticle>& added);
+
+  // Replaces every particle (a load); the pair list and its history start afresh.
+  void replace_particles(ParticleStore particles);
+  // Sets the tangential history of the current contacts from records (a loaded snapshot):
+  // pairs by id, walls by particle id.
+  void restore_contact_history(const std::vector<ContactRecord>& records);
+
+  // Stokes drag coefficient; changing it reassembles the step graph.
+  void set_drag(double b);
+
+  // Force evaluation that does not advance time and leaves the history unchanged.
+  void setup();
+  // Advance n steps. Throws InstabilityError when the state is no longer sound.
+  void step(int64_t n = 1);
+
+  SimulationState capture() const;
+  void restore(SimulationState state);
+
+  int64_t step_count() const { return step_; }
+  void set_step_count(int64_t s) { step_ = s; }
+  double time() const { return static_cast<double>(step_) * config_.dt; }
+  bool is_set_up() const { return set_up_; }
+
+  double kinetic_energy() const;           // translational + rotational, deterministic sum
+  double kinetic_energy_per_particle() const;
+  double max_overlap() const { return max_overlap_; }  // of the last force evaluation, over d
+  std::vector<ContactRecord> contacts() const;          // sorted by (i, j)
+
+  std::vector<std::string> stage_names() const { return graph_->order(); }
+  size_t state_bytes() const { return particles_.bytes() + pairs_.bytes(); }
+
+ private:
+  void build_graph();
+  void add_force_stages(StepGraph& g);
+  void check_sound(bool finite_and_inside) const;
+
+  SceneConfig config_;
+  ParticleStore particles_;
+  PairList pairs_;
+  WallContacts walls_;
+  NeighborFinder neighbors_;
+  std::unique_ptr<StepGraph> graph_;        // one full time step
+  std::unique_ptr<StepGraph> force_graph_;  // force evaluation only (setup)
+  bool friction_ = false;
+  bool update_shear_ = true;
+  bool set_up_ = false;
+  bool sound_ = true;
+  double pair_overlap_ = 0.0, wall_overlap_ = 0.0, max_overlap_ = 0.0;
+  int64_t step_ = 0;
+};
+
+// Largest time step that resolves the contact (dt <= t_c / 10), from the stiffest and
+// lightest contact of the scene. For Hertz the stiffness is taken at overlap d, an upper
+// bound for any contact that does not fail the overlap guard.
+double largest_safe_timestep(const ContactParams& c, double lightest_mass);
+
+}  // namespace granpack

@@ -1,0 +1,181 @@
+#include "core/snapshot.hpp"
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <numeric>
+
+#include "core/errors.hpp"
+#include "core/fsync.hpp"
+#include "core/h5io.hpp"
+
+namespace granpack {
+
+std::vector<double> flatten(const std::vector<Vec3>& v) {
+  std::vector<double> out(3 * v.size());
+  for (size_t k = 0; k < v.size(); ++k) {
+    out[3 * k] = v[k].x;
+    out[3 * k + 1] = v[k].y;
+    out[3 * k + 2] = v[k].z;
+  }
+  return out;
+}
+
+std::vector<Vec3> unflatten(const std::vector<double>& v) {
+  std::vector<Vec3> out(v.size() / 3);
+  for (size_t k = 0; k < out.size(); ++k) out[k] = {v[3 * k], v[3 * k + 1], v[3 * k + 2]};
+  return out;
+}
+
+ParticleStore sorted_by_id(const ParticleStore& p) {
+  ParticleStore out = p;
+  std::vector<uint32_t> order(p.size());
+  std::iota(order.begin(), order.end(), 0u);
+  std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return p.id[a] < p.id[b]; });
+  out.permute(order);
+  return out;
+}
+
+Snapshot take_snapshot(const Simulation& sim, const std::string& campaign_json, const std::string& phase) {
+  Snapshot s;
+  s.particles = sorted_by_id(sim.particles());
+  s.contacts = sim.contacts();
+  s.step = sim.step_count();
+  s.time = sim.time();
+  s.container_radius = sim.config().container ? sim.config().container->radius : 0.0;
+  s.gravity = sim.config().gravity;
+  s.mu = sim.config().contact.mu;
+  s.mu_wall = sim.config().contact.mu_wall;
+  s.campaign = campaign_json;
+  s.phase = phase;
+  return s;
+}
+
+void write_snapshot(const std::string& path, const Snapshot& s) {
+  const std::string tmp = path + ".tmp";
+  {
+    auto f = h5::File::create(tmp);
+    const auto& p = s.particles;
+    f.write("/particles/id", p.id);
+    f.write("/particles/position", flatten(p.position), 3);
+    f.write("/particles/velocity", flatten(p.velocity), 3);
+    f.write("/particles/angular_velocity", flatten(p.angular_velocity), 3);
+    f.write("/particles/diameter", p.diameter);
+    f.write("/particles/mass", p.mass);
+    std::vector<uint8_t> frozen = p.has_frozen() ? p.frozen : std::vector<uint8_t>(p.size(), 0);
+    f.write("/particles/frozen", frozen);
+
+    const size_t m = s.contacts.size();
+    std::vector<int64_t> ci(m), cj(m);
+    std::vector<Vec3> fn(m), ft(m), pt(m), sh(m);
+    for (size_t k = 0; k < m; ++k) {
+      const auto& c = s.contacts[k];
+      ci[k] = c.i;
+      cj[k] = c.j;
+      fn[k] = c.force_normal;
+      ft[k] = c.force_tangential;
+      pt[k] = c.point;
+      sh[k] = c.shear;
+    }
+    f.write("/contacts/i", ci);
+    f.write("/contacts/j", cj);
+    f.write("/contacts/force_normal", flatten(fn), 3);
+    f.write("/contacts/force_tangential", flatten(ft), 3);
+    f.write("/contacts/point", flatten(pt), 3);
+    f.write("/contacts/shear", flatten(sh), 3);
+
+    f.set_attr("step", s.step);
+    f.set_attr("time", s.time);
+    f.set_attr("container_radius", s.container_radius);
+    f.set_attr("format_version", kSnapshotFormatVersion);
+    f.set_attr("campaign", s.campaign);
+    f.set_attr("gravity", s.gravity);
+    f.set_attr("mu", s.mu);
+    f.set_attr("mu_wall", s.mu_wall);
+    f.set_attr("phase", s.phase);
+    f.set_attr("particles", static_cast<int64_t>(p.size()));
+    f.set_attr("contacts", static_cast<int64_t>(m));
+    f.flush();
+  }
+  fsync_path(tmp);
+  std::filesystem::rename(tmp, path);
+  fsync_parent_dir(path);
+}
+
+Snapshot read_snapshot(const std::string& path) {
+  auto f = h5::File::open_read(path);
+  Snapshot s;
+  if (!f.has_attr("format_version")) throw InputError(path + ": not a granpack snapshot (no format_version)");
+  const auto version = f.attr_int("format_version");
+  if (version != kSnapshotFormatVersion)
+    throw InputError(path + ": snapshot format_version " + std::to_string(version) + ", expected " +
+                     std::to_string(kSnapshotFormatVersion));
+  auto& p = s.particles;
+  p.id = f.read<int64_t>("/particles/id");
+  const size_t n = p.id.size();
+  p.position = unflatten(f.read<double>("/particles/position", 3));
+  p.velocity = unflatten(f.read<double>("/particles/velocity", 3));
+  p.angular_velocity = unflatten(f.read<double>("/particles/angular_velocity", 3));
+  p.diameter = f.read<double>("/particles/diameter");
+  p.mass = f.read<double>("/particles/mass");
+  auto frozen = f.read<uint8_t>("/particles/frozen");
+  if (p.position.size() != n || p.velocity.size() != n || p.angular_velocity.size() != n ||
+      p.diameter.size() != n || p.mass.size() != n || frozen.size() != n)
+    throw InputError(path + ": particle datasets have different lengths");
+  if (std::any_of(frozen.begin(), frozen.end(), [](uint8_t v) { return v != 0; })) p.frozen = frozen;
+  p.force.assign(n, Vec3{});
+  p.torque.assign(n, Vec3{});
+
+  auto ci = f.read<int64_t>("/contacts/i");
+  auto cj = f.read<int64_t>("/contacts/j");
+  auto fn = unflatten(f.read<double>("/contacts/force_normal", 3));
+  auto ft = unflatten(f.read<double>("/contacts/force_tangential", 3));
+  auto pt = unflatten(f.read<double>("/contacts/point", 3));
+  auto sh = unflatten(f.read<double>("/contacts/shear", 3));
+  const size_t m = ci.size();
+  if (cj.size() != m || fn.size() != m || ft.size() != m || pt.size() != m || sh.size() != m)
+    throw InputError(path + ": contact datasets have different lengths");
+  s.contacts.resize(m);
+  for (size_t k = 0; k < m; ++k) s.contacts[k] = {ci[k], cj[k], fn[k], ft[k], pt[k], sh[k]};
+
+  s.step = f.attr_int("step");
+  s.time = f.attr_double("time");
+  s.container_radius = f.attr_double("container_radius");
+  s.campaign = f.attr_string("campaign");
+  if (f.has_attr("gravity")) s.gravity = f.attr_double("gravity");
+  if (f.has_attr("mu")) s.mu = f.attr_double("mu");
+  if (f.has_attr("mu_wall")) s.mu_wall = f.attr_double("mu_wall");
+  if (f.has_attr("phase")) s.phase = f.attr_string("phase");
+  return s;
+}
+
+}  // namespace granpack
+
+namespace granpack {
+
+void write_xdmf(const std::string& h5_path, const Snapshot& s) {
+  namespace fs = std::filesystem;
+  const std::string h5 = fs::path(h5_path).filename().string();
+  const size_t n = s.particles.size();
+  std::string x;
+  x += "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n <Domain>\n  <Grid Name=\"particles\" GridType=\"Uniform\">\n";
+  x += "   <Time Value=\"" + std::to_string(s.time) + "\"/>\n";
+  x += "   <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" + std::to_string(n) + "\"/>\n";
+  x += "   <Geometry GeometryType=\"XYZ\">\n    <DataItem Dimensions=\"" + std::to_string(n) +
+       " 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">" + h5 + ":/particles/position</DataItem>\n   </Geometry>\n";
+  auto attr = [&](const char* name, const char* type, const char* dset, const char* number, int prec, int cols) {
+    x += std::string("   <Attribute Name=\"") + name + "\" AttributeType=\"" + type + "\" Center=\"Node\">\n";
+    x += "    <DataItem Dimensions=\"" + std::to_string(n) + (cols > 1 ? " " + std::to_string(cols) : "") +
+         "\" NumberType=\"" + number + "\" Precision=\"" + std::to_string(prec) + "\" Format=\"HDF\">" + h5 + ":" +
+         dset + "</DataItem>\n   </Attribute>\n";
+  };
+  attr("id", "Scalar", "/particles/id", "Int", 8, 1);
+  attr("diameter", "Scalar", "/particles/diameter", "Float", 8, 1);
+  attr("velocity", "Vector", "/particles/velocity", "Float", 8, 3);
+  attr("angular_velocity", "Vector", "/particles/angular_velocity", "Float", 8, 3);
+  attr("frozen", "Scalar", "/particles/frozen", "UChar", 1, 1);
+  x += "  </Grid>\n </Domain>\n</Xdmf>\n";
+  write_file_atomically(fs::path(h5_path).replace_extension(".xdmf").string(), x);
+}
+
+}  // namespace granpack

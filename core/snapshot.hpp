@@ -1,0 +1,40 @@
+#pragma once
+// Snapshots (INTERFACE.md): the particles in ascending id and every contact with its
+// forces, in an HDF5 file readable by h5py and h5dump.
+#include <string>
+#include <vector>
+
+#include "core/particles.hpp"
+#include "core/simulation.hpp"
+
+namespace granpack {
+
+constexpr int64_t kSnapshotFormatVersion = 1;
+
+struct Snapshot {
+  ParticleStore particles;  // ascending id
+  std::vector<ContactRecord> contacts;
+  int64_t step = 0;
+  double time = 0.0;
+  double container_radius = 0.0;  // 0: no container
+  double gravity = 1.0;
+  double mu = 0.5, mu_wall = 0.5;
+  std::string campaign;  // the campaign JSON as run
+  std::string phase;     // name of the phase that wrote it
+};
+
+Snapshot take_snapshot(const Simulation& sim, const std::string& campaign_json, const std::string& phase);
+
+// Written to a temporary name, flushed, then renamed: a reader never sees a partial file.
+void write_snapshot(const std::string& path, const Snapshot& s);
+Snapshot read_snapshot(const std::string& path);
+// An XDMF file beside the snapshot (same name, .xdmf) so ParaView opens it directly.
+void write_xdmf(const std::string& h5_path, const Snapshot& s);
+
+// Sorts the particles of a store by id (a copy), as snapshots list them.
+ParticleStore sorted_by_id(const ParticleStore& p);
+
+std::vector<double> flatten(const std::vector<Vec3>& v);
+std::vector<Vec3> unflatten(const std::vector<double>& v);
+
+}  // namespace granpack

@@ -1,0 +1,80 @@
+#include "core/step_graph.hpp"
+
+#include <algorithm>
+#include <map>
+#include <stdexcept>
+
+namespace granpack {
+
+void StepGraph::add(Stage stage) {
+  stages_.push_back(std::move(stage));
+  graph_.reset();
+}
+
+void StepGraph::compile() {
+  std::map<std::string, std::vector<size_t>> producers;
+  for (size_t s = 0; s < stages_.size(); ++s)
+    for (const auto& p : stages_[s].produces) producers[p].push_back(s);
+
+  predecessors_.assign(stages_.size(), {});
+  for (size_t s = 0; s < stages_.size(); ++s) {
+    auto link = [&](const std::string& need, bool required) {
+      auto it = producers.find(need);
+      if (it == producers.end()) {
+        if (required)
+          throw std::logic_error("step graph: stage '" + stages_[s].name + "' needs '" + need +
+                                 "', which no stage produces");
+        return;
+      }
+      for (size_t p : it->second)
+        if (p != s) predecessors_[s].push_back(p);
+    };
+    for (const auto& n : stages_[s].needs) link(n, true);
+    for (const auto& n : stages_[s].optional_needs) link(n, false);
+    auto& pred = predecessors_[s];
+    std::sort(pred.begin(), pred.end());
+    pred.erase(std::unique(pred.begin(), pred.end()), pred.end());
+  }
+
+  // Kahn's algorithm; ties broken by name so the listed order is reproducible.
+  std::vector<int> indegree(stages_.size(), 0);
+  std::vector<std::vector<size_t>> successors(stages_.size());
+  for (size_t s = 0; s < stages_.size(); ++s)
+    for (size_t p : predecessors_[s]) {
+      ++indegree[s];
+      successors[p].push_back(s);
+    }
+  std::map<std::string, size_t> ready;
+  for (size_t s = 0; s < stages_.size(); ++s)
+    if (indegree[s] == 0) ready.emplace(stages_[s].name, s);
+  order_names_.clear();
+  while (!ready.empty()) {
+    size_t s = ready.begin()->second;
+    ready.erase(ready.begin());
+    order_names_.push_back(stages_[s].name);
+    for (size_t t : successors[s])
+      if (--indegree[t] == 0) ready.emplace(stages_[t].name, t);
+  }
+  if (order_names_.size() != stages_.size()) throw std::logic_error("step graph: the stages' dependencies form a cycle");
+
+  graph_ = std::make_unique<tbb::flow::graph>();
+  start_ = std::make_unique<tbb::flow::broadcast_node<tbb::flow::continue_msg>>(*graph_);
+  nodes_.clear();
+  for (auto& stage : stages_) {
+    auto* fn = &stage.run;
+    nodes_.push_back(std::make_unique<tbb::flow::continue_node<tbb::flow::continue_msg>>(
+        *graph_, [fn](const tbb::flow::continue_msg&) { (*fn)(); }));
+  }
+  for (size_t s = 0; s < stages_.size(); ++s) {
+    if (predecessors_[s].empty()) tbb::flow::make_edge(*start_, *nodes_[s]);
+    for (size_t p : predecessors_[s]) tbb::flow::make_edge(*nodes_[p], *nodes_[s]);
+  }
+}
+
+void StepGraph::run() {
+  if (!graph_) compile();
+  start_->try_put(tbb::flow::continue_msg());
+  graph_->wait_for_all();
+}
+
+}  // namespace granpack

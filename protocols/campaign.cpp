@@ -1,0 +1,169 @@
+#include "protocols/campaign.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include "core/errors.hpp"
+#include "protocols/phases.hpp"
+
+namespace granpack {
+
+double CampaignConfig::particle_mass() const { return sphere_mass(diameter, density); }
+
+SceneConfig CampaignConfig::scene() const {
+  SceneConfig s;
+  s.contact = contact;
+  if (container) s.container = Container{container->radius};
+  s.gravity = gravity;
+  s.dt = timestep;
+  s.skin = skin;
+  s.max_overlap = max_overlap;
+  return s;
+}
+
+CampaignConfig load_campaign(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path + ": cannot open the campaign file");
+  json doc;
+  try {
+    doc = json::parse(in);
+  } catch (const json::parse_error& e) {
+    throw InputError(path + ": not valid JSON: " + e.what());
+  }
+  return parse_campaign(doc, path);
+}
+
+namespace {
+
+void read_contact(ObjectReader& r, CampaignConfig& c) {
+  auto& k = c.contact;
+  k.law = r.choice("law", "hooke", {"hooke", "hertz"}) == "hertz" ? LawKind::hertz : LawKind::hooke;
+  k.kn = r.positive("kn", 2.0e5);
+  k.kt = r.non_negative("kt", 2.0 / 7.0 * k.kn);
+  k.gamma_n = r.non_negative("gamma_n", 50.0);
+  k.gamma_t = r.non_negative("gamma_t", k.law == LawKind::hertz ? k.gamma_n : 0.0);
+  k.mu = r.non_negative("mu", 0.5);
+  k.mu_wall = r.non_negative("mu_wall", 0.5);
+  if (k.has_friction() && k.kt <= 0.0) r.fail("kt", "a number > 0 when mu or mu_wall > 0", "0");
+  r.finish();
+}
+
+void read_container(ObjectReader& r, CampaignConfig& c) {
+  ContainerSpec s;
+  s.radius = r.number("radius", 10.0, "a number >= 2 (in d; inserting needs radius - d > d)",
+                      [&](double v) { return v >= 2.0 * c.diameter; });
+  s.rough = r.choice("base", "flat", {"flat", "rough"}) == "rough";
+  s.rough_height = r.number("rough_height", 2.0, "a number >= the particle diameter",
+                            [&](double v) { return v >= c.diameter; });
+  if (!s.rough && r.has("rough_height")) r.fail("rough_height", "no rough_height with base \"flat\"", "a value");
+  r.finish();
+  c.container = s;
+}
+
+}  // namespace
+
+CampaignConfig parse_campaign(const json& doc, const std::string& file) {
+  CampaignConfig c;
+  c.file = file;
+  ObjectReader top(doc, file, "");
+  c.name = top.string("name", "campaign");
+  c.seed = static_cast<uint64_t>(top.integer("seed", 1, 0));
+
+  if (top.has("particles")) {
+    auto r = top.object("particles");
+    c.diameter = r.positive("diameter", 1.0);
+    c.density = r.positive("density", 1.909859317);
+    r.finish();
+    top.record_object("particles", r);
+  } else {
+    top.record("particles", {{"diameter", c.diameter}, {"density", c.density}});
+  }
+
+  {
+    json empty = json::object();
+    const json& src = top.has("contact") ? top.raw("contact") : empty;
+    if (top.has("contact")) top.mark_used("contact");
+    ObjectReader r(src, file, "/contact");
+    read_contact(r, c);
+    top.record_object("contact", r);
+  }
+
+  if (top.has("container")) {
+    auto r = top.object("container");
+    read_container(r, c);
+    top.record_object("container", r);
+  }
+
+  c.gravity = top.non_negative("gravity", 1.0);
+  c.timestep = top.positive("timestep", 1.0e-4);
+
+  if (top.has("numerics")) {
+    auto r = top.object("numerics");
+    c.skin = r.positive("skin", 0.2);
+    c.max_overlap = r.number("max_overlap", 0.2, "a number in (0, 1)", [](double v) { return v > 0.0 && v < 1.0; });
+    r.finish();
+    top.record_object("numerics", r);
+  } else {
+    top.record("numerics", {{"skin", c.skin}, {"max_overlap", c.max_overlap}});
+  }
+
+  // The contact time must be resolved: refused before anything runs.
+  const double safe = largest_safe_timestep(c.contact, c.particle_mass());
+  if (c.timestep > safe) {
+    std::ostringstream e;
+    e << "a time step that resolves the contact (dt <= t_c/10; the largest safe dt for kn = " << c.contact.kn
+      << ", gamma_n = " << c.contact.gamma_n << " and mass " << c.particle_mass() << " is " << safe << ")";
+    top.fail("timestep", e.str(), doc.contains("timestep") ? describe(doc.at("timestep")) : "the default " + std::to_string(c.timestep));
+  }
+
+  if (top.has("checkpoint")) {
+    auto r = top.object("checkpoint");
+    c.checkpoint_every = r.integer("every_steps", 100000, 0);
+    c.checkpoint_keep = r.integer("keep", 2, 1);
+    r.finish();
+    top.record_object("checkpoint", r);
+  } else {
+    top.record("checkpoint", {{"every_steps", c.checkpoint_every}, {"keep", c.checkpoint_keep}});
+  }
+
+  if (top.has("output")) {
+    auto r = top.object("output");
+    c.output_dir = r.string("dir", "runs/" + c.name);
+    c.log_every = r.integer("log_every_steps", 10000, 1);
+    r.finish();
+    top.record_object("output", r);
+  } else {
+    c.output_dir = "runs/" + c.name;
+    top.record("output", {{"dir", c.output_dir}, {"log_every_steps", c.log_every}});
+  }
+
+  top.mark_used("phases");
+  if (!top.has("phases")) top.fail("phases", "an array of phases", "nothing (the key is required)");
+  const json& phases = top.raw("phases");
+  if (!phases.is_array() || phases.empty()) top.fail("phases", "a non-empty array of phases", describe(phases));
+  json filled_phases = json::array();
+  std::vector<std::string> type_names;
+  for (const auto& [name, f] : phase_registry()) type_names.push_back(name);
+  for (size_t k = 0; k < phases.size(); ++k) {
+    ObjectReader r(phases[k], file, "/phases/" + std::to_string(k));
+    const std::string type = r.choice("type", std::nullopt, type_names);
+    PhaseFactory factory = nullptr;
+    for (const auto& [name, f] : phase_registry())
+      if (name == type) factory = f;
+    c.phases.push_back(factory(r, c));
+    filled_phases.push_back(r.filled());
+  }
+  top.record("phases", filled_phases);
+  top.finish();
+
+  // Put the keys in the documented order.
+  json out;
+  for (const char* key : {"name", "seed", "particles", "contact", "container", "gravity", "timestep", "numerics",
+                          "phases", "checkpoint", "output"})
+    if (top.filled().contains(key)) out[key] = top.filled().at(key);
+  c.filled = out;
+  return c;
+}
+
+}  // namespace granpack

@@ -1,0 +1,50 @@
+#pragma once
+// A campaign: the scene (particles, contact law, container, gravity, time step) and the
+// list of phases that prepare, relax and measure a pack. Parsed from JSON with every
+// default of SPEC.md filled in, so that campaign.json in the output records the run.
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/simulation.hpp"
+#include "protocols/json_reader.hpp"
+
+namespace granpack {
+
+class Phase;
+
+struct ContainerSpec {
+  double radius = 10.0;
+  bool rough = false;
+  double rough_height = 2.0;
+};
+
+struct CampaignConfig {
+  std::string file;  // where it was read from (for messages)
+  std::string name;
+  uint64_t seed = 1;
+  double diameter = 1.0;
+  double density = 1.909859317;
+  double particle_mass() const;
+  ContactParams contact;
+  std::optional<ContainerSpec> container;
+  double gravity = 1.0;
+  double timestep = 1.0e-4;
+  double skin = 0.2;
+  double max_overlap = 0.2;
+  int64_t checkpoint_every = 100000;
+  int64_t checkpoint_keep = 2;
+  std::string output_dir;
+  int64_t log_every = 10000;
+  std::vector<std::shared_ptr<Phase>> phases;
+  json filled;  // the campaign as run, every default filled in
+
+  SceneConfig scene() const;
+};
+
+// Reads and checks a campaign file; throws InputError with file and JSON path.
+CampaignConfig load_campaign(const std::string& path);
+CampaignConfig parse_campaign(const json& doc, const std::string& file);
+
+}  // namespace granpack

@@ -1,0 +1,166 @@
+#include "protocols/json_reader.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/errors.hpp"
+
+namespace granpack {
+
+namespace {
+size_t edit_distance(const std::string& a, const std::string& b) {
+  std::vector<size_t> row(b.size() + 1);
+  for (size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (size_t i = 1; i <= a.size(); ++i) {
+    size_t diag = row[0];
+    row[0] = i;
+    for (size_t j = 1; j <= b.size(); ++j) {
+      const size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diag + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diag = up;
+    }
+  }
+  return row[b.size()];
+}
+}  // namespace
+
+std::string did_you_mean(const std::string& word, const std::vector<std::string>& candidates) {
+  std::string best;
+  size_t best_d = std::max<size_t>(2, word.size() / 3) + 1;
+  for (const auto& c : candidates) {
+    const size_t d = edit_distance(word, c);
+    if (d < best_d) best_d = d, best = c;
+  }
+  return best;
+}
+
+std::string describe(const json& v) {
+  switch (v.type()) {
+    case json::value_t::null: return "null";
+    case json::value_t::boolean: return std::string("the boolean ") + (v.get<bool>() ? "true" : "false");
+    case json::value_t::string: return "the string " + v.dump();
+    case json::value_t::object: return "an object";
+    case json::value_t::array: return "an array";
+    default: return "the number " + v.dump();
+  }
+}
+
+ObjectReader::ObjectReader(const json& value, std::string file, std::string path)
+    : value_(value), file_(std::move(file)), path_(std::move(path)) {
+  if (!value_.is_object())
+    throw InputError(file_ + ": " + (path_.empty() ? "/" : path_) + ": expected an object, found " + describe(value_));
+}
+
+void ObjectReader::fail(const std::string& key, const std::string& expected, const std::string& found) const {
+  throw InputError(file_ + ": " + child_path(key) + ": expected " + expected + ", found " + found);
+}
+
+void ObjectReader::fail_here(const std::string& message) const {
+  throw InputError(file_ + ": " + (path_.empty() ? "/" : path_) + ": " + message);
+}
+
+double ObjectReader::number(const std::string& key, std::optional<double> fallback, const std::string& expected,
+                            const std::function<bool(double)>& ok) {
+  known_.push_back(key);
+  used_.insert(key);
+  double v;
+  if (!value_.contains(key)) {
+    if (!fallback) fail(key, expected, "nothing (the key is required)");
+    v = *fallback;
+  } else {
+    const json& j = value_.at(key);
+    if (!j.is_number()) fail(key, expected, describe(j));
+    v = j.get<double>();
+    if (!std::isfinite(v) || (ok && !ok(v))) fail(key, expected, describe(j));
+  }
+  filled_[key] = v;
+  return v;
+}
+
+double ObjectReader::positive(const std::string& key, std::optional<double> fallback) {
+  return number(key, fallback, "a number > 0", [](double v) { return v > 0.0; });
+}
+
+double ObjectReader::non_negative(const std::string& key, std::optional<double> fallback) {
+  return number(key, fallback, "a number >= 0", [](double v) { return v >= 0.0; });
+}
+
+int64_t ObjectReader::integer(const std::string& key, std::optional<int64_t> fallback, int64_t min_value) {
+  known_.push_back(key);
+  used_.insert(key);
+  const std::string expected = "an integer >= " + std::to_string(min_value);
+  int64_t v;
+  if (!value_.contains(key)) {
+    if (!fallback) fail(key, expected, "nothing (the key is required)");
+    v = *fallback;
+  } else {
+    const json& j = value_.at(key);
+    if (j.is_number_integer()) v = j.get<int64_t>();
+    else if (j.is_number_float() && std::floor(j.get<double>()) == j.get<double>() && std::fabs(j.get<double>()) < 9e15)
+      v = static_cast<int64_t>(j.get<double>());
+    else fail(key, expected, describe(j));
+    if (v < min_value) fail(key, expected, describe(j));
+  }
+  filled_[key] = v;
+  return v;
+}
+
+std::string ObjectReader::string(const std::string& key, std::optional<std::string> fallback) {
+  known_.push_back(key);
+  used_.insert(key);
+  std::string v;
+  if (!value_.contains(key)) {
+    if (!fallback) fail(key, "a string", "nothing (the key is required)");
+    v = *fallback;
+  } else {
+    const json& j = value_.at(key);
+    if (!j.is_string()) fail(key, "a string", describe(j));
+    v = j.get<std::string>();
+  }
+  filled_[key] = v;
+  return v;
+}
+
+std::string ObjectReader::choice(const std::string& key, std::optional<std::string> fallback,
+                                 const std::vector<std::string>& allowed) {
+  std::string expected = "one of";
+  for (size_t k = 0; k < allowed.size(); ++k) expected += (k ? ", \"" : " \"") + allowed[k] + "\"";
+  known_.push_back(key);
+  used_.insert(key);
+  std::string v;
+  if (!value_.contains(key)) {
+    if (!fallback) fail(key, expected, "nothing (the key is required)");
+    v = *fallback;
+  } else {
+    const json& j = value_.at(key);
+    if (!j.is_string()) fail(key, expected, describe(j));
+    v = j.get<std::string>();
+    if (std::find(allowed.begin(), allowed.end(), v) == allowed.end()) {
+      std::string hint = did_you_mean(v, allowed);
+      fail(key, expected, describe(j) + (hint.empty() ? "" : " (did you mean \"" + hint + "\"?)"));
+    }
+  }
+  filled_[key] = v;
+  return v;
+}
+
+ObjectReader ObjectReader::object(const std::string& key) {
+  known_.push_back(key);
+  used_.insert(key);
+  if (!value_.contains(key)) fail(key, "an object", "nothing (the key is required)");
+  return ObjectReader(value_.at(key), file_, child_path(key));
+}
+
+void ObjectReader::finish(const std::vector<std::string>& extra_known) const {
+  std::vector<std::string> known = known_;
+  known.insert(known.end(), extra_known.begin(), extra_known.end());
+  for (auto it = value_.begin(); it != value_.end(); ++it) {
+    if (used_.count(it.key()) || std::find(known.begin(), known.end(), it.key()) != known.end()) continue;
+    std::string hint = did_you_mean(it.key(), known);
+    throw InputError(file_ + ": " + child_path(it.key()) + ": unknown key" +
+                     (hint.empty() ? "" : " (did you mean \"" + hint + "\"?)") +
+                     "; expected one of the keys documented in docs/CAMPAIGNS.md");
+  }
+}
+
+}  // namespace granpack

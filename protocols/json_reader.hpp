@@ -1,0 +1,65 @@
+#pragma once
+// Reads one JSON object of a campaign with full error reporting: every error names the
+// file, the JSON path (a JSON pointer), what was expected and what was found; unknown
+// keys are errors with a did-you-mean suggestion. The reader also records every value
+// it returns, defaults included, so the campaign can be written back complete.
+#include <nlohmann/json.hpp>
+
+#include <functional>
+#include <optional>
+#include <set>
+#include <string>
+#include <vector>
+
+namespace granpack {
+
+using json = nlohmann::ordered_json;
+
+// The closest of candidates to word when it is a plausible misspelling, else "".
+std::string did_you_mean(const std::string& word, const std::vector<std::string>& candidates);
+
+class ObjectReader {
+ public:
+  // Throws InputError unless value is an object.
+  ObjectReader(const json& value, std::string file, std::string path);
+
+  const std::string& file() const { return file_; }
+  const std::string& path() const { return path_; }
+  std::string child_path(const std::string& key) const { return path_ + "/" + key; }
+  bool has(const std::string& key) const { return value_.contains(key); }
+  const json& raw(const std::string& key) const { return value_.at(key); }
+
+  double number(const std::string& key, std::optional<double> fallback, const std::string& expected = "a number",
+                const std::function<bool(double)>& ok = nullptr);
+  double positive(const std::string& key, std::optional<double> fallback);
+  double non_negative(const std::string& key, std::optional<double> fallback);
+  int64_t integer(const std::string& key, std::optional<int64_t> fallback, int64_t min_value);
+  std::string string(const std::string& key, std::optional<std::string> fallback);
+  std::string choice(const std::string& key, std::optional<std::string> fallback,
+                     const std::vector<std::string>& allowed);
+  ObjectReader object(const std::string& key);  // required object
+  bool has_object(const std::string& key) const { return has(key) && value_.at(key).is_object(); }
+
+  // Record a value that is derived rather than read (written back to campaign.json).
+  void record(const std::string& key, json v) { filled_[key] = std::move(v); }
+  void record_object(const std::string& key, const ObjectReader& child) { filled_[key] = child.filled(); }
+  void mark_used(const std::string& key) { used_.insert(key); }
+
+  // Rejects keys that were not read, naming the closest known key.
+  void finish(const std::vector<std::string>& extra_known = {}) const;
+  const json& filled() const { return filled_; }
+
+  [[noreturn]] void fail(const std::string& key, const std::string& expected, const std::string& found) const;
+  [[noreturn]] void fail_here(const std::string& message) const;
+
+ private:
+  const json& value_;
+  std::string file_, path_;
+  std::set<std::string> used_;
+  std::vector<std::string> known_;
+  json filled_ = json::object();
+};
+
+std::string describe(const json& v);  // e.g. 'the string "abc"', 'the number -3'
+
+}  // namespace granpack

@@ -1,0 +1,58 @@
+// measure: write snapshots/NAME.h5 of the pack with every contact and analyze it into
+// report/NAME/.
+#include <filesystem>
+
+#include "analysis/analyze.hpp"
+#include "core/snapshot.hpp"
+#include "protocols/phases.hpp"
+
+namespace granpack {
+
+namespace {
+
+class MeasurePhase : public Phase {
+ public:
+  MeasurePhase(std::string name, analysis::Options opt) : name_(std::move(name)), options_(opt) {}
+  std::string type() const override { return "measure"; }
+  std::string label() const override { return "measure(" + name_ + ")"; }
+
+  void begin(PhaseContext& ctx) override {
+    if (!ctx.sim.is_set_up()) ctx.sim.setup();
+    namespace fs = std::filesystem;
+    fs::create_directories(fs::path(ctx.out_dir) / "snapshots");
+    const std::string path = (fs::path(ctx.out_dir) / "snapshots" / (name_ + ".h5")).string();
+    const Snapshot snap = take_snapshot(ctx.sim, ctx.campaign.filled.dump(), name_);
+    write_snapshot(path, snap);
+    write_xdmf(path, snap);
+    report_ = analysis::analyze({snap}, options_);
+    analysis::write_report(report_, {snap}, (fs::path(ctx.out_dir) / "report" / name_).string());
+  }
+  bool done(PhaseContext&) override { return true; }
+  void end(PhaseContext&, PhaseResult& r) override {
+    r.extra["snapshot"] = "snapshots/" + name_ + ".h5";
+    r.extra["report"] = "report/" + name_ + "/report.json";
+    if (report_.contains("force_balance")) r.extra["force_balance"] = report_["force_balance"];
+    if (report_.contains("phi_bulk")) r.extra["phi_bulk"] = report_["phi_bulk"];
+    if (report_.contains("coordination_core")) r.extra["coordination_core"] = report_["coordination_core"];
+  }
+
+ private:
+  std::string name_;
+  analysis::Options options_;
+  json report_;
+};
+
+}  // namespace
+
+std::shared_ptr<Phase> make_measure_phase(ObjectReader& in, const CampaignConfig&) {
+  const std::string name = in.string("name", "final");
+  if (name.empty() || name.find_first_of("/\\") != std::string::npos || name[0] == '.')
+    in.fail("name", "a plain file name (no slashes, not starting with '.')", "\"" + name + "\"");
+  analysis::Options opt;
+  opt.bottom_exclusion = in.non_negative("bottom_exclusion", opt.bottom_exclusion);
+  opt.plots = in.string("plots", "png") != "none";
+  in.finish({"type"});
+  return std::make_shared<MeasurePhase>(name, opt);
+}
+
+}  // namespace granpack

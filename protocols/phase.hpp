@@ -1,0 +1,49 @@
+#pragma once
+// The narrow contract of a phase: it is started once, may act before each step, says
+// when it is done, finishes, and saves and restores its own progress for checkpoints.
+// It sees only what the PhaseContext hands it.
+#include <functional>
+#include <string>
+
+#include "core/simulation.hpp"
+#include "protocols/json_reader.hpp"
+
+namespace granpack {
+
+struct CampaignConfig;
+
+struct PhaseContext {
+  Simulation& sim;
+  const CampaignConfig& campaign;
+  std::string out_dir;
+  std::function<void(const std::string&)> note;  // a message for the user and the log
+  // Replaces the simulation's particles (load); provided by the runner.
+  std::function<void(ParticleStore)> replace_particles;
+};
+
+// What a finished phase reports into summary.json besides the runner's own figures.
+struct PhaseResult {
+  json extra = json::object();
+  bool relax_timed_out = false;
+};
+
+class Phase {
+ public:
+  virtual ~Phase() = default;
+  virtual std::string type() const = 0;
+  virtual std::string label() const { return type(); }
+  virtual double drag() const { return 0.0; }
+  virtual void begin(PhaseContext&) {}
+  virtual void before_step(PhaseContext&) {}
+  virtual bool done(PhaseContext&) = 0;
+  virtual void end(PhaseContext&, PhaseResult&) {}
+  // What the phase shows on the progress line (inserted count, kinetic energy ...).
+  virtual std::string progress(const PhaseContext&) const { return ""; }
+  // Its progress for a checkpoint, and the inverse.
+  virtual json save() const { return json::object(); }
+  virtual void restore(const json&) {}
+  // Estimated fraction done, for the time-left figure (negative: unknown).
+  virtual double fraction_done(const PhaseContext&) const { return -1.0; }
+};
+
+}  // namespace granpack

@@ -1,0 +1,155 @@
+// P1 and P2: pouring from a fixed or a rising insertion region (SPEC.md section 4).
+#include <cmath>
+#include <sstream>
+
+#include "core/random.hpp"
+#include "protocols/insertion.hpp"
+#include "protocols/phases.hpp"
+
+namespace granpack {
+
+namespace {
+
+class PourPhase : public Phase {
+ public:
+  struct Params {
+    bool rising = false;
+    int64_t count = 0;
+    double height = 0, fill_fraction = 0.13, thickness = 1.0, interval = std::sqrt(2.0), rise_velocity = 0.15;
+    double diameter = 1.0, mass = 1.0, radius = 9.0, gravity = 1.0;
+    uint64_t seed = 1;
+    size_t phase_index = 0;
+  };
+  explicit PourPhase(Params p) : p_(p) {
+    const double vp = M_PI / 6.0 * p_.diameter * p_.diameter * p_.diameter;
+    per_group_ = p_.fill_fraction * M_PI * p_.radius * p_.radius * p_.thickness / vp;
+  }
+
+  std::string type() const override { return "pour"; }
+  std::string label() const override { return p_.rising ? "pour(rising)" : "pour(fixed)"; }
+
+  void begin(PhaseContext& ctx) override { start_step_ = ctx.sim.step_count(); }
+
+  // Top of the insertion region at time t since the phase began.
+  double region_top(double t) const { return p_.height + (p_.rising ? p_.rise_velocity * t : 0.0); }
+
+  void before_step(PhaseContext& ctx) override {
+    if (inserted_ >= p_.count || stalled_) return;
+    const double dt = ctx.sim.config().dt;
+    const int64_t due = start_step_ + std::llround(static_cast<double>(group_) * p_.interval / dt);
+    if (ctx.sim.step_count() < due) return;
+    // Group g inserts floor((g+1) M) - floor(g M), so the mean rate is exactly M per interval.
+    const auto target = static_cast<int64_t>(std::floor((group_ + 1) * per_group_)) -
+                        static_cast<int64_t>(std::floor(group_ * per_group_));
+    const int64_t want = std::min<int64_t>(target + deficit_, p_.count - inserted_);
+    const double top = region_top(static_cast<double>(ctx.sim.step_count() - start_step_) * dt);
+    const CylinderRegion region{p_.radius, top - p_.thickness, top};
+    const CounterRandom rng(p_.seed, RandomPurpose::pour);
+    const uint64_t group_key = (static_cast<uint64_t>(p_.phase_index) << 40) | static_cast<uint64_t>(group_);
+    auto spots = place_random(ctx.sim.particles(), region, static_cast<size_t>(want), p_.diameter, rng, group_key,
+                              static_cast<size_t>(100 * want + 100));
+    std::vector<ParticleStore::NewParticle> added;
+    int64_t next_id = ctx.sim.particles().size() ? ctx.sim.particles().max_id() + 1 : 1;
+    for (const Vec3& x : spots) {
+      const double vz = -std::sqrt(2.0 * p_.gravity * (top - x.z));
+      added.push_back({next_id++, x, Vec3{0, 0, vz}, Vec3{}, p_.diameter, p_.mass, false});
+    }
+    ctx.sim.insert(added);
+    const auto placed = static_cast<int64_t>(spots.size());
+    inserted_ += placed;
+    if (placed < want) {
+      ++short_groups_;
+      std::ostringstream msg;
+      msg << "pour: group " << group_ << " placed " << placed << " of " << want
+          << " particles (insertion region crowded); the rest follow in later groups";
+      ctx.note(msg.str());
+    }
+    deficit_ = want - placed;
+    empty_groups_ = placed == 0 ? empty_groups_ + 1 : 0;
+    if (empty_groups_ >= 10) {
+      stalled_ = true;
+      ctx.note("pour: 10 groups in a row placed nothing; the pour stops with " + std::to_string(inserted_) + " of " +
+               std::to_string(p_.count) + " particles");
+    }
+    ++group_;
+  }
+
+  bool done(PhaseContext&) override { return inserted_ >= p_.count || stalled_; }
+
+  void end(PhaseContext& ctx, PhaseResult& r) override {
+    r.extra["inserted"] = inserted_;
+    r.extra["requested"] = p_.count;
+    r.extra["groups"] = group_;
+    r.extra["groups_short"] = short_groups_;
+    r.extra["particles_per_group"] = per_group_;
+    r.extra["final_region_top"] =
+        region_top(static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt);
+  }
+
+  std::string progress(const PhaseContext&) const override {
+    return "inserted " + std::to_string(inserted_) + "/" + std::to_string(p_.count);
+  }
+  double fraction_done(const PhaseContext&) const override {
+    return static_cast<double>(inserted_) / static_cast<double>(p_.count);
+  }
+
+  json save() const override {
+    return {{"start_step", start_step_}, {"group", group_},       {"inserted", inserted_},
+            {"deficit", deficit_},       {"short", short_groups_}, {"empty", empty_groups_},
+            {"stalled", stalled_}};
+  }
+  void restore(const json& j) override {
+    start_step_ = j.at("start_step");
+    group_ = j.at("group");
+    inserted_ = j.at("inserted");
+    deficit_ = j.at("deficit");
+    short_groups_ = j.at("short");
+    empty_groups_ = j.at("empty");
+    stalled_ = j.at("stalled");
+  }
+
+ private:
+  Params p_;
+  double per_group_ = 0;
+  int64_t start_step_ = 0, group_ = 0, inserted_ = 0, deficit_ = 0, short_groups_ = 0, empty_groups_ = 0;
+  bool stalled_ = false;
+};
+
+}  // namespace
+
+std::shared_ptr<Phase> make_pour_phase(ObjectReader& in, const CampaignConfig& c) {
+  PourPhase::Params p;
+  if (!c.container) in.fail_here("a pour needs a container (the campaign has no \"container\")");
+  p.rising = in.choice("mode", std::nullopt, {"fixed", "rising"}) == "rising";
+  p.count = in.integer("count", std::nullopt, 1);
+  p.height = in.positive("height", std::nullopt);
+  p.fill_fraction = in.number("fill_fraction", 0.13, "a number in (0, 0.64) (random close packing is 0.64)",
+                              [](double v) { return v > 0.0 && v < 0.64; });
+  p.thickness = in.number("thickness", 1.0, "a number >= the particle diameter", [&](double v) { return v >= c.diameter; });
+  p.interval = in.positive("interval", std::sqrt(2.0));
+  p.rise_velocity = in.non_negative("rise_velocity", 0.15);
+  if (!p.rising && in.has("rise_velocity"))
+    in.fail("rise_velocity", "no rise_velocity for mode \"fixed\" (it applies to mode \"rising\")", "a value");
+  p.diameter = c.diameter;
+  p.mass = c.particle_mass();
+  p.radius = c.container->radius - c.diameter;
+  p.gravity = c.gravity;
+  p.seed = c.seed;
+  p.phase_index = c.phases.size();
+  if (c.gravity <= 0.0) in.fail_here("a pour needs gravity > 0");
+  const double base = c.container->rough ? c.container->rough_height : 0.0;
+  const double pile = base + expected_pack_height(p.count, c.diameter, c.container->radius, 0.6);
+  if (p.height - p.thickness < base + c.diameter)
+    in.fail("height", "an insertion region above the base (height > " + std::to_string(base + c.diameter + p.thickness) + ")",
+            describe(in.raw("height")));
+  if (!p.rising && p.height - p.thickness < pile) {
+    std::ostringstream e;
+    e << "a height above the pile's expected final height (" << pile << " d for " << p.count
+      << " particles at phi = 0.6, plus the region thickness " << p.thickness << ")";
+    in.fail("height", e.str(), describe(in.raw("height")));
+  }
+  in.finish({"type"});
+  return std::make_shared<PourPhase>(p);
+}
+
+}  // namespace granpack

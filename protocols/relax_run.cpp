@@ -1,0 +1,112 @@
+// relax (integrate to rest, with a time limit) and run (plain integration).
+#include <cmath>
+#include <sstream>
+
+#include "protocols/phases.hpp"
+
+namespace granpack {
+
+namespace {
+
+class RelaxPhase : public Phase {
+ public:
+  RelaxPhase(double threshold, double max_time, double drag) : threshold_(threshold), max_time_(max_time), drag_(drag) {}
+  std::string type() const override { return "relax"; }
+  double drag() const override { return drag_; }
+  void begin(PhaseContext& ctx) override { start_step_ = ctx.sim.step_count(); }
+  double elapsed(const PhaseContext& ctx) const {
+    return static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt;
+  }
+  bool done(PhaseContext& ctx) override {
+    last_ke_ = ctx.sim.kinetic_energy_per_particle();
+    if (last_ke_ < threshold_) return true;
+    if (elapsed(ctx) >= max_time_ - 1e-12) {
+      timed_out_ = true;
+      return true;
+    }
+    return false;
+  }
+  void end(PhaseContext& ctx, PhaseResult& r) override {
+    r.extra["ke_per_particle"] = last_ke_;
+    r.extra["threshold"] = threshold_;
+    r.extra["reached_threshold"] = !timed_out_;
+    r.extra["relax_time"] = elapsed(ctx);
+    if (timed_out_) {
+      r.relax_timed_out = true;
+      std::ostringstream msg;
+      msg << "relax: time limit " << max_time_ << " tau reached with kinetic energy per particle " << last_ke_
+          << " above the threshold " << threshold_;
+      ctx.note(msg.str());
+    }
+  }
+  std::string progress(const PhaseContext&) const override {
+    std::ostringstream s;
+    s << "ke/particle " << last_ke_ << " (target " << threshold_ << ")";
+    return s.str();
+  }
+  double fraction_done(const PhaseContext& ctx) const override {
+    // Kinetic energy falls roughly exponentially: progress on a log scale from 1.
+    if (last_ke_ <= 0.0) return 1.0;
+    const double f = std::log(std::max(last_ke_, threshold_) / 1.0) / std::log(threshold_);
+    return std::max(f, elapsed(ctx) / max_time_);
+  }
+  json save() const override { return {{"start_step", start_step_}}; }
+  void restore(const json& j) override { start_step_ = j.at("start_step"); }
+
+ private:
+  double threshold_, max_time_, drag_;
+  int64_t start_step_ = 0;
+  double last_ke_ = INFINITY;
+  bool timed_out_ = false;
+};
+
+class RunPhase : public Phase {
+ public:
+  RunPhase(int64_t steps, double drag) : steps_(steps), drag_(drag) {}
+  std::string type() const override { return "run"; }
+  double drag() const override { return drag_; }
+  void begin(PhaseContext& ctx) override { start_step_ = ctx.sim.step_count(); }
+  bool done(PhaseContext& ctx) override { return ctx.sim.step_count() - start_step_ >= steps_; }
+  double fraction_done(const PhaseContext& ctx) const override {
+    return static_cast<double>(ctx.sim.step_count() - start_step_) / static_cast<double>(std::max<int64_t>(steps_, 1));
+  }
+  std::string progress(const PhaseContext& ctx) const override {
+    return "step " + std::to_string(ctx.sim.step_count() - start_step_) + "/" + std::to_string(steps_);
+  }
+  json save() const override { return {{"start_step", start_step_}}; }
+  void restore(const json& j) override { start_step_ = j.at("start_step"); }
+
+ private:
+  int64_t steps_;
+  double drag_;
+  int64_t start_step_ = 0;
+};
+
+}  // namespace
+
+std::shared_ptr<Phase> make_relax_phase(ObjectReader& in, const CampaignConfig&) {
+  const double ke = in.positive("ke_per_particle", 1.0e-8);
+  const double max_time = in.positive("max_time", 500.0);
+  const double drag = in.non_negative("drag", 0.0);
+  in.finish({"type"});
+  return std::make_shared<RelaxPhase>(ke, max_time, drag);
+}
+
+std::shared_ptr<Phase> make_run_phase(ObjectReader& in, const CampaignConfig& c) {
+  int64_t steps;
+  if (in.has("steps") && in.has("time")) in.fail("time", "either \"steps\" or \"time\", not both", "both");
+  if (in.has("time")) {
+    const double t = in.positive("time", std::nullopt);
+    steps = std::llround(t / c.timestep);
+    in.record("steps", steps);
+  } else if (in.has("steps")) {
+    steps = in.integer("steps", std::nullopt, 0);
+  } else {
+    in.fail("steps", "\"steps\" (an integer) or \"time\" (in tau)", "neither");
+  }
+  const double drag = in.non_negative("drag", 0.0);
+  in.finish({"type"});
+  return std::make_shared<RunPhase>(steps, drag);
+}
+
+}  // namespace granpack

@@ -1,0 +1,324 @@
+#include "protocols/runner.hpp"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "core/checkpoint.hpp"
+#include "core/errors.hpp"
+#include "core/fsync.hpp"
+#include "core/random.hpp"
+#include "protocols/insertion.hpp"
+#include "protocols/phase.hpp"
+
+namespace granpack {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+// The frozen layer of a rough base, generated from the seed.
+std::vector<ParticleStore::NewParticle> rough_base_particles(const CampaignConfig& c) {
+  const CounterRandom rng(c.seed, RandomPurpose::rough_base);
+  auto centres = deposit_rough_layer(c.container->radius - 0.5 * c.diameter, c.container->rough_height, c.diameter, rng);
+  std::vector<ParticleStore::NewParticle> out;
+  int64_t id = 1;
+  for (const Vec3& x : centres) out.push_back({id++, x, Vec3{}, Vec3{}, c.diameter, c.particle_mass(), true});
+  return out;
+}
+
+class Runner {
+ public:
+  Runner(const CampaignConfig& c, const RunOptions& o)
+      : c_(c), o_(o), sim_(c.scene(), ParticleStore{}),
+        store_((fs::path(o.out_dir) / "checkpoints").string(), static_cast<int>(c.checkpoint_keep)) {}
+
+  int run() {
+    fs::create_directories(o_.out_dir);
+    const std::string campaign_text = c_.filled.dump(2) + "\n";
+    size_t first_phase = 0;
+    bool resumed_mid_phase = false;
+    json phase_progress;
+    if (o_.resume) {
+      auto ck = store_.load_newest_valid([&](const std::string& m) { note(m); });
+      if (ck) {
+        if (ck->meta.campaign != c_.filled.dump())
+          throw InputError(o_.out_dir + ": its checkpoints belong to a different campaign (or one with other "
+                           "settings); resume with the campaign that wrote them");
+        sim_.restore(std::move(ck->state));
+        first_phase = static_cast<size_t>(ck->meta.phase_index);
+        phase_progress = json::parse(ck->meta.phase_progress);
+        const json runner = json::parse(ck->meta.runner_state);
+        summary_phases_ = runner.at("phases");
+        wall_before_ = runner.at("wall_seconds");
+        particle_steps_before_ = runner.at("particle_steps");
+        timed_out_ = runner.at("relax_timed_out");
+        restored_entry_ = runner.at("current");
+        resumed_mid_phase = true;
+        trim_log(sim_.step_count());
+        note("resumed from the checkpoint at step " + std::to_string(sim_.step_count()) + " (phase " +
+             std::to_string(first_phase) + ", " + c_.phases[first_phase]->label() + ")");
+      } else {
+        note("no usable checkpoint in " + store_.dir() + "; starting from the beginning");
+      }
+    }
+    if (!resumed_mid_phase) {
+      std::error_code ec;
+      fs::remove(fs::path(o_.out_dir) / "log.jsonl", ec);
+      if (c_.container && c_.container->rough) {
+        sim_.insert(rough_base_particles(c_));
+        note("rough base: " + std::to_string(sim_.particles().size()) + " frozen particles up to z = " +
+             std::to_string(c_.container->rough_height));
+      }
+    }
+    write_file_atomically((fs::path(o_.out_dir) / "campaign.json").string(), campaign_text);
+    log_.open(fs::path(o_.out_dir) / "log.jsonl", std::ios::app);
+    if (!log_) throw std::runtime_error(o_.out_dir + "/log.jsonl: cannot write");
+
+    start_ = Clock::now();
+    PhaseContext ctx{sim_, c_, o_.out_dir, [this](const std::string& m) { note(m); },
+                     [this](ParticleStore p) { sim_.replace_particles(std::move(p)); }};
+    try {
+      for (size_t k = first_phase; k < c_.phases.size(); ++k)
+        run_phase(k, ctx, resumed_mid_phase && k == first_phase ? &phase_progress : nullptr);
+    } catch (const InstabilityError& e) {
+      // Pending checkpoints hold earlier, sound states: let them land, then record why.
+      store_.drain();
+      status_ = "unstable";
+      notes_.push_back(e.what());
+      write_summary(false);
+      throw;
+    }
+    store_.drain();
+    report_checkpoint_errors();
+    write_summary(true);
+    if (o_.progress_line) std::fprintf(stderr, "\n");
+    return timed_out_ ? 4 : 0;
+  }
+
+ private:
+  double wall_seconds() const {
+    return wall_before_ + std::chrono::duration<double>(Clock::now() - start_).count();
+  }
+
+  void note(const std::string& m) {
+    if (o_.progress_line) std::fprintf(stderr, "\n");
+    std::fprintf(stderr, "granpack: %s\n", m.c_str());
+    notes_.push_back(m);
+  }
+
+  void run_phase(size_t index, PhaseContext& ctx, const json* progress) {
+    Phase& ph = *c_.phases[index];
+    phase_index_ = index;
+    sim_.set_drag(ph.drag());
+    if (progress) ph.restore(*progress);
+    else {
+      store_.drain();  // the writer is the only thread on HDF5 while it runs
+      ph.begin(ctx);
+    }
+    phase_label_ = ph.label();
+    json entry = progress ? json(restored_phase_entry_or_new(index, ph)) : new_phase_entry(index, ph);
+    const int64_t start_step = entry["start_step"];
+    const double wall_at_start = entry["wall_at_start"];
+    double phase_overlap = entry["max_overlap"];
+    const size_t n0 = sim_.particles().size();
+    int64_t window_steps = 0;
+    double window_particle_steps = 0;
+    auto window_start = Clock::now();
+    auto last_progress = Clock::now();
+    particle_steps_phase_ = entry["particle_steps"];
+
+    for (;;) {
+      ph.before_step(ctx);
+      if (ph.done(ctx)) break;
+      sim_.step();
+      ++window_steps;
+      const auto n = static_cast<double>(sim_.particles().size());
+      window_particle_steps += n;
+      particle_steps_phase_ += n;
+      phase_overlap = std::max(phase_overlap, sim_.max_overlap());
+      const int64_t step = sim_.step_count();
+      if (step % c_.log_every == 0) {
+        log_line(window_particle_steps, window_start);
+        window_particle_steps = 0;
+        window_start = Clock::now();
+      }
+      if (c_.checkpoint_every > 0 && step % c_.checkpoint_every == 0) {
+        entry["max_overlap"] = phase_overlap;
+        entry["particle_steps"] = particle_steps_phase_;
+        checkpoint(ph, entry);
+      }
+      if (o_.progress_line && Clock::now() - last_progress > std::chrono::milliseconds(500)) {
+        progress_line(ph, ctx, start_step);
+        last_progress = Clock::now();
+      }
+    }
+    (void)n0;
+    (void)window_steps;
+    PhaseResult result;
+    ph.end(ctx, result);
+    if (result.relax_timed_out) timed_out_ = true;
+    log_line(window_particle_steps, window_start);
+
+    const int64_t steps = sim_.step_count() - start_step;
+    const double wall = wall_seconds() - wall_at_start;
+    entry.erase("wall_at_start");
+    entry.erase("start_step");
+    entry["steps"] = steps;
+    entry["time"] = static_cast<double>(steps) * c_.timestep;
+    entry["wall_seconds"] = wall;
+    entry["particle_steps"] = particle_steps_phase_;
+    entry["particle_steps_per_second"] = wall > 0 ? particle_steps_phase_ / wall : 0.0;
+    entry["particles"] = sim_.particles().size();
+    entry["max_overlap"] = std::max(phase_overlap, sim_.max_overlap());
+    entry["errors"] = {{"max_overlap_over_d", entry["max_overlap"]}};
+    if (result.extra.contains("force_balance"))
+      entry["errors"]["force_balance_residual"] = result.extra["force_balance"]["residual"];
+    for (auto it = result.extra.begin(); it != result.extra.end(); ++it) entry[it.key()] = it.value();
+    summary_phases_.push_back(entry);
+    particle_steps_before_ += particle_steps_phase_;
+    particle_steps_phase_ = 0;
+    current_entry_ = json();
+    write_summary(false);
+  }
+
+  json new_phase_entry(size_t index, const Phase& ph) {
+    current_entry_ = {{"index", index},
+                      {"type", ph.type()},
+                      {"label", ph.label()},
+                      {"start_step", sim_.step_count()},
+                      {"wall_at_start", wall_seconds()},
+                      {"max_overlap", 0.0},
+                      {"particle_steps", 0.0}};
+    return current_entry_;
+  }
+  json restored_phase_entry_or_new(size_t index, const Phase& ph) {
+    if (!restored_entry_.is_null()) return restored_entry_;
+    return new_phase_entry(index, ph);
+  }
+
+  void checkpoint(const Phase& ph, const json& entry) {
+    auto c = std::make_shared<Checkpoint>();
+    c->state = sim_.capture();
+    c->meta.step = sim_.step_count();
+    c->meta.phase_index = static_cast<int64_t>(phase_index_);
+    c->meta.phase_progress = ph.save().dump();
+    json runner = {{"phases", summary_phases_},
+                   {"wall_seconds", wall_seconds()},
+                   {"particle_steps", particle_steps_before_},
+                   {"relax_timed_out", timed_out_},
+                   {"current", entry}};
+    c->meta.runner_state = runner.dump();
+    c->meta.campaign = c_.filled.dump();
+    store_.submit(std::move(c));
+    report_checkpoint_errors();
+  }
+
+  void report_checkpoint_errors() {
+    for (const auto& e : store_.take_errors()) note(e);
+  }
+
+  void log_line(double window_particle_steps, Clock::time_point window_start) {
+    const double window = std::chrono::duration<double>(Clock::now() - window_start).count();
+    json line = {{"step", sim_.step_count()},
+                 {"time", sim_.time()},
+                 {"phase", phase_label_},
+                 {"phase_index", phase_index_},
+                 {"particles", sim_.particles().size()},
+                 {"ke_per_particle", sim_.kinetic_energy_per_particle()},
+                 {"max_overlap", sim_.max_overlap()},
+                 {"wall_seconds", wall_seconds()},
+                 {"particle_steps_per_second", window > 0 ? window_particle_steps / window : 0.0}};
+    log_ << line.dump() << "\n";
+    log_.flush();
+  }
+
+  // Drops log lines written after the checkpoint a resumed run continues from.
+  void trim_log(int64_t step) {
+    const fs::path path = fs::path(o_.out_dir) / "log.jsonl";
+    std::ifstream in(path);
+    if (!in) return;
+    std::string kept, line;
+    while (std::getline(in, line)) {
+      try {
+        if (json::parse(line).at("step").get<int64_t>() <= step) kept += line + "\n";
+      } catch (...) {
+        // a torn last line from the interruption
+      }
+    }
+    in.close();
+    write_file_atomically(path.string(), kept);
+  }
+
+  void progress_line(const Phase& ph, const PhaseContext& ctx, int64_t start_step) {
+    const double wall = wall_seconds();
+    const double f = ph.fraction_done(ctx);
+    std::ostringstream s;
+    s << "\r[" << phase_index_ + 1 << "/" << c_.phases.size() << " " << ph.label() << "] step "
+      << sim_.step_count() << "  " << ph.progress(ctx);
+    const double steps_done = static_cast<double>(sim_.step_count() - start_step);
+    const double rate = steps_done / std::max(1e-9, wall - phase_wall_start_guess(wall));
+    s << "  " << static_cast<long>(rate) << " steps/s";
+    if (f > 0.0 && f < 1.0) s << "  ~" << static_cast<long>((1.0 - f) / f * (steps_done / rate)) << " s left";
+    s << "   ";
+    std::fprintf(stderr, "%s", s.str().c_str());
+    std::fflush(stderr);
+  }
+  double phase_wall_start_guess(double) const {
+    return current_entry_.is_object() && current_entry_.contains("wall_at_start") ? current_entry_["wall_at_start"].get<double>() : 0.0;
+  }
+
+  void write_summary(bool final) {
+    double total_steps = 0, max_overlap = 0;
+    for (const auto& p : summary_phases_) {
+      total_steps += p["steps"].get<double>();
+      max_overlap = std::max(max_overlap, p["max_overlap"].get<double>());
+    }
+    const double wall = wall_seconds();
+    json s = {{"campaign", c_.name},
+              {"status", final ? (timed_out_ ? "relax_time_limit" : "completed") : status_},
+              {"phases", summary_phases_},
+              {"totals",
+               {{"steps", total_steps},
+                {"time", sim_.time()},
+                {"wall_seconds", wall},
+                {"particles", sim_.particles().size()},
+                {"particle_steps_per_second", wall > 0 ? particle_steps_before_ / wall : 0.0},
+                {"max_overlap_over_d", max_overlap},
+                {"threads", o_.threads}}},
+              {"notes", notes_}};
+    write_file_atomically((fs::path(o_.out_dir) / "summary.json").string(), s.dump(2) + "\n");
+  }
+
+  const CampaignConfig& c_;
+  RunOptions o_;
+  Simulation sim_;
+  CheckpointStore store_;
+  std::ofstream log_;
+  Clock::time_point start_;
+  double wall_before_ = 0;
+  double particle_steps_before_ = 0, particle_steps_phase_ = 0;
+  json summary_phases_ = json::array();
+  json current_entry_, restored_entry_;
+  std::vector<std::string> notes_;
+  std::string phase_label_;
+  size_t phase_index_ = 0;
+  bool timed_out_ = false;
+  std::string status_ = "running";
+};
+
+}  // namespace
+
+int run_campaign(const CampaignConfig& campaign, const RunOptions& options) {
+  Runner r(campaign, options);
+  return r.run();
+}
+
+}  // namespace granpack

@@ -1,0 +1,20 @@
+#pragma once
+// Runs a campaign's phases in order: the step loop, log.jsonl, summary.json, the
+// progress line, checkpoints and resume.
+#include <string>
+
+#include "protocols/campaign.hpp"
+
+namespace granpack {
+
+struct RunOptions {
+  std::string out_dir;
+  bool resume = false;
+  bool progress_line = false;  // a live line on a terminal
+  int threads = 1;
+};
+
+// Exit status of a completed run: 0, or 4 when a relax phase hit its time limit.
+int run_campaign(const CampaignConfig& campaign, const RunOptions& options);
+
+}  // namespace granpack

@@ -1,0 +1,113 @@
+// S1 and S2: sedimentation of a random dilute cloud, without or with Stokes drag.
+#include <cmath>
+#include <sstream>
+
+#include "core/random.hpp"
+#include "protocols/insertion.hpp"
+#include "protocols/phases.hpp"
+
+namespace granpack {
+
+namespace {
+
+class SedimentPhase : public Phase {
+ public:
+  struct Params {
+    int64_t count = 0;
+    double fill_fraction = 0.13, bottom = 10.0, drag = 0.0, spread = 10.0, time = 0.0;
+    double diameter = 1.0, mass = 1.0, radius = 9.0;
+    uint64_t seed = 1;
+    size_t phase_index = 0;
+  };
+  explicit SedimentPhase(Params p) : p_(p) {}
+
+  std::string type() const override { return "sediment"; }
+  std::string label() const override { return p_.drag > 0.0 ? "sediment(S2)" : "sediment(S1)"; }
+  double drag() const override { return p_.drag; }
+
+  // Height of the cloud's region: the volume that holds count particles at fill_fraction.
+  double cloud_top() const {
+    return p_.bottom + expected_pack_height(p_.count, p_.diameter, p_.radius, p_.fill_fraction);
+  }
+
+  void begin(PhaseContext& ctx) override {
+    start_step_ = ctx.sim.step_count();
+    const CylinderRegion region{p_.radius, p_.bottom, cloud_top()};
+    const CounterRandom place_rng(p_.seed, RandomPurpose::sediment);
+    const CounterRandom vel_rng(p_.seed, RandomPurpose::velocity);
+    auto spots = place_random(ctx.sim.particles(), region, static_cast<size_t>(p_.count), p_.diameter, place_rng,
+                              p_.phase_index, static_cast<size_t>(50 * p_.count + 1000));
+    std::vector<ParticleStore::NewParticle> added;
+    int64_t next_id = ctx.sim.particles().size() ? ctx.sim.particles().max_id() + 1 : 1;
+    for (size_t k = 0; k < spots.size(); ++k) {
+      double u[4];
+      vel_rng.uniform4(p_.phase_index, static_cast<uint32_t>(k), 0, u);
+      const Vec3 v{p_.spread * (2.0 * u[0] - 1.0), p_.spread * (2.0 * u[1] - 1.0), -p_.spread * u[2]};
+      added.push_back({next_id++, spots[k], v, Vec3{}, p_.diameter, p_.mass, false});
+    }
+    ctx.sim.insert(added);
+    placed_ = static_cast<int64_t>(spots.size());
+    if (placed_ < p_.count)
+      ctx.note("sediment: placed " + std::to_string(placed_) + " of " + std::to_string(p_.count) +
+               " particles (region crowded)");
+  }
+
+  bool done(PhaseContext& ctx) override {
+    return static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt >= p_.time - 1e-12;
+  }
+
+  void end(PhaseContext&, PhaseResult& r) override {
+    r.extra["placed"] = placed_;
+    r.extra["requested"] = p_.count;
+    r.extra["cloud_bottom"] = p_.bottom;
+    r.extra["cloud_top"] = cloud_top();
+  }
+
+  std::string progress(const PhaseContext& ctx) const override {
+    std::ostringstream s;
+    s << "ke/particle " << ctx.sim.kinetic_energy_per_particle();
+    return s.str();
+  }
+  double fraction_done(const PhaseContext& ctx) const override {
+    return static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt / p_.time;
+  }
+  json save() const override { return {{"start_step", start_step_}, {"placed", placed_}}; }
+  void restore(const json& j) override {
+    start_step_ = j.at("start_step");
+    placed_ = j.at("placed");
+  }
+
+ private:
+  Params p_;
+  int64_t start_step_ = 0, placed_ = 0;
+};
+
+}  // namespace
+
+std::shared_ptr<Phase> make_sediment_phase(ObjectReader& in, const CampaignConfig& c) {
+  if (!c.container) in.fail_here("a sedimentation needs a container (the campaign has no \"container\")");
+  SedimentPhase::Params p;
+  p.count = in.integer("count", std::nullopt, 1);
+  p.fill_fraction = in.number("fill_fraction", 0.13, "a number in (0, 0.3] (a dilute cloud)",
+                              [](double v) { return v > 0.0 && v <= 0.3; });
+  const double base = c.container->rough ? c.container->rough_height : 0.0;
+  p.bottom = in.number("bottom", 10.0, "a number above the base (> " + std::to_string(base + c.diameter) + ")",
+                       [&](double v) { return v > base + c.diameter; });
+  p.drag = in.non_negative("drag", 0.0);
+  p.spread = in.non_negative("velocity_spread", 10.0);
+  p.diameter = c.diameter;
+  p.mass = c.particle_mass();
+  p.radius = c.container->radius - c.diameter;
+  p.seed = c.seed;
+  p.phase_index = c.phases.size();
+  // Long enough to fall from the top of the cloud at the slower of free fall and the
+  // terminal velocity, plus a margin; a relax phase then brings the pack to rest.
+  const double top = p.bottom + expected_pack_height(p.count, p.diameter, p.radius, p.fill_fraction);
+  const double vterm = p.drag > 0.0 ? p.mass * c.gravity / p.drag : INFINITY;
+  const double fall = std::max(std::sqrt(2.0 * top / std::max(c.gravity, 1e-12)), top / vterm);
+  p.time = in.positive("time", std::ceil(fall + 10.0));
+  in.finish({"type"});
+  return std::make_shared<SedimentPhase>(p);
+}
+
+}  // namespace granpack

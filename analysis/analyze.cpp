@@ -143,7 +143,7 @@ json histogram(const std::vector<double>& values, double width, double max_x, bo
   std::vector<double> count(nb, 0.0);
   for (double v : values) {
     const auto b = static_cast<size_t>(std::max(0.0, v) / width);
-    count[std::min(b, nb - 1)] += 1.0;
+    if (b < nb) count[b] += 1.0;  // values past max_x stay in the normalization only
   }
   std::vector<double> x(nb), p(nb);
   double norm = 0.0;
@@ -298,8 +298,11 @@ json analyze(const std::vector<Snapshot>& snaps, const Options& opt) {
     r["wall_decay_length"] = decay;
   }
 
-  // Coordination in the core (more than core_margin from the side wall, bulk heights).
+  // Coordination in the core (more than core_margin from the side wall, bulk heights;
+  // in a narrow container, the inner half of the radius).
   {
+    const double core_margin = std::min(opt.core_margin, 0.5 * sc.R);
+    r["core_margin"] = core_margin;
     double contacts_sum = 0, particles_sum = 0, nr_contacts = 0, nr_particles = 0;
     for (const auto& s : snaps) {
       const auto& p = s.particles;
@@ -311,7 +314,7 @@ json analyze(const std::vector<Snapshot>& snaps, const Options& opt) {
       for (size_t k = 0; k < p.size(); ++k) {
         if (p.is_frozen(k)) continue;
         const Vec3 x = p.position[k];
-        if (std::hypot(x.x, x.y) > sc.R - opt.core_margin || x.z < bulk_lo || x.z > bulk_hi) continue;
+        if (std::hypot(x.x, x.y) > sc.R - core_margin || x.z < bulk_lo || x.z > bulk_hi) continue;
         const int n = count.count(p.id[k]) ? count[p.id[k]] : 0;
         contacts_sum += n;
         particles_sum += 1;

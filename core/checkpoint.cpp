@@ -119,8 +119,12 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   p.mass = f.read<double>("/particles/mass");
   p.force = unflatten(f.read<double>("/particles/force", 3));
   p.torque = unflatten(f.read<double>("/particles/torque", 3));
-  if (f.exists("/particles/frozen")) p.frozen = f.read<uint8_t>("/particles/frozen");
+  if (f.exists("/particles/frozen")) {
+    p.enable_frozen();
+    p.frozen = f.read<uint8_t>("/particles/frozen");
+  }
   if (f.exists("/particles/wall_shear_side")) {
+    p.enable_wall_history();
     p.wall_shear_side = unflatten(f.read<double>("/particles/wall_shear_side", 3));
     p.wall_shear_base = unflatten(f.read<double>("/particles/wall_shear_base", 3));
   }

@@ -8,10 +8,9 @@ namespace granpack::h5 {
 
 namespace {
 
-void quiet_errors() {
-  static std::once_flag once;
-  std::call_once(once, [] { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); });
-}
+// The error stack printer is per thread in a thread-safe HDF5: silence it on each call;
+// failures are reported by the exceptions instead.
+void quiet_errors() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
 
 template <class T>
 hid_t native_type();

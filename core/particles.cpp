@@ -5,14 +5,16 @@
 namespace granpack {
 
 void ParticleStore::enable_frozen() {
-  if (!has_frozen()) frozen.assign(size(), 0);
+  if (!frozen_enabled_) frozen.assign(size(), 0);
+  frozen_enabled_ = true;
 }
 
 void ParticleStore::enable_wall_history() {
-  if (!has_wall_history()) {
+  if (!wall_history_enabled_) {
     wall_shear_side.assign(size(), Vec3{});
     wall_shear_base.assign(size(), Vec3{});
   }
+  wall_history_enabled_ = true;
 }
 
 void ParticleStore::append(const NewParticle& p) {

@@ -34,8 +34,8 @@ struct ParticleStore {
   std::vector<Vec3> wall_shear_base;
 
   size_t size() const { return id.size(); }
-  bool has_frozen() const { return !frozen.empty(); }
-  bool has_wall_history() const { return !wall_shear_side.empty(); }
+  bool has_frozen() const { return frozen_enabled_; }
+  bool has_wall_history() const { return wall_history_enabled_; }
   bool is_frozen(size_t i) const { return has_frozen() && frozen[i] != 0; }
 
   // Allocate the optional fields a scene needs (zero-initialized).
@@ -78,6 +78,11 @@ struct ParticleStore {
 
   // Bytes held by the particle arrays (for the memory comparison of scenes).
   size_t bytes() const;
+
+ private:
+  // Presence of the optional fields (an empty store may still have them).
+  bool frozen_enabled_ = false;
+  bool wall_history_enabled_ = false;
 };
 
 // Mass of a sphere of diameter d and density rho.

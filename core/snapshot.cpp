@@ -122,7 +122,10 @@ Snapshot read_snapshot(const std::string& path) {
   if (p.position.size() != n || p.velocity.size() != n || p.angular_velocity.size() != n ||
       p.diameter.size() != n || p.mass.size() != n || frozen.size() != n)
     throw InputError(path + ": particle datasets have different lengths");
-  if (std::any_of(frozen.begin(), frozen.end(), [](uint8_t v) { return v != 0; })) p.frozen = frozen;
+  if (std::any_of(frozen.begin(), frozen.end(), [](uint8_t v) { return v != 0; })) {
+    p.enable_frozen();
+    p.frozen = frozen;
+  }
   p.force.assign(n, Vec3{});
   p.torque.assign(n, Vec3{});
 

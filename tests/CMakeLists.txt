@@ -1,1 +1,33 @@
+# One GoogleTest executable per source folder; tests mirror the sources.
+set(GRANPACK_TEST_DATA ${CMAKE_CURRENT_SOURCE_DIR}/data)
+set(GRANPACK_EXE $<TARGET_FILE:granpack>)
 
+function(granpack_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    GRANPACK_TEST_DATA="${GRANPACK_TEST_DATA}"
+    GRANPACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    GRANPACK_EXE="$<TARGET_FILE:granpack>")
+  add_dependencies(${name} granpack)
+  gtest_discover_tests(${name}
+    PROPERTIES ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1"
+    DISCOVERY_TIMEOUT 60)
+endfunction()
+
+granpack_test(core_tests
+  SOURCES core/contact_law_test.cpp core/collision_test.cpp core/neighbor_test.cpp core/conservation_test.cpp
+          core/step_graph_test.cpp core/determinism_test.cpp core/guards_test.cpp core/io_test.cpp
+          core/checkpoint_test.cpp
+  LIBS granpack::core)
+granpack_test(protocols_tests
+  SOURCES protocols/campaign_test.cpp protocols/pour_test.cpp protocols/sediment_test.cpp
+          protocols/relax_test.cpp protocols/bad_campaigns_test.cpp
+  LIBS granpack::protocols)
+granpack_test(analysis_tests
+  SOURCES analysis/geometry_test.cpp analysis/fits_test.cpp analysis/analyze_test.cpp
+  LIBS granpack::analysis)
+granpack_test(apps_tests
+  SOURCES apps/cli_test.cpp apps/resume_test.cpp
+  LIBS granpack::protocols)

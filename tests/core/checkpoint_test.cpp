@@ -1,0 +1,119 @@
+// A restored state continues to the bit; damaged checkpoints are detected and skipped.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+
+#include "core/checkpoint.hpp"
+#include "core/lammps_data.hpp"
+#include "core/snapshot.hpp"
+
+namespace granpack {
+namespace {
+
+namespace fs = std::filesystem;
+
+SceneConfig scene() {
+  SceneConfig s;
+  s.container = Container{10.0};
+  return s;
+}
+
+ParticleStore settled() {
+  auto d = read_lammps_data(std::string(GRANPACK_TEST_DATA) + "/settled-s2-n8000-r10.data");
+  for (auto& v : d.particles.velocity) v.x += 0.02;
+  return d.particles;
+}
+
+std::string temp_dir(const std::string& name) {
+  const auto dir = fs::temp_directory_path() / ("granpack-ckpt-" + std::to_string(::getpid())) / name;
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir.string();
+}
+
+TEST(Checkpoint, ResumedStateContinuesBitIdentically) {
+  Simulation straight(scene(), settled());
+  straight.step(200);
+  const auto expect = sorted_by_id(straight.particles());
+
+  Simulation first(scene(), settled());
+  first.step(120);
+  Checkpoint c;
+  c.state = first.capture();
+  c.meta.step = first.step_count();
+  const std::string path = temp_dir("bit") + "/c.h5";
+  write_checkpoint_file(path, c);
+  Checkpoint back = read_checkpoint_file(path);
+  Simulation second(scene(), ParticleStore{});
+  second.restore(std::move(back.state));
+  second.step(80);
+  const auto got = sorted_by_id(second.particles());
+  ASSERT_EQ(got.size(), expect.size());
+  EXPECT_EQ(std::memcmp(got.position.data(), expect.position.data(), got.size() * sizeof(Vec3)), 0);
+  EXPECT_EQ(std::memcmp(got.angular_velocity.data(), expect.angular_velocity.data(), got.size() * sizeof(Vec3)), 0);
+}
+
+TEST(CheckpointStore, KeepsTheNewestAndFallsBackPastDamage) {
+  const std::string dir = temp_dir("store");
+  Simulation sim(scene(), settled());
+  {
+    CheckpointStore store(dir, 2);
+    for (int k = 0; k < 3; ++k) {
+      sim.step(10);
+      auto c = std::make_shared<Checkpoint>();
+      c->state = sim.capture();
+      c->meta.step = sim.step_count();
+      store.submit(c);
+    }
+    store.drain();
+    EXPECT_TRUE(store.take_errors().empty());
+  }
+  EXPECT_FALSE(fs::exists(dir + "/ckpt-000000000010.h5"));  // only `keep` retained
+  EXPECT_TRUE(fs::exists(dir + "/ckpt-000000000020.h5"));
+  EXPECT_TRUE(fs::exists(dir + "/ckpt-000000000030.h5"));
+
+  CheckpointStore store(dir, 2);
+  std::vector<std::string> notes;
+  auto note = [&](const std::string& m) { notes.push_back(m); };
+  EXPECT_EQ(store.load_newest_valid(note)->meta.step, 30);
+
+  // Corrupt one byte in the middle of the newest: the CRC catches it.
+  {
+    std::fstream f(dir + "/ckpt-000000000030.h5", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(static_cast<std::streamoff>(fs::file_size(dir + "/ckpt-000000000030.h5") / 2));
+    f.put('\x5a');
+  }
+  auto c = store.load_newest_valid(note);
+  ASSERT_TRUE(c);
+  EXPECT_EQ(c->meta.step, 20);
+  ASSERT_FALSE(notes.empty());
+  EXPECT_NE(notes.back().find("ckpt-000000000030.h5"), std::string::npos) << notes.back();
+
+  // Truncate the other: nothing usable is left.
+  fs::resize_file(dir + "/ckpt-000000000020.h5", 1000);
+  EXPECT_FALSE(store.load_newest_valid(note));
+}
+
+TEST(CheckpointStore, AFailedWriteIsReportedAndNotRecorded) {
+  const std::string dir = temp_dir("fail");
+  Simulation sim(scene(), settled());
+  CheckpointStore store(dir, 2);
+  // The folder disappears under the writer (as on a lost or full disk).
+  fs::remove_all(dir);
+  std::ofstream(dir) << "a file where the folder was";
+  auto c = std::make_shared<Checkpoint>();
+  c->state = sim.capture();
+  c->meta.step = 5;
+  store.submit(c);
+  store.drain();
+  const auto errors = store.take_errors();
+  ASSERT_EQ(errors.size(), 1u);
+  EXPECT_NE(errors[0].find("step 5"), std::string::npos) << errors[0];
+  EXPECT_EQ(store.written(), 0);
+  fs::remove(dir);
+}
+
+}  // namespace
+}  // namespace granpack

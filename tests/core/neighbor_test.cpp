@@ -1,0 +1,108 @@
+// Cell lists and Verlet lists against brute force.
+#include <gtest/gtest.h>
+
+#include <random>
+#include <map>
+#include <set>
+
+#include "core/neighbor.hpp"
+#include "test_scenes.hpp"
+
+namespace granpack {
+namespace {
+
+ParticleStore random_store(size_t n, double box, uint32_t seed, bool with_frozen, bool poly) {
+  std::mt19937 gen(seed);
+  std::uniform_real_distribution<double> u(0.0, box), dd(0.7, 1.3);
+  ParticleStore s;
+  for (size_t k = 0; k < n; ++k) {
+    const double d = poly ? dd(gen) : 1.0;
+    s.append({static_cast<int64_t>(1000 + 7 * k), {u(gen), u(gen), u(gen)}, {}, {}, d, 1.0,
+              with_frozen && k % 3 == 0});
+  }
+  return s;
+}
+
+std::vector<std::pair<int64_t, int64_t>> listed(const ParticleStore& p, const PairList& l) {
+  std::vector<std::pair<int64_t, int64_t>> out;
+  for (size_t k = 0; k < l.size(); ++k) {
+    EXPECT_LT(p.id[l.i[k]], p.id[l.j[k]]);  // canonical: lower id first
+    out.emplace_back(p.id[l.i[k]], p.id[l.j[k]]);
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+class NeighborVsBruteForce : public ::testing::TestWithParam<std::tuple<bool, bool>> {};
+
+TEST_P(NeighborVsBruteForce, SamePairs) {
+  const auto [frozen, poly] = GetParam();
+  for (uint32_t seed : {1u, 2u, 3u}) {
+    ParticleStore p = random_store(1500, 12.0, seed, frozen, poly);
+    NeighborFinder f(0.3);
+    PairList l;
+    f.rebuild(p, l, true);
+    EXPECT_EQ(listed(p, l), brute_force_pairs(p, 0.3)) << "seed " << seed;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Scenes, NeighborVsBruteForce,
+                         ::testing::Combine(::testing::Bool(), ::testing::Bool()));
+
+TEST(Neighbor, EntriesListEachParticlesPairsByPartnerId) {
+  ParticleStore p = random_store(800, 8.0, 9, false, false);
+  NeighborFinder f(0.2);
+  PairList l;
+  f.rebuild(p, l, false);
+  for (size_t a = 0; a < p.size(); ++a) {
+    int64_t last = -1;
+    for (uint32_t e = l.offsets[a]; e < l.offsets[a + 1]; ++e) {
+      const int32_t entry = l.entries[e];
+      const size_t k = entry >= 0 ? entry : ~entry;
+      const size_t partner = entry >= 0 ? l.j[k] : l.i[k];
+      EXPECT_EQ(entry >= 0 ? l.i[k] : l.j[k], a);
+      EXPECT_GT(p.id[partner], last);
+      last = p.id[partner];
+    }
+  }
+}
+
+TEST(Neighbor, RebuildNeededOnlyAfterHalfTheSkin) {
+  ParticleStore p = random_store(100, 5.0, 4, false, false);
+  NeighborFinder f(0.2);
+  PairList l;
+  f.rebuild(p, l, false);
+  EXPECT_FALSE(f.needs_rebuild(p));
+  p.position[10].x += 0.099;
+  EXPECT_FALSE(f.needs_rebuild(p));
+  p.position[10].x += 0.002;
+  EXPECT_TRUE(f.needs_rebuild(p));
+}
+
+TEST(Neighbor, HistoryIsCarriedAcrossRebuildsByPairKey) {
+  ParticleStore p = random_store(600, 7.0, 5, false, false);
+  NeighborFinder f(0.3);
+  PairList l;
+  f.rebuild(p, l, true);
+  std::map<std::pair<int64_t, int64_t>, Vec3> given;
+  for (size_t k = 0; k < l.size(); ++k) {
+    l.touching[k] = 1;
+    l.shear[k] = Vec3{static_cast<double>(p.id[l.i[k]]), static_cast<double>(p.id[l.j[k]]), 0.5};
+    given[{p.id[l.i[k]], p.id[l.j[k]]}] = l.shear[k];
+  }
+  // Move particles slightly (the reorder changes storage indices), then rebuild.
+  for (auto& x : p.position) x.z += 0.01;
+  f.rebuild(p, l, true);
+  size_t carried = 0;
+  for (size_t k = 0; k < l.size(); ++k) {
+    auto it = given.find({p.id[l.i[k]], p.id[l.j[k]]});
+    if (it == given.end()) continue;
+    EXPECT_EQ(l.shear[k].x, it->second.x);
+    EXPECT_EQ(l.shear[k].y, it->second.y);
+    ++carried;
+  }
+  EXPECT_EQ(carried, given.size());
+}
+
+}  // namespace
+}  // namespace granpack

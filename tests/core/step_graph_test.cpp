@@ -1,0 +1,85 @@
+// The step graph orders stages by their data, and a scene assembles only what it needs.
+#include <gtest/gtest.h>
+
+#include <atomic>
+
+#include "core/simulation.hpp"
+#include "core/step_graph.hpp"
+#include "test_scenes.hpp"
+
+namespace granpack {
+namespace {
+
+TEST(StepGraph, OrderFollowsDataNotRegistration) {
+  StepGraph g;
+  std::vector<std::string> ran;
+  std::mutex m;
+  auto rec = [&](const char* n) { return [&, n] { std::lock_guard l(m); ran.push_back(n); }; };
+  g.add({"c", {"b_out"}, {}, {"c_out"}, rec("c")});
+  g.add({"b", {"a_out"}, {}, {"b_out"}, rec("b")});
+  g.add({"a", {}, {}, {"a_out"}, rec("a")});
+  g.compile();
+  EXPECT_EQ(g.order(), (std::vector<std::string>{"a", "b", "c"}));
+  g.run();
+  EXPECT_EQ(ran, (std::vector<std::string>{"a", "b", "c"}));
+}
+
+TEST(StepGraph, MissingProducerAndCyclesAreErrors) {
+  StepGraph g;
+  g.add({"x", {"nothing"}, {}, {"x_out"}, [] {}});
+  EXPECT_THROW(g.compile(), std::logic_error);
+  StepGraph h;
+  h.add({"p", {"q_out"}, {}, {"p_out"}, [] {}});
+  h.add({"q", {"p_out"}, {}, {"q_out"}, [] {}});
+  EXPECT_THROW(h.compile(), std::logic_error);
+}
+
+TEST(StepGraph, IndependentStagesBothRunBeforeTheirConsumer) {
+  StepGraph g;
+  std::atomic<int> done{0};
+  int seen = -1;
+  g.add({"left", {}, {}, {"l"}, [&] { ++done; }});
+  g.add({"right", {}, {}, {"r"}, [&] { ++done; }});
+  g.add({"join", {"l", "r"}, {}, {"j"}, [&] { seen = done.load(); }});
+  for (int k = 0; k < 50; ++k) {
+    done = 0;
+    g.run();
+    EXPECT_EQ(seen, 2);
+  }
+}
+
+TEST(SceneFeatures, FrictionlessSceneHasNoHistoryAndNoDragStage) {
+  SceneConfig frictionless = test::free_scene();
+  frictionless.contact.mu = frictionless.contact.mu_wall = 0.0;
+  frictionless.container = Container{5.0};
+  Simulation a(frictionless, test::store_of({test::sphere(1, {0, 0, 1}), test::sphere(2, {0, 0, 2.1})}));
+  a.step(10);
+  EXPECT_FALSE(a.particles().has_wall_history());
+  EXPECT_TRUE(a.pairs().shear.empty());
+  for (const auto& s : a.stage_names()) EXPECT_EQ(s.find("drag"), std::string::npos) << s;
+
+  SceneConfig frictional = frictionless;
+  frictional.contact.mu = frictional.contact.mu_wall = 0.5;
+  frictional.drag = 0.2;
+  Simulation b(frictional, test::store_of({test::sphere(1, {0, 0, 1}), test::sphere(2, {0, 0, 2.1})}));
+  b.step(10);
+  EXPECT_TRUE(b.particles().has_wall_history());
+  EXPECT_EQ(b.pairs().shear.size(), b.pairs().size());
+  bool drag = false;
+  for (const auto& s : b.stage_names()) drag = drag || s.find("drag") != std::string::npos;
+  EXPECT_TRUE(drag);
+  EXPECT_LT(a.state_bytes(), b.state_bytes());
+}
+
+TEST(SceneFeatures, WallStageOnlyWithAContainer) {
+  Simulation a(test::free_scene(), test::store_of({test::sphere(1, {0, 0, 1})}));
+  for (const auto& s : a.stage_names()) EXPECT_NE(s, "wall_forces");
+  SceneConfig walls = test::free_scene();
+  walls.container = Container{4.0};
+  Simulation b(walls, test::store_of({test::sphere(1, {0, 0, 1})}));
+  const auto names = b.stage_names();
+  EXPECT_NE(std::find(names.begin(), names.end(), "wall_forces"), names.end());
+}
+
+}  // namespace
+}  // namespace granpack

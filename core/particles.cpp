@@ -18,6 +18,7 @@ void ParticleStore::enable_wall_history() {
 }
 
 void ParticleStore::append(const NewParticle& p) {
+  if (p.frozen) enable_frozen();  // before the push, so the new field starts aligned
   id.push_back(p.id);
   position.push_back(p.position);
   velocity.push_back(p.velocity);
@@ -26,7 +27,6 @@ void ParticleStore::append(const NewParticle& p) {
   mass.push_back(p.mass);
   force.push_back(Vec3{});
   torque.push_back(Vec3{});
-  if (p.frozen) enable_frozen();
   if (has_frozen()) frozen.push_back(p.frozen ? 1 : 0);
   if (has_wall_history()) {
     wall_shear_side.push_back(Vec3{});

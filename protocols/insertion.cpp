@@ -97,21 +97,32 @@ std::vector<Vec3> deposit_rough_layer(double radius, double height, double d, co
   grid.set_max_z(height + d);
   std::vector<Vec3> out;
   size_t misses = 0;
-  // Stop when 2000 drops in a row land above the height: the layer is complete.
+  // Each drop tries 16 spots within 0.6 d of its random point and keeps the lowest landing
+  // height: a cheap stand-in for rolling into the nearest hollow, which fills the floor's
+  // gaps. Stop when 2000 drops in a row land above the height: the layer is complete.
   for (uint32_t t = 0; misses < 2000; ++t) {
     double u[4];
     rng.uniform4(0, t, 0, u);
     const double r = radius * std::sqrt(u[0]);
     const double th = kTwoPi * u[1];
-    const double x = r * std::cos(th), y = r * std::sin(th);
-    const double z = grid.highest_touch(x, y, d, 0.5 * d);
-    if (z > height - 0.5 * d) {
+    double bx = r * std::cos(th), by = r * std::sin(th);
+    double best = grid.highest_touch(bx, by, d, 0.5 * d);
+    for (uint32_t c = 1; c <= 16; ++c) {
+      double w[4];
+      rng.uniform4(0, t, c, w);
+      const double rr = 0.6 * d * std::sqrt(w[0]), a = kTwoPi * w[1];
+      const double x = r * std::cos(th) + rr * std::cos(a), y = r * std::sin(th) + rr * std::sin(a);
+      if (x * x + y * y > radius * radius) continue;
+      const double z = grid.highest_touch(x, y, d, 0.5 * d);
+      if (z < best) best = z, bx = x, by = y;
+    }
+    if (best > height - 0.5 * d) {
       ++misses;
       continue;
     }
     misses = 0;
-    grid.add({x, y, z}, d);
-    out.push_back({x, y, z});
+    grid.add({bx, by, best}, d);
+    out.push_back({bx, by, best});
   }
   return out;
 }

@@ -27,6 +27,10 @@ size_t edit_distance(const std::string& a, const std::string& b) {
 std::string did_you_mean(const std::string& word, const std::vector<std::string>& candidates) {
   std::string best;
   size_t best_d = std::max<size_t>(2, word.size() / 3) + 1;
+  // A truncated key ("every" for "every_steps") is a plausible slip too.
+  if (word.size() >= 3)
+    for (const auto& c : candidates)
+      if (c.size() > word.size() && c.compare(0, word.size(), word) == 0) return c;
   for (const auto& c : candidates) {
     const size_t d = edit_distance(word, c);
     if (d < best_d) best_d = d, best = c;

@@ -3,6 +3,8 @@
 #include <filesystem>
 
 #include "analysis/analyze.hpp"
+#include "core/errors.hpp"
+#include "core/fsync.hpp"
 #include "core/snapshot.hpp"
 #include "protocols/phases.hpp"
 
@@ -24,8 +26,18 @@ class MeasurePhase : public Phase {
     const Snapshot snap = take_snapshot(ctx.sim, ctx.campaign.filled.dump(), name_);
     write_snapshot(path, snap);
     write_xdmf(path, snap);
-    report_ = analysis::analyze({snap}, options_);
-    analysis::write_report(report_, {snap}, (fs::path(ctx.out_dir) / "report" / name_).string());
+    const std::string report_dir = (fs::path(ctx.out_dir) / "report" / name_).string();
+    try {
+      report_ = analysis::analyze({snap}, options_);
+    } catch (const InputError& e) {
+      // The snapshot is written; a pack that cannot be measured (no mobile particle, say)
+      // gets a report that says why instead of ending the campaign.
+      ctx.note(std::string("measure ") + name_ + ": " + e.what());
+      fs::create_directories(report_dir);
+      write_file_atomically(report_dir + "/report.json", json{{"particles", 0}, {"error", e.what()}}.dump(2) + "\n");
+      return;
+    }
+    analysis::write_report(report_, {snap}, report_dir, options_.plots);
   }
   bool done(PhaseContext&) override { return true; }
   void end(PhaseContext&, PhaseResult& r) override {

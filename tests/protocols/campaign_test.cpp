@@ -1,1 +1,65 @@
+// Campaign parsing: defaults of SPEC.md filled in, values kept, did-you-mean.
 #include <gtest/gtest.h>
+
+#include "campaign_helpers.hpp"
+#include "core/errors.hpp"
+
+namespace granpack {
+namespace {
+
+TEST(Campaign, DefaultsAreThoseOfTheStudy) {
+  auto c = test::campaign_from(R"({"name":"d","container":{},"phases":[{"type":"run","steps":10}]})");
+  EXPECT_EQ(c.contact.kn, 2e5);
+  EXPECT_DOUBLE_EQ(c.contact.kt, 2.0 / 7.0 * 2e5);
+  EXPECT_EQ(c.contact.gamma_n, 50.0);
+  EXPECT_EQ(c.contact.gamma_t, 0.0);
+  EXPECT_EQ(c.contact.mu, 0.5);
+  EXPECT_EQ(c.contact.mu_wall, 0.5);
+  EXPECT_EQ(c.timestep, 1e-4);
+  EXPECT_EQ(c.container->radius, 10.0);
+  EXPECT_FALSE(c.container->rough);
+  EXPECT_NEAR(c.particle_mass(), 1.0, 1e-9);
+  // The filled campaign names every default.
+  EXPECT_EQ(c.filled["contact"]["law"], "hooke");
+  EXPECT_EQ(c.filled["checkpoint"]["every_steps"], 100000);
+  EXPECT_EQ(c.filled["output"]["dir"], "runs/d");
+  EXPECT_EQ(c.filled["phases"][0]["type"], "run");
+}
+
+TEST(Campaign, HertzDefaultsTangentialDampingToNormal) {
+  auto c = test::campaign_from(R"({"contact":{"law":"hertz","gamma_n":30},"phases":[{"type":"run","steps":1}]})");
+  EXPECT_EQ(c.contact.law, LawKind::hertz);
+  EXPECT_EQ(c.contact.gamma_t, 30.0);
+}
+
+TEST(Campaign, SceneWithoutWallsOrGravity) {
+  auto c = test::campaign_from(R"({"gravity":0,"phases":[{"type":"run","time":0.5}]})");
+  EXPECT_FALSE(c.container.has_value());
+  EXPECT_FALSE(c.scene().container.has_value());
+  EXPECT_EQ(c.scene().gravity, 0.0);
+  EXPECT_EQ(c.filled["phases"][0]["steps"], 5000);
+}
+
+TEST(Campaign, PhasesKeepTheirOrder) {
+  auto c = test::campaign_from(R"({"container":{"radius":5},"phases":[
+    {"type":"pour","mode":"rising","count":100,"height":10},{"type":"relax"},{"type":"measure","name":"m"}]})");
+  ASSERT_EQ(c.phases.size(), 3u);
+  EXPECT_EQ(c.phases[0]->label(), "pour(rising)");
+  EXPECT_EQ(c.phases[1]->type(), "relax");
+  EXPECT_EQ(c.phases[2]->label(), "measure(m)");
+  EXPECT_EQ(c.filled["phases"][0]["rise_velocity"], 0.15);
+  EXPECT_EQ(c.filled["phases"][1]["max_time"], 500.0);
+}
+
+TEST(Campaign, ShippedCampaignsAreValid) {
+  for (const char* f : {"demo.json", "settled-2000.json"})
+    EXPECT_NO_THROW(load_campaign(std::string(GRANPACK_SOURCE_DIR) + "/campaigns/" + f)) << f;
+}
+
+TEST(DidYouMean, SuggestsCloseKeysOnly) {
+  EXPECT_EQ(did_you_mean("mu_wal", {"mu", "mu_wall", "kn"}), "mu_wall");
+  EXPECT_EQ(did_you_mean("banana", {"mu", "mu_wall", "kn"}), "");
+}
+
+}  // namespace
+}  // namespace granpack

@@ -1,1 +1,94 @@
+// relax stops at its threshold or at its time limit; the rough base is frozen and covers
+// the floor.
 #include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "campaign_helpers.hpp"
+#include "core/snapshot.hpp"
+#include "protocols/runner.hpp"
+
+namespace granpack {
+namespace {
+
+namespace fs = std::filesystem;
+
+const char* kSmallPour = R"({"name":"r","container":{"radius":3.0},"phases":[
+  {"type":"pour","mode":"fixed","count":60,"height":12.0,"fill_fraction":0.3},
+  {"type":"relax","ke_per_particle":1e-6,"max_time":100.0}]})";
+
+TEST(Relax, StopsAtTheFirstStepBelowTheThreshold) {
+  test::Driver d(test::campaign_from(kSmallPour));
+  d.run_phase(0);
+  std::vector<double> ke;
+  d.run_phase(1, 100000000, [&] { ke.push_back(d.sim.kinetic_energy_per_particle()); });
+  EXPECT_TRUE(d.last_result.extra["reached_threshold"].get<bool>());
+  ASSERT_GE(ke.size(), 2u);
+  EXPECT_LT(ke.back(), 1e-6);
+  EXPECT_GE(ke[ke.size() - 2], 1e-6);  // the step before was still above: it stopped at once
+  EXPECT_FALSE(d.last_result.relax_timed_out);
+}
+
+TEST(Relax, ReportsItsTimeLimit) {
+  std::string c = kSmallPour;
+  c.replace(c.find("\"max_time\":100.0"), 16, "\"max_time\":0.5");
+  test::Driver d(test::campaign_from(c));
+  d.run_phase(0);
+  const int64_t steps = d.run_phase(1);
+  EXPECT_EQ(steps, 5000);
+  EXPECT_TRUE(d.last_result.relax_timed_out);
+  ASSERT_FALSE(d.notes.empty());
+  EXPECT_NE(d.notes.back().find("time limit"), std::string::npos);
+}
+
+TEST(RoughBase, FrozenLayerOfTheRoughHeightThatNeverMoves) {
+  const std::string dir = (fs::temp_directory_path() / "granpack-rough-test").string();
+  fs::remove_all(dir);
+  auto c = test::campaign_from(R"({"name":"rb","seed":3,"container":{"radius":4.0,"base":"rough","rough_height":2.0},
+    "phases":[{"type":"pour","mode":"fixed","count":80,"height":15.0,"fill_fraction":0.3},
+              {"type":"run","steps":30000},{"type":"measure","name":"m","plots":"none"}],
+    "checkpoint":{"every_steps":0}})");
+  RunOptions o;
+  o.out_dir = dir;
+  ASSERT_EQ(run_campaign(c, o), 0);
+  const auto s = read_snapshot(dir + "/snapshots/m.h5");
+  // Re-generate the layer's initial positions from the seed: a second run, zero steps.
+  auto c0 = test::campaign_from(R"({"name":"rb","seed":3,"container":{"radius":4.0,"base":"rough","rough_height":2.0},
+    "phases":[{"type":"measure","name":"m","plots":"none"}],"checkpoint":{"every_steps":0}})");
+  RunOptions o0;
+  o0.out_dir = dir + "-0";
+  ASSERT_EQ(run_campaign(c0, o0), 0);
+  const auto s0 = read_snapshot(dir + "-0/snapshots/m.h5");
+  size_t frozen = 0;
+  double top = 0;
+  for (size_t k = 0; k < s0.particles.size(); ++k) {
+    ASSERT_TRUE(s0.particles.is_frozen(k));
+    ASSERT_TRUE(s.particles.is_frozen(k));  // same ids come first, still frozen
+    EXPECT_EQ(s.particles.position[k].z, s0.particles.position[k].z);  // never moved
+    EXPECT_EQ(s.particles.position[k].x, s0.particles.position[k].x);
+    EXPECT_EQ(norm(s.particles.velocity[k]), 0.0);
+    top = std::max(top, s0.particles.position[k].z + 0.5);
+    ++frozen;
+  }
+  EXPECT_LE(top, 2.0 + 1e-12);
+  EXPECT_GT(top, 1.5);
+  // The layer shields the floor: a mobile sphere can reach the floor at (x, y) only where
+  // no frozen centre lies within one diameter horizontally; almost nowhere.
+  size_t covered = 0, points = 0;
+  for (double x = -3.4; x <= 3.4; x += 0.2)
+    for (double y = -3.4; y <= 3.4; y += 0.2) {
+      if (std::hypot(x, y) > 3.4) continue;
+      ++points;
+      for (size_t k = 0; k < s0.particles.size(); ++k)
+        if (std::hypot(s0.particles.position[k].x - x, s0.particles.position[k].y - y) < 1.0) {
+          ++covered;
+          break;
+        }
+    }
+  EXPECT_GT(static_cast<double>(covered) / points, 0.97);
+  EXPECT_EQ(s.particles.size(), frozen + 80);
+}
+
+}  // namespace
+}  // namespace granpack

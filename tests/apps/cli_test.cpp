@@ -1,1 +1,130 @@
+// The command line as a user meets it: exit statuses and one clear message.
 #include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "core/snapshot.hpp"
+#include "process.hpp"
+
+namespace granpack {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string temp(const std::string& name) {
+  const auto d = fs::temp_directory_path() / ("granpack-cli-" + std::to_string(::getpid()));
+  fs::create_directories(d);
+  return (d / name).string();
+}
+
+std::string write(const std::string& name, const std::string& text) {
+  const std::string p = temp(name);
+  std::ofstream(p) << text;
+  return p;
+}
+
+const std::string kBad = std::string(GRANPACK_SOURCE_DIR) + "/tests/protocols/bad_campaigns/";
+
+TEST(Cli, ValidateAcceptsTheDemo) {
+  const auto r = test::run_granpack({"validate", std::string(GRANPACK_SOURCE_DIR) + "/campaigns/demo.json"});
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("valid campaign"), std::string::npos);
+}
+
+TEST(Cli, BadCampaignsExitTwoWithOneMessage) {
+  for (const char* f : {"04-unknown-top-key.json", "01-not-json.json", "21-stiff-kn-default-dt.json",
+                        "38-pour-height-below-pile.json"}) {
+    for (const bool run : {false, true}) {
+      const auto r = run ? test::run_granpack({"run", kBad + f, "--out", temp("bad-out")})
+                         : test::run_granpack({"validate", kBad + f});
+      EXPECT_EQ(r.status, 2) << f << ": " << r.output;
+      EXPECT_NE(r.output.find("granpack: error: " + kBad + f), std::string::npos) << r.output;
+    }
+  }
+}
+
+TEST(Cli, StiffContactRefusedWithTheLargestSafeTimestep) {
+  const auto r = test::run_granpack({"validate", kBad + "21-stiff-kn-default-dt.json"});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.output.find("largest safe dt"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("2.2214"), std::string::npos) << r.output;  // pi sqrt(0.5/1e10)/10
+}
+
+TEST(Cli, BadArgumentsAndFilesExitTwo) {
+  EXPECT_EQ(test::run_granpack({"frobnicate"}).status, 2);
+  EXPECT_EQ(test::run_granpack({"run"}).status, 2);
+  EXPECT_EQ(test::run_granpack({"run", temp("missing.json")}).status, 2);
+  const auto r = test::run_granpack({"analyze", write("not.h5", "plain text")});
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("cannot open as an HDF5 file"), std::string::npos) << r.output;
+  EXPECT_EQ(test::run_granpack({"info", temp("nothing.h5")}).status, 2);
+}
+
+TEST(Cli, RunWritesTheInterfaceOutputsAndInfoReadsThem) {
+  const std::string out = temp("small");
+  fs::remove_all(out);
+  const auto c = write("small.json", R"({"name":"small","container":{"radius":3.0},"phases":[
+    {"type":"pour","mode":"fixed","count":40,"height":10.0,"fill_fraction":0.3},
+    {"type":"run","steps":4000},{"type":"measure","name":"final","plots":"none"}],
+    "checkpoint":{"every_steps":2000,"keep":2},"output":{"log_every_steps":1000}})");
+  const auto r = test::run_granpack({"run", c, "--out", out, "--threads", "2"});
+  ASSERT_EQ(r.status, 0) << r.output;
+  for (const char* f : {"campaign.json", "log.jsonl", "summary.json", "snapshots/final.h5", "snapshots/final.xdmf",
+                        "report/final/report.json", "checkpoints/manifest.json"})
+    EXPECT_TRUE(fs::exists(out + "/" + f)) << f;
+  std::ifstream log(out + "/log.jsonl");
+  std::string line;
+  std::getline(log, line);
+  for (const char* k : {"step", "time", "phase", "particles", "ke_per_particle", "max_overlap", "wall_seconds",
+                        "particle_steps_per_second"})
+    EXPECT_NE(line.find(std::string("\"") + k + "\""), std::string::npos) << k;
+  const auto info = test::run_granpack({"info", out + "/snapshots/final.h5"});
+  EXPECT_EQ(info.status, 0);
+  EXPECT_NE(info.output.find("particles 40"), std::string::npos) << info.output;
+  std::string newest;
+  for (auto& e : fs::directory_iterator(out + "/checkpoints"))
+    if (e.path().extension() == ".h5") newest = std::max(newest, e.path().string());
+  const auto ck = test::run_granpack({"info", newest});
+  EXPECT_EQ(ck.status, 0) << ck.output;
+  EXPECT_NE(ck.output.find("granpack checkpoint"), std::string::npos) << ck.output;
+  const auto an = test::run_granpack({"analyze", out + "/snapshots/final.h5", "--out", out + "/re"});
+  EXPECT_EQ(an.status, 0) << an.output;
+  EXPECT_TRUE(fs::exists(out + "/re/report.json"));
+}
+
+TEST(Cli, RelaxTimeLimitExitsFourAfterWritingItsOutputs) {
+  const std::string out = temp("relax4");
+  fs::remove_all(out);
+  const auto c = write("relax4.json", R"({"name":"r4","container":{"radius":3.0},"phases":[
+    {"type":"pour","mode":"fixed","count":30,"height":10.0,"fill_fraction":0.3},
+    {"type":"relax","max_time":0.2},{"type":"measure","name":"final","plots":"none"}],"checkpoint":{"every_steps":0}})");
+  const auto r = test::run_granpack({"run", c, "--out", out});
+  EXPECT_EQ(r.status, 4) << r.output;
+  EXPECT_NE(r.output.find("time limit"), std::string::npos) << r.output;
+  EXPECT_TRUE(fs::exists(out + "/snapshots/final.h5"));
+  EXPECT_TRUE(fs::exists(out + "/summary.json"));
+}
+
+TEST(Cli, UnstableRunExitsThreeAndKeepsItsLastGoodCheckpoint) {
+  // Soft contacts under a heavy pour: overlaps grow past the bound.
+  const std::string out = temp("unstable");
+  fs::remove_all(out);
+  const auto c = write("unstable.json", R"({"name":"u","contact":{"kn":5.0,"kt":1.0,"gamma_n":0.5},
+    "container":{"radius":3.0},"timestep":0.005,"phases":[
+    {"type":"pour","mode":"fixed","count":60,"height":12.0,"fill_fraction":0.3},{"type":"run","steps":40000}],
+    "checkpoint":{"every_steps":200,"keep":2}})");
+  const auto r = test::run_granpack({"run", c, "--out", out});
+  EXPECT_EQ(r.status, 3) << r.output;
+  EXPECT_NE(r.output.find("unstable"), std::string::npos) << r.output;
+  const auto ck = test::run_granpack({"info", out + "/checkpoints/" +
+                                                  [&] {
+                                                    for (auto& e : fs::directory_iterator(out + "/checkpoints"))
+                                                      if (e.path().extension() == ".h5") return e.path().filename().string();
+                                                    return std::string("none");
+                                                  }()});
+  EXPECT_EQ(ck.status, 0) << ck.output;  // a checkpoint that reads back
+}
+
+}  // namespace
+}  // namespace granpack

@@ -1,0 +1,58 @@
+#pragma once
+// Runs the real granpack executable in a child process (optionally killed after a delay).
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace granpack::test {
+
+struct Result {
+  int status = -1;      // exit status, or -signal when killed
+  std::string output;   // stdout and stderr together
+};
+
+inline Result run_granpack(const std::vector<std::string>& args, int kill_after_ms = -1) {
+  const std::string log = "/tmp/granpack-test-" + std::to_string(::getpid()) + ".out";
+  pid_t pid = ::fork();
+  if (pid == 0) {
+    int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    ::dup2(fd, 1);
+    ::dup2(fd, 2);
+    std::vector<char*> argv;
+    std::string exe = GRANPACK_EXE;
+    argv.push_back(exe.data());
+    std::vector<std::string> copy = args;
+    for (auto& a : copy) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    ::execv(exe.c_str(), argv.data());
+    ::_exit(127);
+  }
+  Result r;
+  int st = 0;
+  if (kill_after_ms >= 0) {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(kill_after_ms);
+    while (std::chrono::steady_clock::now() < until) {
+      if (::waitpid(pid, &st, WNOHANG) == pid) goto done;
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    ::kill(pid, SIGKILL);
+  }
+  ::waitpid(pid, &st, 0);
+done:
+  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -WTERMSIG(st);
+  std::ifstream in(log);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  r.output = ss.str();
+  return r;
+}
+
+}  // namespace granpack::test

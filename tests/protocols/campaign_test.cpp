@@ -52,8 +52,14 @@ TEST(Campaign, PhasesKeepTheirOrder) {
 }
 
 TEST(Campaign, ShippedCampaignsAreValid) {
-  for (const char* f : {"demo.json", "settled-2000.json"})
-    EXPECT_NO_THROW(load_campaign(std::string(GRANPACK_SOURCE_DIR) + "/campaigns/" + f)) << f;
+  size_t n = 0;
+  for (const char* dir : {"/campaigns", "/campaigns/study"})
+    for (const auto& e : std::filesystem::directory_iterator(std::string(GRANPACK_SOURCE_DIR) + dir)) {
+      if (e.path().extension() != ".json") continue;
+      EXPECT_NO_THROW(load_campaign(e.path().string())) << e.path();
+      ++n;
+    }
+  EXPECT_GE(n, 60u);
 }
 
 TEST(DidYouMean, SuggestsCloseKeysOnly) {

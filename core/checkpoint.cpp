@@ -26,7 +26,7 @@ std::vector<double> flatten_forces(const std::vector<ContactForce>& v) {
   std::vector<double> out;
   out.reserve(9 * v.size());
   for (const auto& c : v)
-    for (const Vec3* x : {&c.fn, &c.ft, &c.n_cross_ft}) {
+    for (const Vec3* x : {&c.force, &c.n_cross_ft, &c.fn}) {
       out.push_back(x->x);
       out.push_back(x->y);
       out.push_back(x->z);

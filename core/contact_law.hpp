@@ -36,11 +36,13 @@ struct ContactInput {
 };
 
 // Force on i (j receives the opposite) and n x F_t, from which both torques follow:
-// T_i = -R_i (n x F_t), T_j = -R_j (n x F_t).
+// T_i = -R_i (n x F_t), T_j = -R_j (n x F_t). The total comes first: it and n x F_t are
+// what the force sum reads; the normal part is kept for snapshots.
 struct ContactForce {
-  Vec3 fn;
-  Vec3 ft;
+  Vec3 force;       // F_n + F_t
   Vec3 n_cross_ft;
+  Vec3 fn;          // F_n
+  Vec3 ft() const { return force - fn; }
 };
 
 struct HookeFactor {
@@ -72,6 +74,7 @@ class SpringDashpot {
 
     ContactForce out;
     out.fn = del * ccel;
+    out.force = out.fn;
     if constexpr (!kFriction) {
       return out;
     } else {
@@ -98,7 +101,7 @@ class SpringDashpot {
           fs = Vec3{};
         }
       }
-      out.ft = fs;
+      out.force = out.fn + fs;
       out.n_cross_ft = rinv * cross(del, fs);
       return out;
     }

@@ -33,41 +33,56 @@ constexpr size_t kGrain = 1024;
 
 inline double max_of(double a, double b) { return a > b ? a : b; }
 
-// Evaluates every listed pair; returns the largest overlap over the pair's mean diameter.
+// Evaluates every listed pair, particle by particle over its pairs as i (summing those
+// into partial_force/torque in the list's order); returns the largest overlap over the
+// pair's mean diameter.
 template <class Law, bool kFriction, bool kFrozen>
 double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt, bool update_shear) {
-  return tbb::parallel_reduce(
-      tbb::blocked_range<size_t>(0, pl.size(), kGrain), 0.0,
-      [&](const tbb::blocked_range<size_t>& r, double worst) {
-        for (size_t k = r.begin(); k < r.end(); ++k) {
-          const uint32_t a = pl.i[k], b = pl.j[k];
-          const Vec3 del = p.position[a] - p.position[b];
-          const double rsq = norm2(del);
-          const double ra = 0.5 * p.diameter[a], rb = 0.5 * p.diameter[b];
-          const double radsum = ra + rb;
-          if (rsq >= radsum * radsum) {
-            pl.touching[k] = 0;
-            pl.result[k] = ContactForce{};
-            if constexpr (kFriction) pl.shear[k] = Vec3{};
-            continue;
+  // Track the smallest (r / radsum)^2: monotone in the overlap ratio, no square root per pair.
+  const double closest = tbb::parallel_reduce(
+      tbb::blocked_range<size_t>(0, p.size(), 256), 1.0,
+      [&](const tbb::blocked_range<size_t>& r, double best) {
+        for (size_t a = r.begin(); a < r.end(); ++a) {
+          Vec3 fsum, tsum;
+          for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
+            const uint32_t b = pl.j[k];
+            const Vec3 del = p.position[a] - p.position[b];
+            const double rsq = norm2(del);
+            const double ra = 0.5 * p.diameter[a], rb = 0.5 * p.diameter[b];
+            const double radsum = ra + rb;
+            if (rsq >= radsum * radsum) {
+              // Apart: clear only on the transition, so pairs that never touch cost a read.
+              if (pl.touching[k]) {
+                pl.touching[k] = 0;
+                pl.result[k] = ContactForce{};
+                if constexpr (kFriction) pl.shear[k] = Vec3{};
+              }
+              continue;
+            }
+            const double ma = p.mass[a], mb = p.mass[b];
+            double meff = ma * mb / (ma + mb);
+            if constexpr (kFrozen) {
+              if (p.frozen[a]) meff = mb;
+              if (p.frozen[b]) meff = ma;
+            }
+            ContactInput in{del, rsq, radsum, radsum, p.velocity[a] - p.velocity[b],
+                            ra * p.angular_velocity[a] + rb * p.angular_velocity[b], meff};
+            Vec3 unused;
+            Vec3& shear = kFriction ? pl.shear[k] : unused;
+            const ContactForce c = law.evaluate(in, shear, dt, update_shear);
+            pl.result[k] = c;
+            pl.touching[k] = 1;
+            fsum += c.force;
+            if constexpr (kFriction) tsum += c.n_cross_ft;
+            best = std::min(best, rsq / (radsum * radsum));
           }
-          const double ma = p.mass[a], mb = p.mass[b];
-          double meff = ma * mb / (ma + mb);
-          if constexpr (kFrozen) {
-            if (p.frozen[a]) meff = mb;
-            if (p.frozen[b]) meff = ma;
-          }
-          ContactInput in{del, rsq, radsum, radsum, p.velocity[a] - p.velocity[b],
-                          ra * p.angular_velocity[a] + rb * p.angular_velocity[b], meff};
-          Vec3 unused;
-          Vec3& shear = kFriction ? pl.shear[k] : unused;
-          pl.result[k] = law.evaluate(in, shear, dt, update_shear);
-          pl.touching[k] = 1;
-          worst = max_of(worst, (radsum - std::sqrt(rsq)) / radsum);
+          pl.partial_force[a] = fsum;
+          if constexpr (kFriction) pl.partial_torque[a] = tsum;
         }
-        return worst;
+        return best;
       },
-      max_of);
+      [](double x, double y) { return std::min(x, y); });
+  return 1.0 - std::sqrt(closest);
 }
 
 // Side wall (cylinder of radius R) and base plane z = 0 against every mobile particle.
@@ -121,30 +136,24 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double 
       max_of);
 }
 
-// Sums each particle's contact forces and torques in canonical order.
+// Sums each particle's contact forces and torques in canonical order: its pairs as j
+// (by partner id), then its pairs as i (summed by the pair kernel), then the walls.
 template <bool kFriction, bool kWalls>
 void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w) {
   tbb::parallel_for(tbb::blocked_range<size_t>(0, p.size(), kGrain), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t k = r.begin(); k < r.end(); ++k) {
       Vec3 f, t;
-      for (uint32_t e = pl.offsets[k]; e < pl.offsets[k + 1]; ++e) {
-        const int32_t entry = pl.entries[e];
-        const ContactForce& c = pl.result[entry >= 0 ? entry : ~entry];
-        if (entry >= 0) {
-          f += c.fn;
-          if constexpr (kFriction) f += c.ft;
-        } else {
-          f -= c.fn;
-          if constexpr (kFriction) f -= c.ft;
-        }
+      for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) {
+        const ContactForce& c = pl.result[pl.j_entries[e]];
+        f -= c.force;
         if constexpr (kFriction) t += c.n_cross_ft;
       }
+      f += pl.partial_force[k];
+      if constexpr (kFriction) t += pl.partial_torque[k];
       if constexpr (kWalls) {
-        f += w.side[k].fn;
-        f += w.base[k].fn;
+        f += w.side[k].force;
+        f += w.base[k].force;
         if constexpr (kFriction) {
-          f += w.side[k].ft;
-          f += w.base[k].ft;
           t += w.side[k].n_cross_ft;
           t += w.base[k].n_cross_ft;
         }

@@ -7,13 +7,15 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <stdexcept>
 #include <unordered_map>
 
 namespace granpack {
 
 size_t PairList::bytes() const {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
-  return b(i) + b(j) + b(shear) + b(result) + b(touching) + b(offsets) + b(entries);
+  return b(i) + b(j) + b(shear) + b(result) + b(touching) + b(i_offsets) + b(j_offsets) + b(j_entries) +
+         b(partial_force) + b(partial_torque);
 }
 
 bool NeighborFinder::needs_rebuild(const ParticleStore& p) const {
@@ -124,6 +126,13 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
     }
   });
 
+  // Within each particle's block (pairs found from it, contiguous), order by partner id.
+  tbb::parallel_for(size_t{0}, nchunks, [&](size_t c) {
+    auto& f = found[c];
+    std::stable_sort(f.begin(), f.end(), [&](const auto& x, const auto& y) {
+      return x.first != y.first ? x.first < y.first : p.id[x.second] < p.id[y.second];
+    });
+  });
   size_t total = 0;
   for (const auto& f : found) total += f.size();
   pairs.i.resize(total);
@@ -156,32 +165,31 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
   x_at_build_ = p.position;
 }
 
-// Per-particle pair entries, sorted by partner id so the force sum order is canonical.
 void build_pair_entries(const ParticleStore& p, PairList& pairs) {
   const size_t n = p.size();
   const size_t total = pairs.size();
-  pairs.offsets.assign(n + 1, 0);
+  for (size_t k = 1; k < total; ++k)
+    if (pairs.i[k] < pairs.i[k - 1]) throw std::invalid_argument("pair list not sorted by i");
+  pairs.i_offsets.assign(n + 1, 0);
+  pairs.j_offsets.assign(n + 1, 0);
   for (size_t k = 0; k < total; ++k) {
-    ++pairs.offsets[pairs.i[k] + 1];
-    ++pairs.offsets[pairs.j[k] + 1];
+    ++pairs.i_offsets[pairs.i[k] + 1];
+    ++pairs.j_offsets[pairs.j[k] + 1];
   }
-  std::partial_sum(pairs.offsets.begin(), pairs.offsets.end(), pairs.offsets.begin());
-  pairs.entries.resize(2 * total);
+  std::partial_sum(pairs.i_offsets.begin(), pairs.i_offsets.end(), pairs.i_offsets.begin());
+  std::partial_sum(pairs.j_offsets.begin(), pairs.j_offsets.end(), pairs.j_offsets.begin());
+  pairs.j_entries.resize(total);
   {
-    std::vector<uint32_t> fill(pairs.offsets.begin(), pairs.offsets.end() - 1);
-    for (size_t k = 0; k < total; ++k) {
-      pairs.entries[fill[pairs.i[k]]++] = static_cast<int32_t>(k);
-      pairs.entries[fill[pairs.j[k]]++] = ~static_cast<int32_t>(k);
-    }
+    std::vector<uint32_t> fill(pairs.j_offsets.begin(), pairs.j_offsets.end() - 1);
+    for (size_t k = 0; k < total; ++k) pairs.j_entries[fill[pairs.j[k]]++] = static_cast<uint32_t>(k);
   }
   tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 1024), [&](const tbb::blocked_range<size_t>& r) {
-    for (size_t a = r.begin(); a < r.end(); ++a) {
-      auto partner = [&](int32_t e) { return e >= 0 ? p.id[pairs.j[e]] : p.id[pairs.i[~e]]; };
-      std::sort(pairs.entries.begin() + pairs.offsets[a], pairs.entries.begin() + pairs.offsets[a + 1],
-                [&](int32_t x, int32_t y) { return partner(x) < partner(y); });
-    }
+    for (size_t a = r.begin(); a < r.end(); ++a)
+      std::sort(pairs.j_entries.begin() + pairs.j_offsets[a], pairs.j_entries.begin() + pairs.j_offsets[a + 1],
+                [&](uint32_t x, uint32_t y) { return p.id[pairs.i[x]] < p.id[pairs.i[y]]; });
   });
-
+  pairs.partial_force.assign(n, Vec3{});
+  pairs.partial_torque.assign(n, Vec3{});
 }
 
 std::vector<std::pair<int64_t, int64_t>> brute_force_pairs(const ParticleStore& p, double skin) {

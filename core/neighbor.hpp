@@ -10,15 +10,20 @@
 
 namespace granpack {
 
+// Pairs are sorted by i (storage index), and within one i by the partner's id, so the
+// pairs of particle a as i are the contiguous range [i_offsets[a], i_offsets[a+1]).
+// The pair kernel sums those itself (partial_force/torque); the gather adds, for each
+// particle, the pairs in which it is j, listed in j_entries by the partner's id. Both
+// orders are fixed by the ids, so the sums do not depend on the thread count.
 struct PairList {
   std::vector<uint32_t> i, j;         // storage indices; id[i] < id[j]
   std::vector<Vec3> shear;            // tangential history per pair (friction only)
   std::vector<ContactForce> result;   // force of the last evaluation (zero when apart)
   std::vector<uint8_t> touching;      // contact at the last evaluation
-  // Per particle, its pairs sorted by partner id: entry e >= 0 means the particle is i of
-  // pair e, entry ~e (negative) that it is j. offsets has size()+1 entries.
-  std::vector<uint32_t> offsets;
-  std::vector<int32_t> entries;
+  std::vector<uint32_t> i_offsets;    // size()+1 of the particles
+  std::vector<uint32_t> j_offsets;    // size()+1 of the particles
+  std::vector<uint32_t> j_entries;    // pair indices
+  std::vector<Vec3> partial_force, partial_torque;  // per particle, its pairs as i
 
   size_t size() const { return i.size(); }
   size_t bytes() const;
@@ -47,7 +52,8 @@ class NeighborFinder {
   long rebuilds_ = 0;
 };
 
-// Rebuilds the per-particle entries (offsets, entries) of a pair list from its pairs.
+// Rebuilds the per-particle indexing (i_offsets, j_offsets, j_entries) from the pairs,
+// which must be sorted by i; throws std::invalid_argument otherwise.
 void build_pair_entries(const ParticleStore& p, PairList& pairs);
 
 // Brute-force O(N^2) list of pairs closer than cutoff + skin; the oracle for tests.

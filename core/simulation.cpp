@@ -278,7 +278,7 @@ std::vector<ContactRecord> Simulation::contacts() const {
     const double overlap = 0.5 * (p.diameter[a] + p.diameter[b]) - r;
     const Vec3 point = p.position[a] - (0.5 * p.diameter[a] - 0.5 * overlap) * n;
     const auto& c = pairs_.result[k];
-    out.push_back({p.id[a], p.id[b], c.fn, c.ft, point, friction_ ? pairs_.shear[k] : Vec3{}});
+    out.push_back({p.id[a], p.id[b], c.fn, c.ft(), point, friction_ ? pairs_.shear[k] : Vec3{}});
   }
   if (config_.container && walls_.side.size() == p.size()) {
     const double R = config_.container->radius;
@@ -287,11 +287,11 @@ std::vector<ContactRecord> Simulation::contacts() const {
       if (walls_.side_touching[k]) {
         const double rho = std::hypot(x.x, x.y);
         const Vec3 point{x.x * R / rho, x.y * R / rho, x.z};
-        out.push_back({p.id[k], kSideWallId, walls_.side[k].fn, walls_.side[k].ft, point,
+        out.push_back({p.id[k], kSideWallId, walls_.side[k].fn, walls_.side[k].ft(), point,
                        friction_ ? p.wall_shear_side[k] : Vec3{}});
       }
       if (walls_.base_touching[k])
-        out.push_back({p.id[k], kBaseId, walls_.base[k].fn, walls_.base[k].ft, Vec3{x.x, x.y, 0.0},
+        out.push_back({p.id[k], kBaseId, walls_.base[k].fn, walls_.base[k].ft(), Vec3{x.x, x.y, 0.0},
                        friction_ ? p.wall_shear_base[k] : Vec3{}});
     }
   }

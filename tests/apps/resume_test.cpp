@@ -58,9 +58,10 @@ TEST(KillAndResume, BitIdenticalAfterRandomKills) {
   const Snapshot expect = read_snapshot(ref_dir + "/snapshots/final.h5");
 
   std::mt19937 gen(2026);
-  std::uniform_real_distribution<double> when(0.15, 0.9);
+  std::uniform_real_distribution<double> when(0.1, 0.7);
   int resumed = 0, identical = 0;
-  for (int round = 0; round < 3; ++round) {
+  // Three interrupted rounds (a round whose run finished before its kill is not counted).
+  for (int round = 0; round < 10 && resumed < 3; ++round) {
     const std::string dir = temp("round" + std::to_string(round));
     fs::remove_all(dir);
     auto first = test::run_granpack({"run", campaign, "--out", dir, "--threads", "1"},
@@ -75,7 +76,7 @@ TEST(KillAndResume, BitIdenticalAfterRandomKills) {
     if (same_snapshots(expect, read_snapshot(dir + "/snapshots/final.h5"), why)) ++identical;
     else ADD_FAILURE() << "round " << round << ": " << why << "\n" << second.output;
   }
-  EXPECT_GE(resumed, 2);
+  EXPECT_EQ(resumed, 3);
   EXPECT_EQ(identical, resumed);
 }
 

@@ -49,22 +49,28 @@ TEST_P(NeighborVsBruteForce, SamePairs) {
 INSTANTIATE_TEST_SUITE_P(Scenes, NeighborVsBruteForce,
                          ::testing::Combine(::testing::Bool(), ::testing::Bool()));
 
-TEST(Neighbor, EntriesListEachParticlesPairsByPartnerId) {
+TEST(Neighbor, PairsAreIndexedByParticleInPartnerIdOrder) {
   ParticleStore p = random_store(800, 8.0, 9, false, false);
   NeighborFinder f(0.2);
   PairList l;
   f.rebuild(p, l, false);
+  size_t listed_i = 0, listed_j = 0;
   for (size_t a = 0; a < p.size(); ++a) {
     int64_t last = -1;
-    for (uint32_t e = l.offsets[a]; e < l.offsets[a + 1]; ++e) {
-      const int32_t entry = l.entries[e];
-      const size_t k = entry >= 0 ? entry : ~entry;
-      const size_t partner = entry >= 0 ? l.j[k] : l.i[k];
-      EXPECT_EQ(entry >= 0 ? l.i[k] : l.j[k], a);
-      EXPECT_GT(p.id[partner], last);
-      last = p.id[partner];
+    for (uint32_t k = l.i_offsets[a]; k < l.i_offsets[a + 1]; ++k, ++listed_i) {
+      EXPECT_EQ(l.i[k], a);
+      EXPECT_GT(p.id[l.j[k]], last);
+      last = p.id[l.j[k]];
+    }
+    last = -1;
+    for (uint32_t e = l.j_offsets[a]; e < l.j_offsets[a + 1]; ++e, ++listed_j) {
+      EXPECT_EQ(l.j[l.j_entries[e]], a);
+      EXPECT_GT(p.id[l.i[l.j_entries[e]]], last);
+      last = p.id[l.i[l.j_entries[e]]];
     }
   }
+  EXPECT_EQ(listed_i, l.size());
+  EXPECT_EQ(listed_j, l.size());
 }
 
 TEST(Neighbor, RebuildNeededOnlyAfterHalfTheSkin) {

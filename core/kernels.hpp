@@ -33,6 +33,10 @@ constexpr size_t kGrain = 1024;
 
 inline double max_of(double a, double b) { return a > b ? a : b; }
 
+// Every loop over particles uses the static partitioner: the same particle ranges go to
+// the same threads in each stage and step, so the data stays in each core's cache (the
+// results do not depend on it: each particle's sums are fixed-order).
+
 // Evaluates every listed pair, particle by particle over its pairs as i (summing those
 // into partial_force/torque in the list's order); returns the largest overlap over the
 // pair's mean diameter.
@@ -81,7 +85,7 @@ double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt,
         }
         return best;
       },
-      [](double x, double y) { return std::min(x, y); });
+      [](double x, double y) { return std::min(x, y); }, tbb::static_partitioner());
   return 1.0 - std::sqrt(closest);
 }
 
@@ -100,10 +104,13 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double 
           const double rad = 0.5 * p.diameter[k];
           ContactInput in{Vec3{}, 0.0, rad, p.diameter[k], p.velocity[k], rad * p.angular_velocity[k],
                           p.mass[k]};
-          // Side wall: contact point on the cylinder, normal pointing inward.
-          const double rho = std::sqrt(x.x * x.x + x.y * x.y);
-          const double gap = R - rho;
-          if (gap < rad && rho > 0.0) {
+          // Side wall: contact point on the cylinder, normal pointing inward. Most particles
+          // are far from it: decide on rho^2 first, and clear results only on the transition.
+          const double rho2 = x.x * x.x + x.y * x.y;
+          const double inner = R - rad;
+          if (inner <= 0.0 || rho2 > inner * inner) {
+            const double rho = std::sqrt(rho2);
+            const double gap = R - rho;
             in.del = Vec3{-gap / rho * x.x, -gap / rho * x.y, 0.0};
             in.rsq = norm2(in.del);
             Vec3 unused;
@@ -111,7 +118,7 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double 
             w.side[k] = law.evaluate(in, shear, dt, update_shear);
             w.side_touching[k] = 1;
             worst = max_of(worst, (rad - gap) / p.diameter[k]);
-          } else {
+          } else if (w.side_touching[k]) {
             w.side[k] = ContactForce{};
             w.side_touching[k] = 0;
             if constexpr (kFriction) p.wall_shear_side[k] = Vec3{};
@@ -125,7 +132,7 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double 
             w.base[k] = law.evaluate(in, shear, dt, update_shear);
             w.base_touching[k] = 1;
             worst = max_of(worst, (rad - x.z) / p.diameter[k]);
-          } else {
+          } else if (w.base_touching[k]) {
             w.base[k] = ContactForce{};
             w.base_touching[k] = 0;
             if constexpr (kFriction) p.wall_shear_base[k] = Vec3{};
@@ -133,7 +140,7 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double 
         }
         return worst;
       },
-      max_of);
+      max_of, tbb::static_partitioner());
 }
 
 // Sums each particle's contact forces and torques in canonical order: its pairs as j
@@ -162,7 +169,7 @@ void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w) 
       if constexpr (kFriction) p.torque[k] = -(0.5 * p.diameter[k]) * t;
       else p.torque[k] = Vec3{};
     }
-  });
+  }, tbb::static_partitioner());
 }
 
 // Gravity -m g z and Stokes drag -b v, each compiled in only when the scene has it.
@@ -173,7 +180,7 @@ void apply_body_forces(ParticleStore& p, double g, double b) {
       if constexpr (kGravity) p.force[k].z += p.mass[k] * -g;
       if constexpr (kDrag) p.force[k] -= b * p.velocity[k];
     }
-  });
+  }, tbb::static_partitioner());
 }
 
 // Velocity Verlet as LAMMPS nve/sphere: half kick of v, drift of x, half kick of w.
@@ -193,7 +200,7 @@ void integrate_first_half(ParticleStore& p, double dt) {
       const double dtirotate = dtfrotate / (rad * rad * p.mass[k]);
       p.angular_velocity[k] += dtirotate * p.torque[k];
     }
-  });
+  }, tbb::static_partitioner());
 }
 
 // Second half kick. Returns true when every particle is finite (and, with a container,
@@ -223,7 +230,7 @@ bool integrate_second_half(ParticleStore& p, double dt, double container_radius)
         }
         return ok;
       },
-      [](bool a, bool b) { return a && b; });
+      [](bool a, bool b) { return a && b; }, tbb::static_partitioner());
 }
 
 }  // namespace granpack

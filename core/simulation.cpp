@@ -148,12 +148,20 @@ void Simulation::add_force_stages(StepGraph& g) {
                                      config_.dt, update_shear_, frozen, pair_fn, wall_fn);
 
   g.add({"neighbors", {}, {"positions"}, {"pair_list"}, [this] {
-           if (neighbors_.needs_rebuild(particles_)) neighbors_.rebuild(particles_, pairs_, friction_);
+           if (neighbors_.needs_rebuild(particles_)) {
+             neighbors_.rebuild(particles_, pairs_, friction_);
+             // The rebuild reordered the particles: wall results start afresh (the wall
+             // history moved with the particles; touching contacts are recomputed now).
+             walls_.resize(particles_.size());
+           }
            if (walls_.side.size() != particles_.size()) walls_.resize(particles_.size());
          }});
   g.add({"pair_forces", {"pair_list"}, {}, {"pair_contacts"}, [this, pair_fn] { pair_overlap_ = pair_fn(); }});
   if (walls)
-    g.add({"wall_forces", {"pair_list"}, {}, {"wall_contacts"}, [this, wall_fn] { wall_overlap_ = wall_fn(); }});
+    // Ordered after the pair forces (optional need) rather than beside them: two loops
+    // sharing the cores lose the cache affinity of the static partition (16.1 against
+    // 13.3 M particle-steps/s at 2 threads on the shared packing, docs/BENCHMARKS.md).
+    g.add({"wall_forces", {"pair_list"}, {"pair_contacts"}, {"wall_contacts"}, [this, wall_fn] { wall_overlap_ = wall_fn(); }});
 
   const bool body = config_.gravity != 0.0 || config_.drag != 0.0;
   std::vector<std::string> gather_out{"contact_forces"};
@@ -179,7 +187,17 @@ void Simulation::add_force_stages(StepGraph& g) {
   }
 }
 
+std::vector<std::pair<std::string, double>> Simulation::stage_seconds() const {
+  std::map<std::string, double> sum;
+  for (const auto& [n, t] : retired_stage_seconds_) sum[n] += t;
+  if (graph_)
+    for (const auto& [n, t] : graph_->stage_seconds()) sum[n] += t;
+  return {sum.begin(), sum.end()};
+}
+
 void Simulation::build_graph() {
+  if (graph_)
+    for (auto& st : graph_->stage_seconds()) retired_stage_seconds_.push_back(st);
   graph_ = std::make_unique<StepGraph>();
   force_graph_ = std::make_unique<StepGraph>();
   const bool frozen = particles_.has_frozen();

@@ -97,6 +97,9 @@ class Simulation {
   std::vector<ContactRecord> contacts() const;          // sorted by (i, j)
 
   std::vector<std::string> stage_names() const { return graph_->order(); }
+  // Seconds per stage of the step graph, accumulated over the graph's lifetime (it is
+  // reassembled when the scene's features change) plus earlier graphs.
+  std::vector<std::pair<std::string, double>> stage_seconds() const;
   size_t state_bytes() const { return particles_.bytes() + pairs_.bytes(); }
 
  private:
@@ -117,6 +120,7 @@ class Simulation {
   bool sound_ = true;
   double pair_overlap_ = 0.0, wall_overlap_ = 0.0, max_overlap_ = 0.0;
   int64_t step_ = 0;
+  std::vector<std::pair<std::string, double>> retired_stage_seconds_;
 };
 
 // Largest time step that resolves the contact (dt <= t_c / 10), from the stiffest and

@@ -1,6 +1,7 @@
 #include "core/step_graph.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <map>
 #include <stdexcept>
 
@@ -60,15 +61,27 @@ void StepGraph::compile() {
   graph_ = std::make_unique<tbb::flow::graph>();
   start_ = std::make_unique<tbb::flow::broadcast_node<tbb::flow::continue_msg>>(*graph_);
   nodes_.clear();
-  for (auto& stage : stages_) {
-    auto* fn = &stage.run;
+  seconds_.assign(stages_.size(), 0.0);
+  for (size_t s = 0; s < stages_.size(); ++s) {
+    auto* fn = &stages_[s].run;
+    double* sec = &seconds_[s];
     nodes_.push_back(std::make_unique<tbb::flow::continue_node<tbb::flow::continue_msg>>(
-        *graph_, [fn](const tbb::flow::continue_msg&) { (*fn)(); }));
+        *graph_, [fn, sec](const tbb::flow::continue_msg&) {
+          const auto t0 = std::chrono::steady_clock::now();
+          (*fn)();
+          *sec += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        }));
   }
   for (size_t s = 0; s < stages_.size(); ++s) {
     if (predecessors_[s].empty()) tbb::flow::make_edge(*start_, *nodes_[s]);
     for (size_t p : predecessors_[s]) tbb::flow::make_edge(*nodes_[p], *nodes_[s]);
   }
+}
+
+std::vector<std::pair<std::string, double>> StepGraph::stage_seconds() const {
+  std::vector<std::pair<std::string, double>> out;
+  for (size_t s = 0; s < stages_.size(); ++s) out.emplace_back(stages_[s].name, s < seconds_.size() ? seconds_[s] : 0.0);
+  return out;
 }
 
 void StepGraph::run() {

@@ -34,6 +34,8 @@ class StepGraph {
   // Stage names in a valid sequential order (the topological order).
   const std::vector<std::string>& order() const { return order_names_; }
   bool empty() const { return stages_.empty(); }
+  // Wall-clock seconds spent in each stage since compile(), by name.
+  std::vector<std::pair<std::string, double>> stage_seconds() const;
 
  private:
   std::vector<Stage> stages_;
@@ -42,6 +44,7 @@ class StepGraph {
   std::unique_ptr<tbb::flow::graph> graph_;
   std::unique_ptr<tbb::flow::broadcast_node<tbb::flow::continue_msg>> start_;
   std::vector<std::unique_ptr<tbb::flow::continue_node<tbb::flow::continue_msg>>> nodes_;
+  std::vector<double> seconds_;
 };
 
 }  // namespace granpack

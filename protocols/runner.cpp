@@ -1,5 +1,6 @@
 #include "protocols/runner.hpp"
 
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -23,6 +24,12 @@ namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
 namespace {
+
+int64_t peak_rss_bytes() {
+  struct rusage u {};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<int64_t>(u.ru_maxrss) * 1024;
+}
 
 // The frozen layer of a rough base, generated from the seed.
 std::vector<ParticleStore::NewParticle> rough_base_particles(const CampaignConfig& c) {
@@ -292,9 +299,19 @@ class Runner {
                 {"particles", sim_.particles().size()},
                 {"particle_steps_per_second", wall > 0 ? particle_steps_before_ / wall : 0.0},
                 {"max_overlap_over_d", max_overlap},
+                {"state_bytes", sim_.state_bytes()},
+                {"peak_rss_bytes", peak_rss_bytes()},
+                {"stages", sim_.stage_names()},
+                {"stage_seconds", stage_seconds_json()},
                 {"threads", o_.threads}}},
               {"notes", notes_}};
     write_file_atomically((fs::path(o_.out_dir) / "summary.json").string(), s.dump(2) + "\n");
+  }
+
+  json stage_seconds_json() const {
+    json j = json::object();
+    for (const auto& [name, sec] : sim_.stage_seconds()) j[name] = sec;
+    return j;
   }
 
   const CampaignConfig& c_;

@@ -1,5 +1,6 @@
 #include "analysis/fits.hpp"
 
+#include <gsl/gsl_errno.h>
 #include <gsl/gsl_multifit_nlinear.h>
 #include <gsl/gsl_vector.h>
 
@@ -29,6 +30,8 @@ std::vector<double> least_squares(const std::function<double(const std::vector<d
                                   std::vector<double> p0, const std::vector<double>& x, const std::vector<double>& y) {
   const size_t n = x.size(), np = p0.size();
   if (n < np) throw std::invalid_argument("least_squares: fewer data points than parameters");
+  // GSL's default handler aborts the process; report failures through the status instead.
+  gsl_set_error_handler_off();
   FitData data{&model, &x, &y, np};
   gsl_multifit_nlinear_fdf fdf;
   fdf.f = residuals;
@@ -41,10 +44,14 @@ std::vector<double> least_squares(const std::function<double(const std::vector<d
   gsl_multifit_nlinear_workspace* w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &params, n, np);
   gsl_vector* start = gsl_vector_alloc(np);
   for (size_t k = 0; k < np; ++k) gsl_vector_set(start, k, p0[k]);
-  gsl_multifit_nlinear_init(start, &fdf, w);
   int info = 0;
-  gsl_multifit_nlinear_driver(200, 1e-10, 1e-10, 1e-12, nullptr, nullptr, &info, w);
-  for (size_t k = 0; k < np; ++k) p0[k] = gsl_vector_get(gsl_multifit_nlinear_position(w), k);
+  int status = gsl_multifit_nlinear_init(start, &fdf, w);
+  if (status == GSL_SUCCESS) status = gsl_multifit_nlinear_driver(200, 1e-10, 1e-10, 1e-12, nullptr, nullptr, &info, w);
+  bool finite = true;
+  for (size_t k = 0; k < np; ++k) finite = finite && std::isfinite(gsl_vector_get(gsl_multifit_nlinear_position(w), k));
+  // A fit that does not converge keeps the best point reached; one that broke keeps p0.
+  if ((status == GSL_SUCCESS || status == GSL_EMAXITER || status == GSL_ENOPROG) && finite)
+    for (size_t k = 0; k < np; ++k) p0[k] = gsl_vector_get(gsl_multifit_nlinear_position(w), k);
   gsl_vector_free(start);
   gsl_multifit_nlinear_free(w);
   return p0;

@@ -86,6 +86,10 @@ void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
     f.set_attr("drag", s.drag);
     f.set_attr("max_overlap", s.max_overlap);
     f.set_attr("set_up", static_cast<int64_t>(s.set_up));
+    const auto& e = s.energy;
+    f.write("/energy/ledger", std::vector<double>{e.kinetic_start, e.elastic_start, e.work, e.work_gravity, e.work_drag,
+                                                  e.inserted_kinetic, e.last_power, e.last_gravity, e.last_drag,
+                                                  e.started ? 1.0 : 0.0});
     f.set_attr("phase_index", c.meta.phase_index);
     f.set_attr("phase_progress", c.meta.phase_progress);
     f.set_attr("runner_state", c.meta.runner_state);
@@ -149,6 +153,9 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   s.walls.side_touching = f.read<uint8_t>("/walls/side_touching");
   s.walls.base_touching = f.read<uint8_t>("/walls/base_touching");
   s.positions_at_build = unflatten(f.read<double>("/neighbor/positions_at_build", 3));
+  const auto e = f.read<double>("/energy/ledger");
+  if (e.size() != 10) throw InputError(path + ": /energy/ledger has the wrong length");
+  s.energy = {e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8], e[9] != 0.0};
   s.step = f.attr_int("step");
   s.drag = f.attr_double("drag");
   s.max_overlap = f.attr_double("max_overlap");

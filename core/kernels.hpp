@@ -203,15 +203,32 @@ void integrate_first_half(ParticleStore& p, double dt) {
   }, tbb::static_partitioner());
 }
 
-// Second half kick. Returns true when every particle is finite (and, with a container,
-// has not left it: centre further out than one radius beyond the side wall or base).
+// Totals of a finished step: soundness, and the power of all forces (for the energy
+// ledger), with gravity's and drag's shares.
+struct StepTotals {
+  bool ok = true;
+  double power = 0.0, gravity_power = 0.0, drag_power = 0.0;
+  StepTotals operator+(const StepTotals& o) const {
+    return {ok && o.ok, power + o.power, gravity_power + o.gravity_power, drag_power + o.drag_power};
+  }
+};
+
+inline void add_power(const ParticleStore& p, size_t k, double g, double b, StepTotals& t) {
+  const Vec3& v = p.velocity[k];
+  t.power += dot(p.force[k], v) + dot(p.torque[k], p.angular_velocity[k]);
+  t.gravity_power += p.mass[k] * -g * v.z;
+  t.drag_power += -b * norm2(v);
+}
+
+// Second half kick. ok is false when some particle is not finite (or, with a container,
+// has left it: centre further out than one radius beyond the side wall or base).
 template <bool kFrozen>
-bool integrate_second_half(ParticleStore& p, double dt, double container_radius) {
+StepTotals integrate_second_half(ParticleStore& p, double dt, double container_radius, double g, double b) {
   const double dtf = 0.5 * dt;
   const double dtfrotate = dtf / 0.4;
   return tbb::parallel_reduce(
-      tbb::blocked_range<size_t>(0, p.size(), kGrain), true,
-      [&](const tbb::blocked_range<size_t>& r, bool ok) {
+      tbb::blocked_range<size_t>(0, p.size(), kGrain), StepTotals{},
+      [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
         for (size_t k = r.begin(); k < r.end(); ++k) {
           if constexpr (kFrozen) {
             if (p.frozen[k]) continue;
@@ -224,13 +241,22 @@ bool integrate_second_half(ParticleStore& p, double dt, double container_radius)
           const Vec3& x = p.position[k];
           const double sum = x.x + x.y + x.z + p.velocity[k].x + p.velocity[k].y + p.velocity[k].z +
                              p.angular_velocity[k].x + p.angular_velocity[k].y + p.angular_velocity[k].z;
-          ok = ok && std::isfinite(sum);
+          t.ok = t.ok && std::isfinite(sum);
           if (container_radius > 0.0)
-            ok = ok && x.x * x.x + x.y * x.y < (container_radius + rad) * (container_radius + rad) && x.z > -rad;
+            t.ok = t.ok && x.x * x.x + x.y * x.y < (container_radius + rad) * (container_radius + rad) && x.z > -rad;
+          add_power(p, k, g, b, t);
         }
-        return ok;
+        return t;
       },
-      [](bool a, bool b) { return a && b; }, tbb::static_partitioner());
+      [](const StepTotals& x, const StepTotals& y) { return x + y; }, tbb::static_partitioner());
+}
+
+// The same totals without moving anything (after a force evaluation that starts a run).
+inline StepTotals step_power(const ParticleStore& p, double g, double b) {
+  StepTotals t;
+  for (size_t k = 0; k < p.size(); ++k)
+    if (!p.is_frozen(k)) add_power(p, k, g, b, t);
+  return t;
 }
 
 }  // namespace granpack

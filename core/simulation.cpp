@@ -31,6 +31,13 @@ void Simulation::insert(const std::vector<ParticleStore::NewParticle>& added) {
     Vec3& f = particles_.force.back();
     f = Vec3{0.0, 0.0, a.mass * -config_.gravity};
     f -= config_.drag * a.velocity;
+    if (a.frozen) continue;
+    // The ledger counts what the newcomers bring, and their share of the step power.
+    const double rad = 0.5 * a.diameter;
+    energy_.inserted_kinetic += 0.5 * a.mass * norm2(a.velocity) + 0.2 * a.mass * rad * rad * norm2(a.angular_velocity);
+    energy_.last_power += dot(f, a.velocity);
+    energy_.last_gravity += a.mass * -config_.gravity * a.velocity.z;
+    energy_.last_drag += -config_.drag * norm2(a.velocity);
   }
   if (particles_.has_frozen() != had_frozen) build_graph();
   // The neighbor finder sees the size change and rebuilds at the next step.
@@ -38,6 +45,7 @@ void Simulation::insert(const std::vector<ParticleStore::NewParticle>& added) {
 
 void Simulation::replace_particles(ParticleStore particles) {
   particles_ = std::move(particles);
+  energy_ = EnergyLedger{};  // the books start again with the loaded state
   pairs_ = PairList{};
   walls_ = WallContacts{};
   neighbors_.invalidate();
@@ -76,6 +84,7 @@ SimulationState Simulation::capture() const {
   s.drag = config_.drag;
   s.max_overlap = max_overlap_;
   s.set_up = set_up_;
+  s.energy = energy_;
   return s;
 }
 
@@ -87,6 +96,7 @@ void Simulation::restore(SimulationState s) {
   step_ = s.step;
   config_.drag = s.drag;
   max_overlap_ = s.max_overlap;
+  energy_ = s.energy;
   if (friction_ && config_.container) particles_.enable_wall_history();
   build_graph();
   set_up_ = s.set_up;
@@ -208,9 +218,9 @@ void Simulation::build_graph() {
   else graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] { integrate_first_half<false>(particles_, dt); }});
   add_force_stages(*graph_);
   if (frozen)
-    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { sound_ = integrate_second_half<true>(particles_, dt, R); }});
+    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { totals_ = integrate_second_half<true>(particles_, dt, R, config_.gravity, config_.drag); }});
   else
-    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { sound_ = integrate_second_half<false>(particles_, dt, R); }});
+    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { totals_ = integrate_second_half<false>(particles_, dt, R, config_.gravity, config_.drag); }});
   graph_->compile();
 
   add_force_stages(*force_graph_);
@@ -223,15 +233,82 @@ void Simulation::setup() {
   update_shear_ = true;
   set_up_ = true;
   check_sound(true);
+  const StepTotals t = step_power(particles_, config_.gravity, config_.drag);
+  if (!energy_.started) {
+    energy_.started = true;
+    // Particles inserted before the first step are already in inserted_kinetic.
+    energy_.kinetic_start = kinetic_energy() - energy_.inserted_kinetic;
+    energy_.elastic_start = elastic_energy();
+  }
+  energy_.last_power = t.power, energy_.last_gravity = t.gravity_power, energy_.last_drag = t.drag_power;
 }
 
 void Simulation::step(int64_t n) {
   if (!set_up_) setup();
+  const double half_dt = 0.5 * config_.dt;
   for (int64_t s = 0; s < n; ++s) {
     graph_->run();
     ++step_;
-    check_sound(sound_);
+    check_sound(totals_.ok);
+    energy_.work += half_dt * (energy_.last_power + totals_.power);
+    energy_.work_gravity += half_dt * (energy_.last_gravity + totals_.gravity_power);
+    energy_.work_drag += half_dt * (energy_.last_drag + totals_.drag_power);
+    energy_.last_power = totals_.power, energy_.last_gravity = totals_.gravity_power;
+    energy_.last_drag = totals_.drag_power;
   }
+}
+
+double Simulation::elastic_energy() const {
+  const auto& c = config_.contact;
+  const bool hertz = c.law == LawKind::hertz;
+  auto spring = [&](double overlap, double d, const Vec3* shear) {
+    // Hooke: kn delta^2 / 2 + kt s^2 / 2. Hertz: the normal potential of
+    // kn sqrt(delta/d) delta, 2/5 kn delta^(5/2) / sqrt(d); tangential kt f s^2 / 2.
+    const double f = hertz ? std::sqrt(overlap / d) : 1.0;
+    double e = hertz ? 0.4 * c.kn * overlap * overlap * f : 0.5 * c.kn * overlap * overlap;
+    if (shear) e += 0.5 * c.kt * f * norm2(*shear);
+    return e;
+  };
+  double e = 0.0;
+  const auto& p = particles_;
+  for (size_t k = 0; k < pairs_.size(); ++k) {
+    if (!pairs_.touching[k]) continue;
+    const uint32_t a = pairs_.i[k], b = pairs_.j[k];
+    const double radsum = 0.5 * (p.diameter[a] + p.diameter[b]);
+    const double overlap = radsum - norm(p.position[a] - p.position[b]);
+    if (overlap > 0) e += spring(overlap, radsum, friction_ ? &pairs_.shear[k] : nullptr);
+  }
+  if (config_.container && walls_.side.size() == p.size()) {
+    const double R = config_.container->radius;
+    for (size_t k = 0; k < p.size(); ++k) {
+      const double rad = 0.5 * p.diameter[k];
+      const Vec3 x = p.position[k];
+      if (walls_.side_touching[k]) {
+        const double overlap = rad - (R - std::hypot(x.x, x.y));
+        if (overlap > 0) e += spring(overlap, p.diameter[k], friction_ ? &p.wall_shear_side[k] : nullptr);
+      }
+      if (walls_.base_touching[k] && rad - x.z > 0)
+        e += spring(rad - x.z, p.diameter[k], friction_ ? &p.wall_shear_base[k] : nullptr);
+    }
+  }
+  return e;
+}
+
+EnergyBalance Simulation::energy_balance() const {
+  EnergyBalance b{};
+  b.kinetic = kinetic_energy();
+  b.elastic = elastic_energy();
+  b.gravity_work = energy_.work_gravity;
+  b.inserted_kinetic = energy_.inserted_kinetic;
+  b.initial = energy_.kinetic_start + energy_.elastic_start;
+  const double contact_work = energy_.work - energy_.work_gravity - energy_.work_drag;
+  b.dissipated_contacts = -contact_work - (b.elastic - energy_.elastic_start);
+  b.dissipated_drag = -energy_.work_drag;
+  const double input = b.gravity_work + b.inserted_kinetic + b.initial;
+  b.residual = input - (b.kinetic + b.elastic + b.dissipated_contacts + b.dissipated_drag);
+  const double scale = std::fabs(b.gravity_work) + b.inserted_kinetic + b.initial;
+  b.relative_residual = scale > 0 ? b.residual / scale : 0.0;
+  return b;
 }
 
 void Simulation::check_sound(bool finite_and_inside) const {

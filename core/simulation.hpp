@@ -35,6 +35,26 @@ struct ContactRecord {
 constexpr int64_t kSideWallId = -1;
 constexpr int64_t kBaseId = -2;
 
+// Energy bookkeeping since the particles were loaded or the campaign began: the work of
+// all forces integrated by the trapezoidal rule over the steps, with gravity's and
+// drag's shares, and the kinetic energy brought by inserted particles. It does not act
+// on the dynamics.
+struct EnergyLedger {
+  double kinetic_start = 0.0, elastic_start = 0.0;
+  double work = 0.0, work_gravity = 0.0, work_drag = 0.0;
+  double inserted_kinetic = 0.0;
+  double last_power = 0.0, last_gravity = 0.0, last_drag = 0.0;
+  bool started = false;
+};
+
+// The energy balance of SPEC.md section 6: work of gravity and insertion (plus the energy
+// at the start) = kinetic + elastic + dissipated; the residual is the integration error.
+struct EnergyBalance {
+  double kinetic, elastic, gravity_work, inserted_kinetic, initial;
+  double dissipated_contacts, dissipated_drag;
+  double residual, relative_residual;
+};
+
 // Everything that determines the future of a run, copied at a step boundary: what a
 // checkpoint holds. Restoring it continues the run to the bit.
 struct SimulationState {
@@ -46,6 +66,7 @@ struct SimulationState {
   double drag = 0.0;
   double max_overlap = 0.0;
   bool set_up = false;
+  EnergyLedger energy;
 };
 
 class Simulation {
@@ -63,6 +84,7 @@ class Simulation {
   const PairList& pairs() const { return pairs_; }
   const WallContacts& walls() const { return walls_; }
   NeighborFinder& neighbor_finder() { return neighbors_; }
+  long neighbor_rebuilds() const { return neighbors_.rebuild_count(); }
   PairList& mutable_pairs() { return pairs_; }
 
   // Append particles at rest or moving, not touching anything: their force is the body
@@ -94,6 +116,8 @@ class Simulation {
   double kinetic_energy() const;           // translational + rotational, deterministic sum
   double kinetic_energy_per_particle() const;
   double max_overlap() const { return max_overlap_; }  // of the last force evaluation, over d
+  double elastic_energy() const;                        // springs of the current contacts
+  EnergyBalance energy_balance() const;
   std::vector<ContactRecord> contacts() const;          // sorted by (i, j)
 
   std::vector<std::string> stage_names() const { return graph_->order(); }
@@ -117,7 +141,8 @@ class Simulation {
   bool friction_ = false;
   bool update_shear_ = true;
   bool set_up_ = false;
-  bool sound_ = true;
+  StepTotals totals_;
+  EnergyLedger energy_;
   double pair_overlap_ = 0.0, wall_overlap_ = 0.0, max_overlap_ = 0.0;
   int64_t step_ = 0;
   std::vector<std::pair<std::string, double>> retired_stage_seconds_;

@@ -185,7 +185,17 @@ class Runner {
     entry["particle_steps_per_second"] = wall > 0 ? particle_steps_phase_ / wall : 0.0;
     entry["particles"] = sim_.particles().size();
     entry["max_overlap"] = std::max(phase_overlap, sim_.max_overlap());
-    entry["errors"] = {{"max_overlap_over_d", entry["max_overlap"]}};
+    const EnergyBalance e = sim_.energy_balance();
+    entry["energy"] = {{"kinetic", e.kinetic},
+                       {"elastic", e.elastic},
+                       {"dissipated_contacts", e.dissipated_contacts},
+                       {"dissipated_drag", e.dissipated_drag},
+                       {"gravity_work", e.gravity_work},
+                       {"inserted_kinetic", e.inserted_kinetic},
+                       {"initial", e.initial},
+                       {"residual", e.residual}};
+    entry["errors"] = {{"max_overlap_over_d", entry["max_overlap"]},
+                       {"energy_balance_residual", e.relative_residual}};
     if (result.extra.contains("force_balance"))
       entry["errors"]["force_balance_residual"] = result.extra["force_balance"]["residual"];
     for (auto it = result.extra.begin(); it != result.extra.end(); ++it) entry[it.key()] = it.value();
@@ -300,6 +310,7 @@ class Runner {
                 {"particle_steps_per_second", wall > 0 ? particle_steps_before_ / wall : 0.0},
                 {"max_overlap_over_d", max_overlap},
                 {"state_bytes", sim_.state_bytes()},
+                {"neighbor_rebuilds", sim_.neighbor_rebuilds()},
                 {"peak_rss_bytes", peak_rss_bytes()},
                 {"stages", sim_.stage_names()},
                 {"stage_seconds", stage_seconds_json()},

@@ -50,6 +50,15 @@ TEST(Fits, VanelClementRecoversAAndL) {
   }
 }
 
+TEST(Fits, DegenerateDataNeverAbort) {
+  // All points at one depth: the Jacobian is rank-deficient; GSL must not abort.
+  Profile p;
+  for (int k = 0; k < 5; ++k) p.h.push_back(3.0), p.sigma.push_back(1.0);
+  const auto vc = fit_vanel_clement(p, kRhoG, 2.0);
+  EXPECT_TRUE(std::isfinite(vc.a));
+  EXPECT_TRUE(std::isfinite(vc.l));
+}
+
 TEST(Fits, Chi2DefinitionOfTheSpec) {
   EXPECT_DOUBLE_EQ(chi2({1, 2, 3}, {1, 2, 5}), 4.0 / 2.0);
 }

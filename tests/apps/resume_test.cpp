@@ -46,10 +46,20 @@ bool same_snapshots(const Snapshot& a, const Snapshot& b, std::string& why) {
   return true;
 }
 
-TEST(KillAndResume, BitIdenticalAfterRandomKills) {
-  const std::string campaign = temp("kr.json");
-  std::ofstream(campaign) << kCampaign;
-  const std::string ref_dir = temp("reference");
+// A sedimentation (S2 on a rough base) and a relax with drag.
+const char* kSedimentCampaign = R"({"name":"ks","seed":9,"container":{"radius":3.0,"base":"rough"},"phases":[
+  {"type":"sediment","count":60,"drag":0.2,"time":6.0},
+  {"type":"relax","ke_per_particle":1e-5,"max_time":60.0,"drag":0.2},
+  {"type":"measure","name":"final","plots":"none"}],
+  "checkpoint":{"every_steps":1500,"keep":2},"output":{"log_every_steps":1000}})";
+
+class KillAndResumeCampaigns : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(KillAndResumeCampaigns, BitIdenticalAfterRandomKills) {
+  const std::string tag = GetParam() == kCampaign ? "pour" : "sediment";
+  const std::string campaign = temp("kr-" + tag + ".json");
+  std::ofstream(campaign) << GetParam();
+  const std::string ref_dir = temp("reference-" + tag);
   fs::remove_all(ref_dir);
   const auto t0 = std::chrono::steady_clock::now();
   auto ref = test::run_granpack({"run", campaign, "--out", ref_dir, "--threads", "1"});
@@ -62,7 +72,7 @@ TEST(KillAndResume, BitIdenticalAfterRandomKills) {
   int resumed = 0, identical = 0;
   // Three interrupted rounds (a round whose run finished before its kill is not counted).
   for (int round = 0; round < 10 && resumed < 3; ++round) {
-    const std::string dir = temp("round" + std::to_string(round));
+    const std::string dir = temp(tag + "-round" + std::to_string(round));
     fs::remove_all(dir);
     auto first = test::run_granpack({"run", campaign, "--out", dir, "--threads", "1"},
                                     static_cast<int>(when(gen) * total_ms));
@@ -79,6 +89,8 @@ TEST(KillAndResume, BitIdenticalAfterRandomKills) {
   EXPECT_EQ(resumed, 3);
   EXPECT_EQ(identical, resumed);
 }
+
+INSTANTIATE_TEST_SUITE_P(PourAndSediment, KillAndResumeCampaigns, ::testing::Values(kCampaign, kSedimentCampaign));
 
 TEST(KillAndResume, DamagedNewestCheckpointFallsBackToTheOlderOne) {
   const std::string campaign = temp("kr2.json");

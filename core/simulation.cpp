@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "core/errors.hpp"
+#include "core/exact_sum.hpp"
 
 namespace granpack {
 
@@ -341,19 +342,20 @@ void Simulation::check_sound(bool finite_and_inside) const {
 
 double Simulation::kinetic_energy() const {
   const auto& p = particles_;
-  // Deterministic: a simple partitioner with a fixed grain splits the range the same way
-  // whatever the thread count.
-  return tbb::parallel_deterministic_reduce(
-      tbb::blocked_range<size_t>(0, p.size(), kGrain), 0.0,
-      [&](const tbb::blocked_range<size_t>& r, double sum) {
+  // Exact, order-independent sum: the relax threshold then sees the same bits whatever
+  // the thread count or the storage order of the particles.
+  const ExactSum sum = tbb::parallel_reduce(
+      tbb::blocked_range<size_t>(0, p.size(), kGrain), ExactSum{},
+      [&](const tbb::blocked_range<size_t>& r, ExactSum acc) {
         for (size_t k = r.begin(); k < r.end(); ++k) {
           const double rad = 0.5 * p.diameter[k];
-          sum += 0.5 * p.mass[k] * norm2(p.velocity[k]) +
-                 0.5 * (0.4 * p.mass[k] * rad * rad) * norm2(p.angular_velocity[k]);
+          acc.add(0.5 * p.mass[k] * norm2(p.velocity[k]) +
+                  0.5 * (0.4 * p.mass[k] * rad * rad) * norm2(p.angular_velocity[k]));
         }
-        return sum;
+        return acc;
       },
-      [](double a, double b) { return a + b; }, tbb::simple_partitioner());
+      [](ExactSum a, const ExactSum& b) { return a += b; });
+  return sum.value();
 }
 
 double Simulation::kinetic_energy_per_particle() const {

@@ -5,6 +5,7 @@
 
 #include <cstring>
 
+#include "core/exact_sum.hpp"
 #include "core/lammps_data.hpp"
 #include "core/simulation.hpp"
 #include "core/snapshot.hpp"
@@ -45,6 +46,45 @@ TEST(Determinism, BitwiseIdenticalForOneTwoAndFourThreads) {
     EXPECT_TRUE(same_bits(one.velocity, other.velocity)) << t << " threads";
     EXPECT_TRUE(same_bits(one.angular_velocity, other.angular_velocity)) << t << " threads";
   }
+}
+
+}  // namespace
+}  // namespace granpack
+
+namespace granpack {
+namespace {
+
+TEST(Determinism, StorageOrderDoesNotChangeTheTrajectory) {
+  // The same pack loaded in two different storage orders gives the same bits: every sum
+  // that steers the run is either fixed-order by id or exact.
+  auto data = read_lammps_data(std::string(GRANPACK_TEST_DATA) + "/settled-s2-n8000-r10.data");
+  for (auto& v : data.particles.velocity) v.z += 0.05;
+  ParticleStore reversed = data.particles;
+  std::vector<uint32_t> order(reversed.size());
+  for (size_t k = 0; k < order.size(); ++k) order[k] = static_cast<uint32_t>(order.size() - 1 - k);
+  reversed.permute(order);
+  Simulation a(settled_scene(), data.particles), b(settled_scene(), reversed);
+  a.step(200);
+  b.step(200);
+  const auto pa = sorted_by_id(a.particles()), pb = sorted_by_id(b.particles());
+  EXPECT_TRUE(same_bits(pa.position, pb.position));
+  EXPECT_TRUE(same_bits(pa.angular_velocity, pb.angular_velocity));
+  EXPECT_EQ(a.kinetic_energy(), b.kinetic_energy());
+}
+
+TEST(ExactSum, AnyGroupingGivesTheSameBits) {
+  std::vector<double> v;
+  for (int k = 0; k < 1000; ++k) v.push_back(std::pow(1.37, k % 60) * 1e-9 * (k % 7 + 1));
+  ExactSum forward, backward, halves_a, halves_b;
+  for (double x : v) forward.add(x);
+  for (auto it = v.rbegin(); it != v.rend(); ++it) backward.add(*it);
+  for (size_t k = 0; k < v.size(); ++k) (k < 500 ? halves_a : halves_b).add(v[k]);
+  halves_b += halves_a;
+  EXPECT_EQ(forward.value(), backward.value());
+  EXPECT_EQ(forward.value(), halves_b.value());
+  double plain = 0;
+  for (double x : v) plain += x;
+  EXPECT_NEAR(forward.value(), plain, 1e-12 * plain);
 }
 
 }  // namespace

@@ -1,0 +1,29 @@
+#pragma once
+// An order-independent sum of doubles: each term is rounded to a multiple of 2^-64 and
+// added as a 128-bit integer, so any grouping (threads, storage order, ranks) gives the
+// same bits. Terms must stay below 2^62 in magnitude (a kinetic energy that large has
+// failed the run's guards long before). Used where a sum steers the run (the relax
+// threshold), so that the trajectory cannot depend on how the sum was split.
+#include <cmath>
+
+namespace granpack {
+
+class ExactSum {
+ public:
+  void add(double x) {
+    const double scaled = std::nearbyint(std::fmax(std::fmin(x, kLimit), -kLimit) * kScale);
+    acc_ += static_cast<__int128>(scaled);
+  }
+  ExactSum& operator+=(const ExactSum& o) {
+    acc_ += o.acc_;
+    return *this;
+  }
+  double value() const { return static_cast<double>(acc_) / kScale; }
+
+ private:
+  static constexpr double kScale = 18446744073709551616.0;  // 2^64
+  static constexpr double kLimit = 4.6e18;                   // below 2^62
+  __int128 acc_ = 0;
+};
+
+}  // namespace granpack

@@ -57,12 +57,7 @@ void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
     auto f = h5::File::create(tmp);
     const auto& s = c.state;
     const auto& p = s.particles;
-    f.write("/particles/id", p.id);
-    f.write("/particles/position", flatten(p.position), 3);
-    f.write("/particles/velocity", flatten(p.velocity), 3);
-    f.write("/particles/angular_velocity", flatten(p.angular_velocity), 3);
-    f.write("/particles/diameter", p.diameter);
-    f.write("/particles/mass", p.mass);
+    write_particle_state(f, p);
     f.write("/particles/force", flatten(p.force), 3);
     f.write("/particles/torque", flatten(p.torque), 3);
     if (p.has_frozen()) f.write("/particles/frozen", p.frozen);

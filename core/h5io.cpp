@@ -145,23 +145,20 @@ hid_t open_attr(const std::string& path, hid_t file, const std::string& name) {
 }
 }  // namespace
 
-int64_t File::attr_int(const std::string& name) const {
-  hid_t a = open_attr(path_, id_, name);
-  int64_t v = 0;
-  herr_t st = H5Aread(a, H5T_NATIVE_INT64, &v);
+namespace {
+template <class T>
+T read_scalar_attr(const std::string& path, hid_t file, const std::string& name) {
+  hid_t a = open_attr(path, file, name);
+  T v{};
+  herr_t st = H5Aread(a, native_type<T>(), &v);
   H5Aclose(a);
-  if (st < 0) fail(path_, "cannot read attribute " + name);
+  if (st < 0) fail(path, "cannot read attribute " + name);
   return v;
 }
+}  // namespace
 
-double File::attr_double(const std::string& name) const {
-  hid_t a = open_attr(path_, id_, name);
-  double v = 0;
-  herr_t st = H5Aread(a, H5T_NATIVE_DOUBLE, &v);
-  H5Aclose(a);
-  if (st < 0) fail(path_, "cannot read attribute " + name);
-  return v;
-}
+int64_t File::attr_int(const std::string& name) const { return read_scalar_attr<int64_t>(path_, id_, name); }
+double File::attr_double(const std::string& name) const { return read_scalar_attr<double>(path_, id_, name); }
 
 std::string File::attr_string(const std::string& name) const {
   hid_t a = open_attr(path_, id_, name);

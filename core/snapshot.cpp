@@ -51,17 +51,21 @@ Snapshot take_snapshot(const Simulation& sim, const std::string& campaign_json, 
   return s;
 }
 
+void write_particle_state(h5::File& f, const ParticleStore& p) {
+  f.write("/particles/id", p.id);
+  f.write("/particles/position", flatten(p.position), 3);
+  f.write("/particles/velocity", flatten(p.velocity), 3);
+  f.write("/particles/angular_velocity", flatten(p.angular_velocity), 3);
+  f.write("/particles/diameter", p.diameter);
+  f.write("/particles/mass", p.mass);
+}
+
 void write_snapshot(const std::string& path, const Snapshot& s) {
   const std::string tmp = path + ".tmp";
   {
     auto f = h5::File::create(tmp);
     const auto& p = s.particles;
-    f.write("/particles/id", p.id);
-    f.write("/particles/position", flatten(p.position), 3);
-    f.write("/particles/velocity", flatten(p.velocity), 3);
-    f.write("/particles/angular_velocity", flatten(p.angular_velocity), 3);
-    f.write("/particles/diameter", p.diameter);
-    f.write("/particles/mass", p.mass);
+    write_particle_state(f, p);
     std::vector<uint8_t> frozen = p.has_frozen() ? p.frozen : std::vector<uint8_t>(p.size(), 0);
     f.write("/particles/frozen", frozen);
 

@@ -34,6 +34,13 @@ void write_xdmf(const std::string& h5_path, const Snapshot& s);
 // Sorts the particles of a store by id (a copy), as snapshots list them.
 ParticleStore sorted_by_id(const ParticleStore& p);
 
+namespace h5 {
+class File;
+}
+// Writes /particles/{id, position, velocity, angular_velocity, diameter, mass}, the
+// fields every particle file of granpack holds.
+void write_particle_state(h5::File& f, const ParticleStore& p);
+
 std::vector<double> flatten(const std::vector<Vec3>& v);
 std::vector<Vec3> unflatten(const std::vector<double>& v);
 

@@ -10,16 +10,7 @@
 namespace granpack {
 namespace {
 
-ParticleStore cluster(uint32_t seed) {
-  std::mt19937 gen(seed);
-  std::uniform_real_distribution<double> u(-0.5, 0.5);
-  ParticleStore s;
-  int64_t id = 1;
-  for (int i = 0; i < 4; ++i)
-    for (int j = 0; j < 4; ++j)
-      for (int k = 0; k < 4; ++k) s.append(test::sphere(id++, {1.02 * i, 1.02 * j, 1.02 * k}, {u(gen), u(gen), u(gen)}));
-  return s;
-}
+ParticleStore cluster(uint32_t seed) { return test::colliding_lattice(4, seed, false); }
 
 TEST(EnergyBalance, ElasticFrictionlessCollisionsConserveEnergy) {
   SceneConfig scene = test::free_scene(1e-5);

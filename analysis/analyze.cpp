@@ -376,6 +376,24 @@ json analyze(const std::vector<Snapshot>& snaps, const Options& opt) {
     double sat = 0;
     for (size_t k = 0; k < q; ++k) sat += prof.sigma[order[k]];
     sat /= static_cast<double>(q);
+    // Is there a depth-independent region at all? The slope of sigma(h) over that deepest
+    // quarter, against the hydrostatic slope rho g: a shallow pack is still hydrostatic
+    // there, and its Janssen asymptote is then only a lower bound.
+    double mh = 0, ms = 0;
+    for (size_t k = 0; k < q; ++k) mh += prof.h[order[k]], ms += prof.sigma[order[k]];
+    mh /= static_cast<double>(q), ms /= static_cast<double>(q);
+    double sxy = 0, sxx = 0;
+    for (size_t k = 0; k < q; ++k) {
+      const double dh = prof.h[order[k]] - mh;
+      sxy += dh * (prof.sigma[order[k]] - ms), sxx += dh * dh;
+    }
+    const double deep_slope = sxx > 0 ? sxy / sxx : 0.0;
+    fits["deep_slope_over_rho_g"] = deep_slope / rho_g;
+    fits["saturated"] = deep_slope < 0.25 * rho_g;
+    if (!fits["saturated"].get<bool>())
+      fits["note"] = "the stress still grows with depth in the deepest fitted slabs (slope " +
+                     std::to_string(deep_slope / rho_g) +
+                     " rho g): no depth-independent region; the asymptote and the fits are lower bounds";
     const double mu_eff = std::min(sc.mu, sc.mu_wall);
     auto kappa = [&](double l, double mu) { return mu > 0 && l > 0 ? sc.R / (2.0 * mu * l) : 0.0; };
     const auto j = fit_janssen(prof, rho_g, sat);

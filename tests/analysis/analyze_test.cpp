@@ -117,3 +117,20 @@ TEST(Analyze, ReportHasTheInterfaceKeys) {
 
 }  // namespace
 }  // namespace granpack::analysis
+
+namespace granpack::analysis {
+namespace {
+
+TEST(Analyze, AShallowHydrostaticColumnIsNotCalledSaturated) {
+  // The single column carries its full weight: sigma grows as rho g h all the way down.
+  const auto s = cubic_lattice(3.0, 0.5, 60);
+  Options o;
+  o.plots = false;
+  o.bottom_exclusion = 2.0;
+  const auto r = analyze({s}, o);
+  EXPECT_FALSE(r["fits"]["saturated"].get<bool>());
+  EXPECT_TRUE(r["fits"].contains("note"));
+}
+
+}  // namespace
+}  // namespace granpack::analysis

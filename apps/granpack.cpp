@@ -15,6 +15,7 @@
 
 #include "analysis/analyze.hpp"
 #include "core/checkpoint.hpp"
+#include "core/domain.hpp"
 #include "core/errors.hpp"
 #include "core/h5io.hpp"
 #include "core/snapshot.hpp"
@@ -37,18 +38,21 @@ int cmd_validate(const std::string& file) {
 
 int cmd_run(const std::string& file, std::string out, int threads, bool resume) {
   const CampaignConfig c = load_campaign(file);
+  Domain domain(MPI_COMM_WORLD);
   RunOptions o;
   o.out_dir = out.empty() ? c.output_dir : out;
   o.resume = resume;
-  o.progress_line = isatty(STDERR_FILENO) != 0;
+  o.progress_line = isatty(STDERR_FILENO) != 0 && domain.rank() == 0;
+  o.domain = &domain;
   const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  o.threads = threads > 0 ? threads : cores;
+  o.threads = threads > 0 ? threads : std::max(1, cores / domain.size());
   // Compute in an arena of o.threads; one more slot for the checkpoint writer beside it.
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(o.threads) + 1);
   tbb::task_arena compute(o.threads);
   int rc = 0;
   compute.execute([&] { rc = run_campaign(c, o); });
-  std::fprintf(stderr, "granpack: campaign \"%s\" %s; outputs in %s\n", c.name.c_str(),
+  if (domain.rank() == 0)
+    std::fprintf(stderr, "granpack: campaign \"%s\" %s; outputs in %s\n", c.name.c_str(),
                rc == 0 ? "completed" : "completed, but a relax phase hit its time limit", o.out_dir.c_str());
   return rc;
 }
@@ -96,7 +100,28 @@ int cmd_info(const std::string& file) {
 
 }  // namespace
 
+// MPI for the whole process: initialized first, finalized on every way out.
+struct MpiSession {
+  MpiSession(int& argc, char**& argv) {
+    int provided = 0;
+    MPI_Init_thread(&argc, &argv, MPI_THREAD_FUNNELED, &provided);
+  }
+  ~MpiSession() { MPI_Finalize(); }
+  static bool root() {
+    int r = 0;
+    MPI_Comm_rank(MPI_COMM_WORLD, &r);
+    return r == 0;
+  }
+};
+
+int run_main(int argc, char** argv);
+
 int main(int argc, char** argv) {
+  MpiSession mpi(argc, argv);
+  return run_main(argc, argv);
+}
+
+int run_main(int argc, char** argv) {
   CLI::App app{"granpack: discrete-element simulation of granular packings in silos"};
   app.require_subcommand(1);
   std::string campaign, out;
@@ -129,10 +154,10 @@ int main(int argc, char** argv) {
     if (*analyze) return cmd_analyze(snapshots, out);
     if (*info) return cmd_info(file);
   } catch (const InputError& e) {
-    std::fprintf(stderr, "granpack: error: %s\n", e.what());
+    if (MpiSession::root()) std::fprintf(stderr, "granpack: error: %s\n", e.what());
     return 2;
   } catch (const InstabilityError& e) {
-    std::fprintf(stderr, "granpack: unstable: %s; the last good checkpoint is kept\n", e.what());
+    if (MpiSession::root()) std::fprintf(stderr, "granpack: unstable: %s; the last good checkpoint is kept\n", e.what());
     return 3;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "granpack: error: %s\n", e.what());

@@ -92,9 +92,9 @@ double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt,
 // Side wall (cylinder of radius R) and base plane z = 0 against every mobile particle.
 template <class Law, bool kFriction, bool kFrozen>
 double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double R, double dt,
-                      bool update_shear) {
+                      bool update_shear, size_t n_owned) {
   return tbb::parallel_reduce(
-      tbb::blocked_range<size_t>(0, p.size(), kGrain), 0.0,
+      tbb::blocked_range<size_t>(0, n_owned, kGrain), 0.0,
       [&](const tbb::blocked_range<size_t>& r, double worst) {
         for (size_t k = r.begin(); k < r.end(); ++k) {
           if constexpr (kFrozen) {
@@ -146,8 +146,8 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double 
 // Sums each particle's contact forces and torques in canonical order: its pairs as j
 // (by partner id), then its pairs as i (summed by the pair kernel), then the walls.
 template <bool kFriction, bool kWalls>
-void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w) {
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, p.size(), kGrain), [&](const tbb::blocked_range<size_t>& r) {
+void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, size_t n_owned) {
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t k = r.begin(); k < r.end(); ++k) {
       Vec3 f, t;
       for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) {
@@ -174,8 +174,8 @@ void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w) 
 
 // Gravity -m g z and Stokes drag -b v, each compiled in only when the scene has it.
 template <bool kGravity, bool kDrag>
-void apply_body_forces(ParticleStore& p, double g, double b) {
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, p.size(), kGrain), [&](const tbb::blocked_range<size_t>& r) {
+void apply_body_forces(ParticleStore& p, double g, double b, size_t n_owned) {
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t k = r.begin(); k < r.end(); ++k) {
       if constexpr (kGravity) p.force[k].z += p.mass[k] * -g;
       if constexpr (kDrag) p.force[k] -= b * p.velocity[k];
@@ -185,10 +185,10 @@ void apply_body_forces(ParticleStore& p, double g, double b) {
 
 // Velocity Verlet as LAMMPS nve/sphere: half kick of v, drift of x, half kick of w.
 template <bool kFrozen>
-void integrate_first_half(ParticleStore& p, double dt) {
+void integrate_first_half(ParticleStore& p, double dt, size_t n_owned) {
   const double dtf = 0.5 * dt;
   const double dtfrotate = dtf / 0.4;
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, p.size(), kGrain), [&](const tbb::blocked_range<size_t>& r) {
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t k = r.begin(); k < r.end(); ++k) {
       if constexpr (kFrozen) {
         if (p.frozen[k]) continue;
@@ -223,11 +223,12 @@ inline void add_power(const ParticleStore& p, size_t k, double g, double b, Step
 // Second half kick. ok is false when some particle is not finite (or, with a container,
 // has left it: centre further out than one radius beyond the side wall or base).
 template <bool kFrozen>
-StepTotals integrate_second_half(ParticleStore& p, double dt, double container_radius, double g, double b) {
+StepTotals integrate_second_half(ParticleStore& p, double dt, double container_radius, double g, double b,
+                                 size_t n_owned) {
   const double dtf = 0.5 * dt;
   const double dtfrotate = dtf / 0.4;
   return tbb::parallel_reduce(
-      tbb::blocked_range<size_t>(0, p.size(), kGrain), StepTotals{},
+      tbb::blocked_range<size_t>(0, n_owned, kGrain), StepTotals{},
       [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
         for (size_t k = r.begin(); k < r.end(); ++k) {
           if constexpr (kFrozen) {
@@ -252,9 +253,9 @@ StepTotals integrate_second_half(ParticleStore& p, double dt, double container_r
 }
 
 // The same totals without moving anything (after a force evaluation that starts a run).
-inline StepTotals step_power(const ParticleStore& p, double g, double b) {
+inline StepTotals step_power(const ParticleStore& p, double g, double b, size_t n_owned) {
   StepTotals t;
-  for (size_t k = 0; k < p.size(); ++k)
+  for (size_t k = 0; k < n_owned; ++k)
     if (!p.is_frozen(k)) add_power(p, k, g, b, t);
   return t;
 }

@@ -67,14 +67,33 @@ CellGrid make_grid(const ParticleStore& p, double cell) {
 
 }  // namespace
 
-void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_history) {
+void sort_by_cell(ParticleStore& p, double cell) {
+  if (p.size() == 0) return;
+  CellGrid grid = make_grid(p, cell);
+  const size_t ncells = static_cast<size_t>(grid.nx) * grid.ny * grid.nz;
+  std::vector<uint32_t> start(ncells + 1, 0), cell_of(p.size());
+  for (size_t k = 0; k < p.size(); ++k) cell_of[k] = static_cast<uint32_t>(grid.index(p.position[k]));
+  for (uint32_t c : cell_of) ++start[c + 1];
+  std::partial_sum(start.begin(), start.end(), start.begin());
+  std::vector<uint32_t> order(p.size());
+  for (size_t k = 0; k < p.size(); ++k) order[start[cell_of[k]]++] = static_cast<uint32_t>(k);
+  p.permute(order);
+}
+
+void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_history, size_t n_owned,
+                             const std::vector<PairHistory>* carried) {
   ++rebuilds_;
   const size_t n = p.size();
+  n_owned = std::min(n_owned, n);
+  const bool ghosts = n_owned < n;
 
   // Tangential history of the old list, keyed by (lower id, higher id).
   std::unordered_map<uint64_t, Vec3> history;
   auto key = [](int64_t a, int64_t b) { return (static_cast<uint64_t>(a) << 32) | static_cast<uint64_t>(b); };
-  if (with_history) {
+  if (with_history && carried) {
+    history.reserve(carried->size());
+    for (const auto& h : *carried) history.emplace(key(h.i, h.j), h.shear);
+  } else if (with_history) {
     history.reserve(pairs.size());
     for (size_t k = 0; k < pairs.size(); ++k)
       if (pairs.touching[k]) history.emplace(key(p.id[pairs.i[k]], p.id[pairs.j[k]]), pairs.shear[k]);
@@ -94,11 +113,17 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
   for (uint32_t c : cell_of) ++grid.start[c + 1];
   std::partial_sum(grid.start.begin(), grid.start.end(), grid.start.begin());
   std::vector<uint32_t> order(n);
-  {
+  if (!ghosts) {
+    std::vector<uint32_t> fill(grid.start.begin(), grid.start.end() - 1);
+    for (size_t k = 0; k < n; ++k) order[fill[cell_of[k]]++] = static_cast<uint32_t>(k);
+    p.permute(order);
+  } else {
+    // Keep the order (owned first, then ghosts); the cells index into `order`.
     std::vector<uint32_t> fill(grid.start.begin(), grid.start.end() - 1);
     for (size_t k = 0; k < n; ++k) order[fill[cell_of[k]]++] = static_cast<uint32_t>(k);
   }
-  p.permute(order);
+  // by_cell[s] is the particle at sorted position s (identity order when reordered).
+  auto at = [&](uint32_t s) { return ghosts ? order[s] : s; };
 
   // Pair search in fixed chunks, concatenated in chunk order: thread-count independent.
   constexpr size_t kChunk = 512;
@@ -109,6 +134,7 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
     auto& out = found[c];
     for (size_t a = c * kChunk; a < std::min(n, (c + 1) * kChunk); ++a) {
       const Vec3 xa = p.position[a];
+      const bool a_ghost = a >= n_owned;
       const int cx = grid.coord(xa.x, grid.lo.x, grid.nx);
       const int cy = grid.coord(xa.y, grid.lo.y, grid.ny);
       const int cz = grid.coord(xa.z, grid.lo.z, grid.nz);
@@ -116,8 +142,10 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
         for (int y = std::max(0, cy - 1); y <= std::min(grid.ny - 1, cy + 1); ++y)
           for (int x = std::max(0, cx - 1); x <= std::min(grid.nx - 1, cx + 1); ++x) {
             const size_t cell = (static_cast<size_t>(z) * grid.ny + y) * grid.nx + x;
-            for (uint32_t b = grid.start[cell]; b < grid.start[cell + 1]; ++b) {
+            for (uint32_t sb = grid.start[cell]; sb < grid.start[cell + 1]; ++sb) {
+              const uint32_t b = at(sb);
               if (p.id[b] <= p.id[a]) continue;
+              if (a_ghost && b >= n_owned) continue;  // two ghosts: another rank's pair
               if (frozen && p.frozen[a] && p.frozen[b]) continue;
               const double cut = 0.5 * (p.diameter[a] + p.diameter[b]) + skin_;
               if (norm2(xa - p.position[b]) < cut * cut) out.emplace_back(static_cast<uint32_t>(a), b);

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "core/contact_law.hpp"
+#include "core/domain.hpp"
 #include "core/particles.hpp"
 
 namespace granpack {
@@ -36,8 +37,12 @@ class NeighborFinder {
   double skin() const { return skin_; }
   // True when some particle moved more than half the skin since the last rebuild.
   bool needs_rebuild(const ParticleStore& p) const;
-  // Reorders the particles by cell and rebuilds the pairs; keeps history when asked.
-  void rebuild(ParticleStore& p, PairList& pairs, bool with_history);
+  // Reorders the particles by cell (unless the store holds ghosts, which must stay
+  // behind the n_owned owned particles in their order) and rebuilds the pairs, except
+  // those between two ghosts; keeps the history of touching pairs when asked, from the
+  // old list or, after a migration, from `carried`.
+  void rebuild(ParticleStore& p, PairList& pairs, bool with_history, size_t n_owned = SIZE_MAX,
+               const std::vector<PairHistory>* carried = nullptr);
   long rebuild_count() const { return rebuilds_; }
   // Forces a rebuild at the next check (after particles were replaced).
   void invalidate() { x_at_build_.clear(); }
@@ -51,6 +56,9 @@ class NeighborFinder {
   std::vector<Vec3> x_at_build_;
   long rebuilds_ = 0;
 };
+
+// Sorts the particles by cell (z-major), stably: the order depends on positions only.
+void sort_by_cell(ParticleStore& p, double cell);
 
 // Rebuilds the per-particle indexing (i_offsets, j_offsets, j_entries) from the pairs,
 // which must be sorted by i; throws std::invalid_argument otherwise.

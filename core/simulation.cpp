@@ -12,8 +12,11 @@
 
 namespace granpack {
 
-Simulation::Simulation(SceneConfig config, ParticleStore particles)
-    : config_(std::move(config)), particles_(std::move(particles)), neighbors_(config_.skin) {
+Simulation::Simulation(SceneConfig config, ParticleStore particles, Domain* domain)
+    : config_(std::move(config)), particles_(std::move(particles)), neighbors_(config_.skin), domain_(domain) {
+  // Under MPI, rank 0 starts with every particle; the first rebuild distributes them.
+  if (parallel() && domain_->rank() != 0) particles_.filter(std::vector<uint8_t>(particles_.size(), 0));
+  n_owned_ = particles_.size();
   friction_ = config_.contact.has_friction();
   if (friction_ && config_.container) particles_.enable_wall_history();
   build_graph();
@@ -27,6 +30,20 @@ void Simulation::particles_changed() {
 
 void Simulation::insert(const std::vector<ParticleStore::NewParticle>& added) {
   const bool had_frozen = particles_.has_frozen();
+  // Every rank sees the same list: all enable the frozen handling together.
+  if (!had_frozen && std::any_of(added.begin(), added.end(), [](const auto& a) { return a.frozen; })) {
+    particles_.enable_frozen();
+    build_graph();
+  }
+  // Under MPI every rank computes the same insertion; rank 0 takes the particles in (as
+  // owned, before its ghosts) and the next rebuild, which the size change forces,
+  // moves them to their slabs.
+  if (parallel() && domain_->rank() != 0) return;
+  if (parallel() && n_owned_ < particles_.size()) {
+    std::vector<uint8_t> keep(particles_.size(), 0);
+    std::fill(keep.begin(), keep.begin() + n_owned_, 1);
+    particles_.filter(keep);
+  }
   for (const auto& a : added) {
     particles_.append(a);
     Vec3& f = particles_.force.back();
@@ -40,12 +57,55 @@ void Simulation::insert(const std::vector<ParticleStore::NewParticle>& added) {
     energy_.last_gravity += a.mass * -config_.gravity * a.velocity.z;
     energy_.last_drag += -config_.drag * norm2(a.velocity);
   }
-  if (particles_.has_frozen() != had_frozen) build_graph();
-  // The neighbor finder sees the size change and rebuilds at the next step.
+  n_owned_ = particles_.size();
+  neighbors_.invalidate();  // rebuild (and, under MPI, redistribute) at the next step
+}
+
+// Migration, balancing and new ghosts at a rebuild: the history of every touching pair
+// travels by id pair, the owned particles are sorted by cell, the ghosts appended behind.
+void Simulation::refresh_decomposition() {
+  std::vector<PairHistory> history;
+  if (friction_)
+    for (size_t k = 0; k < pairs_.size(); ++k)
+      if (pairs_.touching[k]) history.push_back({particles_.id[pairs_.i[k]], particles_.id[pairs_.j[k]], pairs_.shear[k]});
+  std::vector<uint8_t> keep(particles_.size(), 0);
+  std::fill(keep.begin(), keep.begin() + n_owned_, 1);
+  particles_.filter(keep);
+  domain_->balance(particles_);
+  domain_->migrate(particles_, history);
+  double dmax = 0.0;
+  for (double d : particles_.diameter) dmax = std::max(dmax, d);
+  dmax = domain_->max(dmax);
+  sort_by_cell(particles_, std::max(dmax + config_.skin, 1e-12));
+  n_owned_ = particles_.size();
+  domain_->build_ghosts(particles_, dmax + config_.skin);
+  neighbors_.rebuild(particles_, pairs_, friction_, n_owned_, &history);
+}
+
+int64_t Simulation::global_particle_count() const {
+  return domain_ ? domain_->sum(static_cast<int64_t>(owned_count())) : static_cast<int64_t>(particles_.size());
+}
+
+int64_t Simulation::global_max_id() const {
+  int64_t m = 0;
+  for (size_t k = 0; k < owned_count(); ++k) m = std::max(m, particles_.id[k]);
+  return domain_ ? domain_->max_int(m) : m;
+}
+
+ParticleStore Simulation::particles_between(double zlo, double zhi) const {
+  if (domain_) return domain_->gather_near(particles_, owned_count(), zlo, zhi);
+  ParticleStore out;
+  for (size_t k = 0; k < particles_.size(); ++k)
+    if (particles_.position[k].z >= zlo && particles_.position[k].z < zhi)
+      out.append({particles_.id[k], particles_.position[k], particles_.velocity[k], particles_.angular_velocity[k],
+                  particles_.diameter[k], particles_.mass[k], particles_.is_frozen(k)});
+  return out;
 }
 
 void Simulation::replace_particles(ParticleStore particles) {
   particles_ = std::move(particles);
+  if (parallel() && domain_->rank() != 0) particles_.filter(std::vector<uint8_t>(particles_.size(), 0));
+  n_owned_ = particles_.size();
   energy_ = EnergyLedger{};  // the books start again with the loaded state
   pairs_ = PairList{};
   walls_ = WallContacts{};
@@ -91,6 +151,7 @@ SimulationState Simulation::capture() const {
 
 void Simulation::restore(SimulationState s) {
   particles_ = std::move(s.particles);
+  n_owned_ = particles_.size();
   pairs_ = std::move(s.pairs);
   walls_ = std::move(s.walls);
   neighbors_.set_positions_at_build(std::move(s.positions_at_build));
@@ -120,28 +181,29 @@ std::function<double()> pair_stage(ParticleStore& p, PairList& pl, Law law, doub
 
 template <class Law, bool kFriction>
 std::function<double()> wall_stage(ParticleStore& p, WallContacts& w, Law law, double R, double dt,
-                                   const bool& update, bool frozen) {
+                                   const bool& update, bool frozen, const size_t& n) {
   if (frozen)
-    return [&p, &w, law, R, dt, &update] { return evaluate_walls<Law, kFriction, true>(p, w, law, R, dt, update); };
-  return [&p, &w, law, R, dt, &update] { return evaluate_walls<Law, kFriction, false>(p, w, law, R, dt, update); };
+    return [&p, &w, law, R, dt, &update, &n] { return evaluate_walls<Law, kFriction, true>(p, w, law, R, dt, update, n); };
+  return [&p, &w, law, R, dt, &update, &n] { return evaluate_walls<Law, kFriction, false>(p, w, law, R, dt, update, n); };
 }
 
 template <class Factor>
 void make_contact_stages(const ContactParams& c, bool friction, ParticleStore& p, PairList& pl,
                          WallContacts& w, const std::optional<Container>& box, double dt, const bool& update,
-                         bool frozen, std::function<double()>& pairs, std::function<double()>& walls) {
+                         bool frozen, const size_t& n_owned, std::function<double()>& pairs,
+                         std::function<double()>& walls) {
   if (friction) {
     using Law = SpringDashpot<Factor, true>;
     pairs = pair_stage<Law, true>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu), dt, update, frozen);
     if (box)
       walls = wall_stage<Law, true>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu_wall), box->radius, dt,
-                                    update, frozen);
+                                    update, frozen, n_owned);
   } else {
     using Law = SpringDashpot<Factor, false>;
     pairs = pair_stage<Law, false>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), dt, update, frozen);
     if (box)
       walls = wall_stage<Law, false>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), box->radius, dt, update,
-                                     frozen);
+                                     frozen, n_owned);
   }
 }
 
@@ -153,17 +215,22 @@ void Simulation::add_force_stages(StepGraph& g) {
   std::function<double()> pair_fn, wall_fn;
   if (config_.contact.law == LawKind::hooke)
     make_contact_stages<HookeFactor>(config_.contact, friction_, particles_, pairs_, walls_, config_.container,
-                                     config_.dt, update_shear_, frozen, pair_fn, wall_fn);
+                                     config_.dt, update_shear_, frozen, n_owned_, pair_fn, wall_fn);
   else
     make_contact_stages<HertzFactor>(config_.contact, friction_, particles_, pairs_, walls_, config_.container,
-                                     config_.dt, update_shear_, frozen, pair_fn, wall_fn);
+                                     config_.dt, update_shear_, frozen, n_owned_, pair_fn, wall_fn);
 
   g.add({"neighbors", {}, {"positions"}, {"pair_list"}, [this] {
-           if (neighbors_.needs_rebuild(particles_)) {
-             neighbors_.rebuild(particles_, pairs_, friction_);
+           bool rebuild = neighbors_.needs_rebuild(particles_);
+           if (parallel()) rebuild = domain_->any(rebuild);
+           if (rebuild) {
+             if (parallel()) refresh_decomposition();
+             else neighbors_.rebuild(particles_, pairs_, friction_);
              // The rebuild reordered the particles: wall results start afresh (the wall
              // history moved with the particles; touching contacts are recomputed now).
              walls_.resize(particles_.size());
+           } else if (parallel()) {
+             domain_->update_ghosts(particles_, n_owned_);
            }
            if (walls_.side.size() != particles_.size()) walls_.resize(particles_.size());
          }});
@@ -178,10 +245,10 @@ void Simulation::add_force_stages(StepGraph& g) {
   std::vector<std::string> gather_out{"contact_forces"};
   if (!body) gather_out.push_back("forces");
   std::function<void()> gather;
-  if (friction_ && walls) gather = [this] { gather_forces<true, true>(particles_, pairs_, walls_); };
-  else if (friction_) gather = [this] { gather_forces<true, false>(particles_, pairs_, walls_); };
-  else if (walls) gather = [this] { gather_forces<false, true>(particles_, pairs_, walls_); };
-  else gather = [this] { gather_forces<false, false>(particles_, pairs_, walls_); };
+  if (friction_ && walls) gather = [this] { gather_forces<true, true>(particles_, pairs_, walls_, n_owned_); };
+  else if (friction_) gather = [this] { gather_forces<true, false>(particles_, pairs_, walls_, n_owned_); };
+  else if (walls) gather = [this] { gather_forces<false, true>(particles_, pairs_, walls_, n_owned_); };
+  else gather = [this] { gather_forces<false, false>(particles_, pairs_, walls_, n_owned_); };
   g.add({"gather", {"pair_contacts"}, {"wall_contacts"}, gather_out, [this, gather] {
            gather();
            max_overlap_ = std::max(pair_overlap_, wall_overlap_);
@@ -191,9 +258,9 @@ void Simulation::add_force_stages(StepGraph& g) {
     const double gr = config_.gravity, b = config_.drag;
     std::function<void()> fn;
     std::string name;
-    if (gr != 0.0 && b != 0.0) fn = [this, gr, b] { apply_body_forces<true, true>(particles_, gr, b); }, name = "body_forces(gravity,drag)";
-    else if (gr != 0.0) fn = [this, gr, b] { apply_body_forces<true, false>(particles_, gr, b); }, name = "body_forces(gravity)";
-    else fn = [this, gr, b] { apply_body_forces<false, true>(particles_, gr, b); }, name = "body_forces(drag)";
+    if (gr != 0.0 && b != 0.0) fn = [this, gr, b] { apply_body_forces<true, true>(particles_, gr, b, n_owned_); }, name = "body_forces(gravity,drag)";
+    else if (gr != 0.0) fn = [this, gr, b] { apply_body_forces<true, false>(particles_, gr, b, n_owned_); }, name = "body_forces(gravity)";
+    else fn = [this, gr, b] { apply_body_forces<false, true>(particles_, gr, b, n_owned_); }, name = "body_forces(drag)";
     g.add({name, {"contact_forces"}, {}, {"forces"}, fn});
   }
 }
@@ -215,13 +282,13 @@ void Simulation::build_graph() {
   const double dt = config_.dt;
   const double R = config_.container ? config_.container->radius : 0.0;
 
-  if (frozen) graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] { integrate_first_half<true>(particles_, dt); }});
-  else graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] { integrate_first_half<false>(particles_, dt); }});
+  if (frozen) graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] { integrate_first_half<true>(particles_, dt, n_owned_); }});
+  else graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] { integrate_first_half<false>(particles_, dt, n_owned_); }});
   add_force_stages(*graph_);
   if (frozen)
-    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { totals_ = integrate_second_half<true>(particles_, dt, R, config_.gravity, config_.drag); }});
+    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { totals_ = integrate_second_half<true>(particles_, dt, R, config_.gravity, config_.drag, n_owned_); }});
   else
-    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { totals_ = integrate_second_half<false>(particles_, dt, R, config_.gravity, config_.drag); }});
+    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { totals_ = integrate_second_half<false>(particles_, dt, R, config_.gravity, config_.drag, n_owned_); }});
   graph_->compile();
 
   add_force_stages(*force_graph_);
@@ -233,8 +300,9 @@ void Simulation::setup() {
   force_graph_->run();
   update_shear_ = true;
   set_up_ = true;
-  check_sound(true);
-  const StepTotals t = step_power(particles_, config_.gravity, config_.drag);
+  if (parallel()) max_overlap_ = domain_->max(max_overlap_);
+  check_sound(parallel() ? !domain_->any(false) : true);
+  const StepTotals t = step_power(particles_, config_.gravity, config_.drag, n_owned_);
   if (!energy_.started) {
     energy_.started = true;
     // Particles inserted before the first step are already in inserted_kinetic.
@@ -250,6 +318,12 @@ void Simulation::step(int64_t n) {
   for (int64_t s = 0; s < n; ++s) {
     graph_->run();
     ++step_;
+    if (parallel()) {
+      // Every rank stops together, with the same message source: the overlap and the
+      // soundness are agreed first.
+      max_overlap_ = domain_->max(max_overlap_);
+      totals_.ok = !domain_->any(!totals_.ok);
+    }
     check_sound(totals_.ok);
     energy_.work += half_dt * (energy_.last_power + totals_.power);
     energy_.work_gravity += half_dt * (energy_.last_gravity + totals_.gravity_power);
@@ -273,7 +347,7 @@ double Simulation::elastic_energy() const {
   double e = 0.0;
   const auto& p = particles_;
   for (size_t k = 0; k < pairs_.size(); ++k) {
-    if (!pairs_.touching[k]) continue;
+    if (!pairs_.touching[k] || pairs_.i[k] >= n_owned_) continue;
     const uint32_t a = pairs_.i[k], b = pairs_.j[k];
     const double radsum = 0.5 * (p.diameter[a] + p.diameter[b]);
     const double overlap = radsum - norm(p.position[a] - p.position[b]);
@@ -281,7 +355,7 @@ double Simulation::elastic_energy() const {
   }
   if (config_.container && walls_.side.size() == p.size()) {
     const double R = config_.container->radius;
-    for (size_t k = 0; k < p.size(); ++k) {
+    for (size_t k = 0; k < n_owned_; ++k) {
       const double rad = 0.5 * p.diameter[k];
       const Vec3 x = p.position[k];
       if (walls_.side_touching[k]) {
@@ -292,19 +366,23 @@ double Simulation::elastic_energy() const {
         e += spring(rad - x.z, p.diameter[k], friction_ ? &p.wall_shear_base[k] : nullptr);
     }
   }
-  return e;
+  return parallel() ? domain_->sum(e) : e;
 }
 
 EnergyBalance Simulation::energy_balance() const {
   EnergyBalance b{};
   b.kinetic = kinetic_energy();
   b.elastic = elastic_energy();
-  b.gravity_work = energy_.work_gravity;
-  b.inserted_kinetic = energy_.inserted_kinetic;
-  b.initial = energy_.kinetic_start + energy_.elastic_start;
-  const double contact_work = energy_.work - energy_.work_gravity - energy_.work_drag;
-  b.dissipated_contacts = -contact_work - (b.elastic - energy_.elastic_start);
-  b.dissipated_drag = -energy_.work_drag;
+  // Each rank books its own particles' work; the totals are the sums.
+  EnergyLedger l = energy_;
+  if (parallel())
+    for (double* v : {&l.work, &l.work_gravity, &l.work_drag, &l.inserted_kinetic}) *v = domain_->sum(*v);
+  b.gravity_work = l.work_gravity;
+  b.inserted_kinetic = l.inserted_kinetic;
+  b.initial = l.kinetic_start + l.elastic_start;
+  const double contact_work = l.work - l.work_gravity - l.work_drag;
+  b.dissipated_contacts = -contact_work - (b.elastic - l.elastic_start);
+  b.dissipated_drag = -l.work_drag;
   const double input = b.gravity_work + b.inserted_kinetic + b.initial;
   b.residual = input - (b.kinetic + b.elastic + b.dissipated_contacts + b.dissipated_drag);
   const double scale = std::fabs(b.gravity_work) + b.inserted_kinetic + b.initial;
@@ -345,7 +423,7 @@ double Simulation::kinetic_energy() const {
   // Exact, order-independent sum: the relax threshold then sees the same bits whatever
   // the thread count or the storage order of the particles.
   const ExactSum sum = tbb::parallel_reduce(
-      tbb::blocked_range<size_t>(0, p.size(), kGrain), ExactSum{},
+      tbb::blocked_range<size_t>(0, n_owned_, kGrain), ExactSum{},
       [&](const tbb::blocked_range<size_t>& r, ExactSum acc) {
         for (size_t k = r.begin(); k < r.end(); ++k) {
           const double rad = 0.5 * p.diameter[k];
@@ -355,11 +433,13 @@ double Simulation::kinetic_energy() const {
         return acc;
       },
       [](ExactSum a, const ExactSum& b) { return a += b; });
-  return sum.value();
+  return parallel() ? domain_->sum(sum).value() : sum.value();
 }
 
 double Simulation::kinetic_energy_per_particle() const {
-  const size_t n = particles_.mobile_count();
+  int64_t n = 0;
+  for (size_t k = 0; k < n_owned_; ++k) n += !particles_.is_frozen(k);
+  if (parallel()) n = domain_->sum(n);
   return n == 0 ? 0.0 : kinetic_energy() / static_cast<double>(n);
 }
 
@@ -367,7 +447,7 @@ std::vector<ContactRecord> Simulation::contacts() const {
   const auto& p = particles_;
   std::vector<ContactRecord> out;
   for (size_t k = 0; k < pairs_.size(); ++k) {
-    if (!pairs_.touching[k]) continue;
+    if (!pairs_.touching[k] || pairs_.i[k] >= n_owned_) continue;  // each pair once: by the owner of i
     const uint32_t a = pairs_.i[k], b = pairs_.j[k];
     const Vec3 del = p.position[a] - p.position[b];
     const double r = norm(del);
@@ -379,7 +459,7 @@ std::vector<ContactRecord> Simulation::contacts() const {
   }
   if (config_.container && walls_.side.size() == p.size()) {
     const double R = config_.container->radius;
-    for (size_t k = 0; k < p.size(); ++k) {
+    for (size_t k = 0; k < n_owned_; ++k) {
       const Vec3 x = p.position[k];
       if (walls_.side_touching[k]) {
         const double rho = std::hypot(x.x, x.y);
@@ -392,14 +472,18 @@ std::vector<ContactRecord> Simulation::contacts() const {
                        friction_ ? p.wall_shear_base[k] : Vec3{}});
     }
   }
-  std::sort(out.begin(), out.end(), [](const ContactRecord& x, const ContactRecord& y) {
+  sort_contacts(out);
+  return out;
+}
+
+void sort_contacts(std::vector<ContactRecord>& c) {
+  std::sort(c.begin(), c.end(), [](const ContactRecord& x, const ContactRecord& y) {
     if (x.i != y.i) return x.i < y.i;
     // walls (negative j) after the particle partners
     const bool xw = x.j < 0, yw = y.j < 0;
     if (xw != yw) return yw;
     return xw ? x.j > y.j : x.j < y.j;
   });
-  return out;
 }
 
 double largest_safe_timestep(const ContactParams& c, double lightest_mass) {

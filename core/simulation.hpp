@@ -9,6 +9,7 @@
 
 #include "core/container.hpp"
 #include "core/contact_law.hpp"
+#include "core/domain.hpp"
 #include "core/kernels.hpp"
 #include "core/neighbor.hpp"
 #include "core/particles.hpp"
@@ -31,6 +32,9 @@ struct ContactRecord {
   int64_t i, j;
   Vec3 force_normal, force_tangential, point, shear;
 };
+
+// Snapshot order: by i, then particle partners by id, then side wall, then base.
+void sort_contacts(std::vector<ContactRecord>& c);
 
 constexpr int64_t kSideWallId = -1;
 constexpr int64_t kBaseId = -2;
@@ -71,12 +75,22 @@ struct SimulationState {
 
 class Simulation {
  public:
-  Simulation(SceneConfig config, ParticleStore particles);
+  // domain: the MPI decomposition (null: this process holds every particle).
+  Simulation(SceneConfig config, ParticleStore particles, Domain* domain = nullptr);
   Simulation(const Simulation&) = delete;
   Simulation& operator=(const Simulation&) = delete;
 
   const SceneConfig& config() const { return config_; }
+  // The local particles: the owned ones [0, owned_count()), then ghosts.
   const ParticleStore& particles() const { return particles_; }
+  size_t owned_count() const { return parallel() ? n_owned_ : particles_.size(); }
+  bool parallel() const { return domain_ && domain_->parallel(); }
+  Domain* domain() const { return domain_; }
+  // Over all ranks.
+  int64_t global_particle_count() const;
+  int64_t global_max_id() const;
+  // Every rank's owned particles with zlo <= z < zhi (for insertion), on every rank.
+  ParticleStore particles_between(double zlo, double zhi) const;
   // Mutable access for protocols; call particles_changed() after adding or removing.
   ParticleStore& mutable_particles() { return particles_; }
   void particles_changed();
@@ -142,6 +156,9 @@ class Simulation {
   bool update_shear_ = true;
   bool set_up_ = false;
   StepTotals totals_;
+  Domain* domain_ = nullptr;
+  size_t n_owned_ = 0;
+  void refresh_decomposition();
   EnergyLedger energy_;
   double pair_overlap_ = 0.0, wall_overlap_ = 0.0, max_overlap_ = 0.0;
   int64_t step_ = 0;

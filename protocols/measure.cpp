@@ -21,9 +21,10 @@ class MeasurePhase : public Phase {
   void begin(PhaseContext& ctx) override {
     if (!ctx.sim.is_set_up()) ctx.sim.setup();
     namespace fs = std::filesystem;
-    fs::create_directories(fs::path(ctx.out_dir) / "snapshots");
+    if (!ctx.sim.parallel() || ctx.sim.domain()->rank() == 0) fs::create_directories(fs::path(ctx.out_dir) / "snapshots");
     const std::string path = (fs::path(ctx.out_dir) / "snapshots" / (name_ + ".h5")).string();
-    const Snapshot snap = take_snapshot(ctx.sim, ctx.campaign.filled.dump(), name_);
+    const Snapshot snap = take_snapshot(ctx.sim, ctx.campaign.filled.dump(), name_);  // gathered to rank 0
+    if (ctx.sim.parallel() && ctx.sim.domain()->rank() != 0) return;
     write_snapshot(path, snap);
     write_xdmf(path, snap);
     const std::string report_dir = (fs::path(ctx.out_dir) / "report" / name_).string();

@@ -46,10 +46,10 @@ class PourPhase : public Phase {
     const CylinderRegion region{p_.radius, top - p_.thickness, top};
     const CounterRandom rng(p_.seed, RandomPurpose::pour);
     const uint64_t group_key = (static_cast<uint64_t>(p_.phase_index) << 40) | static_cast<uint64_t>(group_);
-    auto spots = place_random(ctx.sim.particles(), region, static_cast<size_t>(want), p_.diameter, rng, group_key,
+    auto spots = place_random(ctx.sim.particles_between(region.zlo - 2.0 * p_.diameter, region.zhi + 2.0 * p_.diameter), region, static_cast<size_t>(want), p_.diameter, rng, group_key,
                               static_cast<size_t>(100 * want + 100));
     std::vector<ParticleStore::NewParticle> added;
-    int64_t next_id = ctx.sim.particles().size() ? ctx.sim.particles().max_id() + 1 : 1;
+    int64_t next_id = ctx.sim.global_max_id() + 1;
     for (const Vec3& x : spots) {
       const double vz = -std::sqrt(2.0 * p_.gravity * (top - x.z));
       added.push_back({next_id++, x, Vec3{0, 0, vz}, Vec3{}, p_.diameter, p_.mass, false});

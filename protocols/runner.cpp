@@ -44,11 +44,19 @@ std::vector<ParticleStore::NewParticle> rough_base_particles(const CampaignConfi
 class Runner {
  public:
   Runner(const CampaignConfig& c, const RunOptions& o)
-      : c_(c), o_(o), sim_(c.scene(), ParticleStore{}),
-        store_((fs::path(o.out_dir) / "checkpoints").string(), static_cast<int>(c.checkpoint_keep)) {}
+      : c_(c), o_(o), sim_(c.scene(), ParticleStore{}, o.domain),
+        root_(!o.domain || o.domain->rank() == 0),
+        store_((fs::path(o.out_dir) / "checkpoints").string(), static_cast<int>(c.checkpoint_keep)) {
+    if (sim_.parallel()) o_.progress_line = false;  // its figures would need collectives at random times
+  }
 
   int run() {
-    fs::create_directories(o_.out_dir);
+    if (sim_.parallel() && o_.resume)
+      throw InputError(o_.out_dir + ": --resume runs on one rank for now (checkpoints of runs on several ranks "
+                       "are not written yet); resume without mpirun");
+    if (sim_.parallel() && c_.checkpoint_every > 0 && root_)
+      note("checkpoints are not written on several ranks yet: this run has none");
+    if (root_) fs::create_directories(o_.out_dir);
     const std::string campaign_text = c_.filled.dump(2) + "\n";
     size_t first_phase = 0;
     bool resumed_mid_phase = false;
@@ -81,13 +89,16 @@ class Runner {
       fs::remove(fs::path(o_.out_dir) / "log.jsonl", ec);
       if (c_.container && c_.container->rough) {
         sim_.insert(rough_base_particles(c_));
-        note("rough base: " + std::to_string(sim_.particles().size()) + " frozen particles up to z = " +
+        note("rough base: " + std::to_string(sim_.global_particle_count()) + " frozen particles up to z = " +
              std::to_string(c_.container->rough_height));
       }
     }
-    write_file_atomically((fs::path(o_.out_dir) / "campaign.json").string(), campaign_text);
-    log_.open(fs::path(o_.out_dir) / "log.jsonl", std::ios::app);
-    if (!log_) throw std::runtime_error(o_.out_dir + "/log.jsonl: cannot write");
+    if (root_) {
+      write_file_atomically((fs::path(o_.out_dir) / "campaign.json").string(), campaign_text);
+      log_.open(fs::path(o_.out_dir) / "log.jsonl", std::ios::app);
+      if (!log_) throw std::runtime_error(o_.out_dir + "/log.jsonl: cannot write");
+    }
+    particles_now_ = sim_.global_particle_count();
 
     start_ = Clock::now();
     PhaseContext ctx{sim_, c_, o_.out_dir, [this](const std::string& m) { note(m); },
@@ -116,9 +127,10 @@ class Runner {
   }
 
   void note(const std::string& m) {
+    notes_.push_back(m);
+    if (!root_) return;
     if (o_.progress_line) std::fprintf(stderr, "\n");
     std::fprintf(stderr, "granpack: %s\n", m.c_str());
-    notes_.push_back(m);
   }
 
   void run_phase(size_t index, PhaseContext& ctx, const json* progress) {
@@ -147,7 +159,7 @@ class Runner {
       if (ph.done(ctx)) break;
       sim_.step();
       ++window_steps;
-      const auto n = static_cast<double>(sim_.particles().size());
+      const auto n = static_cast<double>(sim_.owned_count());  // summed over ranks when reported
       window_particle_steps += n;
       particle_steps_phase_ += n;
       phase_overlap = std::max(phase_overlap, sim_.max_overlap());
@@ -157,7 +169,7 @@ class Runner {
         window_particle_steps = 0;
         window_start = Clock::now();
       }
-      if (c_.checkpoint_every > 0 && step % c_.checkpoint_every == 0) {
+      if (c_.checkpoint_every > 0 && step % c_.checkpoint_every == 0 && !sim_.parallel()) {
         entry["max_overlap"] = phase_overlap;
         entry["particle_steps"] = particle_steps_phase_;
         checkpoint(ph, entry);
@@ -175,6 +187,8 @@ class Runner {
     log_line(window_particle_steps, window_start);
 
     const int64_t steps = sim_.step_count() - start_step;
+    if (o_.domain) particle_steps_phase_ = o_.domain->sum(particle_steps_phase_);
+    particles_now_ = sim_.global_particle_count();
     const double wall = wall_seconds() - wall_at_start;
     entry.erase("wall_at_start");
     entry.erase("start_step");
@@ -183,7 +197,7 @@ class Runner {
     entry["wall_seconds"] = wall;
     entry["particle_steps"] = particle_steps_phase_;
     entry["particle_steps_per_second"] = wall > 0 ? particle_steps_phase_ / wall : 0.0;
-    entry["particles"] = sim_.particles().size();
+    entry["particles"] = particles_now_;
     entry["max_overlap"] = std::max(phase_overlap, sim_.max_overlap());
     const EnergyBalance e = sim_.energy_balance();
     entry["energy"] = {{"kinetic", e.kinetic},
@@ -242,17 +256,23 @@ class Runner {
     for (const auto& e : store_.take_errors()) note(e);
   }
 
+  // Collective under MPI (every rank calls it at the same steps); rank 0 writes.
   void log_line(double window_particle_steps, Clock::time_point window_start) {
     const double window = std::chrono::duration<double>(Clock::now() - window_start).count();
+    const double ke = sim_.kinetic_energy_per_particle();
+    const int64_t particles = sim_.global_particle_count();
+    if (o_.domain) window_particle_steps = o_.domain->sum(window_particle_steps);
+    if (!root_) return;
     json line = {{"step", sim_.step_count()},
                  {"time", sim_.time()},
                  {"phase", phase_label_},
                  {"phase_index", phase_index_},
-                 {"particles", sim_.particles().size()},
-                 {"ke_per_particle", sim_.kinetic_energy_per_particle()},
+                 {"particles", particles},
+                 {"ke_per_particle", ke},
                  {"max_overlap", sim_.max_overlap()},
                  {"wall_seconds", wall_seconds()},
                  {"particle_steps_per_second", window > 0 ? window_particle_steps / window : 0.0}};
+    if (sim_.parallel()) line["imbalance"] = sim_.domain()->imbalance();
     log_ << line.dump() << "\n";
     log_.flush();
   }
@@ -293,6 +313,7 @@ class Runner {
   }
 
   void write_summary(bool final) {
+    if (!root_) return;
     double total_steps = 0, max_overlap = 0;
     for (const auto& p : summary_phases_) {
       total_steps += p["steps"].get<double>();
@@ -306,7 +327,8 @@ class Runner {
                {{"steps", total_steps},
                 {"time", sim_.time()},
                 {"wall_seconds", wall},
-                {"particles", sim_.particles().size()},
+                {"particles", particles_now_},
+                {"ranks", o_.domain ? o_.domain->size() : 1},
                 {"particle_steps_per_second", wall > 0 ? particle_steps_before_ / wall : 0.0},
                 {"max_overlap_over_d", max_overlap},
                 {"state_bytes", sim_.state_bytes()},
@@ -328,6 +350,8 @@ class Runner {
   const CampaignConfig& c_;
   RunOptions o_;
   Simulation sim_;
+  bool root_ = true;
+  int64_t particles_now_ = 0;
   CheckpointStore store_;
   std::ofstream log_;
   Clock::time_point start_;

@@ -3,6 +3,7 @@
 // progress line, checkpoints and resume.
 #include <string>
 
+#include "core/domain.hpp"
 #include "protocols/campaign.hpp"
 
 namespace granpack {
@@ -12,6 +13,7 @@ struct RunOptions {
   bool resume = false;
   bool progress_line = false;  // a live line on a terminal
   int threads = 1;
+  Domain* domain = nullptr;  // MPI ranks; null or one rank: this process does everything
 };
 
 // Exit status of a completed run: 0, or 4 when a relax phase hit its time limit.

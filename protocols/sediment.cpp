@@ -35,10 +35,10 @@ class SedimentPhase : public Phase {
     const CylinderRegion region{p_.radius, p_.bottom, cloud_top()};
     const CounterRandom place_rng(p_.seed, RandomPurpose::sediment);
     const CounterRandom vel_rng(p_.seed, RandomPurpose::velocity);
-    auto spots = place_random(ctx.sim.particles(), region, static_cast<size_t>(p_.count), p_.diameter, place_rng,
+    auto spots = place_random(ctx.sim.particles_between(region.zlo - 2.0 * p_.diameter, region.zhi + 2.0 * p_.diameter), region, static_cast<size_t>(p_.count), p_.diameter, place_rng,
                               p_.phase_index, static_cast<size_t>(50 * p_.count + 1000));
     std::vector<ParticleStore::NewParticle> added;
-    int64_t next_id = ctx.sim.particles().size() ? ctx.sim.particles().max_id() + 1 : 1;
+    int64_t next_id = ctx.sim.global_max_id() + 1;
     for (size_t k = 0; k < spots.size(); ++k) {
       double u[4];
       vel_rng.uniform4(p_.phase_index, static_cast<uint32_t>(k), 0, u);

@@ -19,7 +19,15 @@ struct Result {
   std::string output;   // stdout and stderr together
 };
 
+// Runs exe with args (exe empty: the granpack executable).
+inline Result run_program(std::string exe, const std::vector<std::string>& args, int kill_after_ms = -1);
+
 inline Result run_granpack(const std::vector<std::string>& args, int kill_after_ms = -1) {
+  return run_program("", args, kill_after_ms);
+}
+
+inline Result run_program(std::string exe, const std::vector<std::string>& args, int kill_after_ms) {
+  if (exe.empty()) exe = GRANPACK_EXE;
   const std::string log = "/tmp/granpack-test-" + std::to_string(::getpid()) + ".out";
   pid_t pid = ::fork();
   if (pid == 0) {
@@ -27,12 +35,11 @@ inline Result run_granpack(const std::vector<std::string>& args, int kill_after_
     ::dup2(fd, 1);
     ::dup2(fd, 2);
     std::vector<char*> argv;
-    std::string exe = GRANPACK_EXE;
     argv.push_back(exe.data());
     std::vector<std::string> copy = args;
     for (auto& a : copy) argv.push_back(a.data());
     argv.push_back(nullptr);
-    ::execv(exe.c_str(), argv.data());
+    ::execvp(exe.c_str(), argv.data());
     ::_exit(127);
   }
   Result r;

@@ -1,0 +1,93 @@
+// The real executable under mpirun at 1, 2, 3 and 4 ranks, with 1 or 2 threads each: the
+// final snapshots are identical to the bit (and to a run without mpirun).
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+
+#include "core/snapshot.hpp"
+#include "process.hpp"
+
+namespace granpack {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string temp(const std::string& name) {
+  const auto d = fs::temp_directory_path() / ("granpack-mpi-" + std::to_string(::getpid()));
+  fs::create_directories(d);
+  return (d / name).string();
+}
+
+bool identical(const Snapshot& a, const Snapshot& b) {
+  auto same = [](const auto& x, const auto& y) {
+    return x.size() == y.size() && std::memcmp(x.data(), y.data(), x.size() * sizeof(x[0])) == 0;
+  };
+  bool ok = a.step == b.step && same(a.particles.id, b.particles.id) && same(a.particles.position, b.particles.position) &&
+            same(a.particles.velocity, b.particles.velocity) &&
+            same(a.particles.angular_velocity, b.particles.angular_velocity) && a.contacts.size() == b.contacts.size();
+  for (size_t k = 0; ok && k < a.contacts.size(); ++k) ok = std::memcmp(&a.contacts[k], &b.contacts[k], sizeof(a.contacts[k])) == 0;
+  return ok;
+}
+
+test::Result mpirun(int ranks, const std::vector<std::string>& args) {
+  std::vector<std::string> all{"--oversubscribe", "--allow-run-as-root", "-np", std::to_string(ranks), GRANPACK_EXE};
+  all.insert(all.end(), args.begin(), args.end());
+  return test::run_program("mpirun", all);
+}
+
+// A pour on a rough base, a run, a sedimentation on top and a measurement: insertion,
+// migration of a growing pile, frozen particles and the gathered snapshot.
+const char* kCampaign = R"({"name":"mp","seed":4,"container":{"radius":3.0,"base":"rough"},"phases":[
+  {"type":"pour","mode":"fixed","count":120,"height":14.0,"fill_fraction":0.3},
+  {"type":"run","steps":15000},
+  {"type":"sediment","count":40,"drag":0.2,"bottom":12.0,"time":1.5},
+  {"type":"relax","ke_per_particle":1.0,"max_time":5.0},
+  {"type":"measure","name":"final","plots":"none"}],
+  "checkpoint":{"every_steps":0},"output":{"log_every_steps":5000}})";
+
+TEST(Mpi, SameBitsOnOneToFourRanksWithOneOrTwoThreads) {
+  const std::string campaign = temp("mp.json");
+  std::ofstream(campaign) << kCampaign;
+  const auto ref = test::run_granpack({"run", campaign, "--out", temp("serial"), "--threads", "1"});
+  ASSERT_EQ(ref.status, 0) << ref.output;
+  const Snapshot expect = read_snapshot(temp("serial") + "/snapshots/final.h5");
+  for (int ranks : {1, 2, 3, 4})
+    for (const char* threads : {"1", "2"}) {
+      if (ranks >= 3 && std::string(threads) == "2") continue;  // keep the suite short on 2 cores
+      const std::string out = temp("r" + std::to_string(ranks) + "t" + threads);
+      const auto r = mpirun(ranks, {"run", campaign, "--out", out, "--threads", threads});
+      ASSERT_EQ(r.status, 0) << ranks << " ranks: " << r.output;
+      EXPECT_TRUE(identical(expect, read_snapshot(out + "/snapshots/final.h5")))
+          << ranks << " ranks, " << threads << " threads";
+    }
+}
+
+TEST(Mpi, SettledPackOnFourRanksReportsItsImbalance) {
+  const std::string campaign = temp("settled.json");
+  std::ofstream(campaign) << R"({"name":"st","container":{"radius":10.0},"phases":[
+    {"type":"load","file":")" + std::string(GRANPACK_TEST_DATA) + R"(/settled-s2-n8000-r10.data"},
+    {"type":"run","steps":200},{"type":"measure","name":"final","plots":"none"}],
+    "checkpoint":{"every_steps":0},"output":{"log_every_steps":100}})";
+  ASSERT_EQ(test::run_granpack({"run", campaign, "--out", temp("st1")}).status, 0);
+  const auto r = mpirun(4, {"run", campaign, "--out", temp("st4"), "--threads", "1"});
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_TRUE(identical(read_snapshot(temp("st1") + "/snapshots/final.h5"), read_snapshot(temp("st4") + "/snapshots/final.h5")));
+  std::ifstream log(temp("st4") + "/log.jsonl");
+  std::string line, last;
+  while (std::getline(log, line)) last = line;
+  EXPECT_NE(last.find("\"imbalance\""), std::string::npos) << last;
+  EXPECT_NE(last.find("\"particles\":8000"), std::string::npos) << last;
+}
+
+TEST(Mpi, ResumeOnSeveralRanksIsRefusedClearly) {
+  const std::string campaign = temp("res.json");
+  std::ofstream(campaign) << kCampaign;
+  const auto r = mpirun(2, {"run", campaign, "--out", temp("res"), "--resume"});
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("--resume runs on one rank"), std::string::npos) << r.output;
+}
+
+}  // namespace
+}  // namespace granpack

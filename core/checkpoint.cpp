@@ -262,12 +262,15 @@ void CheckpointStore::write_one(const Checkpoint& c) {
 std::optional<Checkpoint> CheckpointStore::load_newest_valid(
     const std::function<void(const std::string&)>& note) const {
   std::vector<std::pair<int64_t, nlohmann::json>> candidates;  // newest first
+  const bool have_manifest = fs::exists(fs::path(dir_) / "manifest.json");
   try {
+    if (!have_manifest) throw std::runtime_error("missing");
     const auto manifest = read_manifest(dir_);
     for (const auto& e : manifest.at("checkpoints")) candidates.emplace_back(e.at("step").get<int64_t>(), e);
   } catch (const std::exception& e) {
-    note("checkpoint manifest " + (fs::path(dir_) / "manifest.json").string() +
-         " is damaged; looking for checkpoint files instead");
+    if (have_manifest)
+      note("checkpoint manifest " + (fs::path(dir_) / "manifest.json").string() +
+           " is damaged; looking for checkpoint files instead");
     if (fs::exists(dir_))
       for (const auto& ent : fs::directory_iterator(dir_)) {
         const std::string fname = ent.path().filename().string();

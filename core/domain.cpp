@@ -268,6 +268,21 @@ ParticleStore Domain::gather_near(const ParticleStore& p, size_t n_owned, double
   return out;
 }
 
+void Domain::broadcast(std::string& text) const {
+  if (!parallel()) return;
+  int64_t n = static_cast<int64_t>(text.size());
+  MPI_Bcast(&n, 1, MPI_INT64_T, 0, comm_);
+  text.resize(static_cast<size_t>(n));
+  MPI_Bcast(text.data(), static_cast<int>(n), MPI_CHAR, 0, comm_);
+}
+
+bool Domain::broadcast(bool flag) const {
+  if (!parallel()) return flag;
+  int v = flag ? 1 : 0;
+  MPI_Bcast(&v, 1, MPI_INT, 0, comm_);
+  return v != 0;
+}
+
 std::vector<double> Domain::gather_to_root(const std::vector<double>& rows) const {
   if (!parallel()) return rows;
   int n = static_cast<int>(rows.size());

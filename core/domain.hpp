@@ -54,6 +54,9 @@ class Domain {
 
   // Every rank's owned particles with zlo <= z < zhi, on every rank (for insertion).
   ParticleStore gather_near(const ParticleStore& p, size_t n_owned, double zlo, double zhi) const;
+  // Rank 0's text (or flag) on every rank.
+  void broadcast(std::string& text) const;
+  bool broadcast(bool flag) const;
   // Rows of doubles from every rank, concatenated in rank order on rank 0.
   std::vector<double> gather_to_root(const std::vector<double>& rows) const;
 

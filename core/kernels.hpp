@@ -118,10 +118,16 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double 
             w.side[k] = law.evaluate(in, shear, dt, update_shear);
             w.side_touching[k] = 1;
             worst = max_of(worst, (rad - gap) / p.diameter[k]);
-          } else if (w.side_touching[k]) {
-            w.side[k] = ContactForce{};
-            w.side_touching[k] = 0;
-            if constexpr (kFriction) p.wall_shear_side[k] = Vec3{};
+          } else {
+            if (w.side_touching[k]) {
+              w.side[k] = ContactForce{};
+              w.side_touching[k] = 0;
+            }
+            // The history goes with the contact, whatever the results array says (it is
+            // reset at rebuilds, when the particles are reordered).
+            if constexpr (kFriction) {
+              if (norm2(p.wall_shear_side[k]) != 0.0) p.wall_shear_side[k] = Vec3{};
+            }
           }
           // Base plane z = 0, normal +z.
           if (x.z < rad) {
@@ -132,10 +138,14 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double 
             w.base[k] = law.evaluate(in, shear, dt, update_shear);
             w.base_touching[k] = 1;
             worst = max_of(worst, (rad - x.z) / p.diameter[k]);
-          } else if (w.base_touching[k]) {
-            w.base[k] = ContactForce{};
-            w.base_touching[k] = 0;
-            if constexpr (kFriction) p.wall_shear_base[k] = Vec3{};
+          } else {
+            if (w.base_touching[k]) {
+              w.base[k] = ContactForce{};
+              w.base_touching[k] = 0;
+            }
+            if constexpr (kFriction) {
+              if (norm2(p.wall_shear_base[k]) != 0.0) p.wall_shear_base[k] = Vec3{};
+            }
           }
         }
         return worst;

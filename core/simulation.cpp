@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <map>
+#include <numeric>
 #include <unordered_map>
 #include <sstream>
 
@@ -135,7 +136,130 @@ void Simulation::restore_contact_history(const std::vector<ContactRecord>& recor
   }
 }
 
+namespace {
+
+void put3(std::vector<double>& b, const Vec3& v) { b.insert(b.end(), {v.x, v.y, v.z}); }
+Vec3 get3(const double*& c) {
+  const Vec3 v{c[0], c[1], c[2]};
+  c += 3;
+  return v;
+}
+void put_force(std::vector<double>& b, const ContactForce& f) {
+  put3(b, f.force);
+  put3(b, f.n_cross_ft);
+  put3(b, f.fn);
+}
+ContactForce get_force(const double*& c) {
+  ContactForce f;
+  f.force = get3(c);
+  f.n_cross_ft = get3(c);
+  f.fn = get3(c);
+  return f;
+}
+constexpr size_t kParticleRow = 45;  // id x v w d m f t frozen shears(6) walls(2 x 9 + 2)
+constexpr size_t kPairRow = 14;      // i j shear result(9)
+
+}  // namespace
+
+// The gathered state of a run on several ranks, in id order, on rank 0.
+SimulationState Simulation::capture_parallel() const {
+  const auto& p = particles_;
+  std::vector<double> rows;
+  for (size_t k = 0; k < n_owned_; ++k) {
+    rows.push_back(static_cast<double>(p.id[k]));
+    put3(rows, p.position[k]);
+    put3(rows, p.velocity[k]);
+    put3(rows, p.angular_velocity[k]);
+    rows.push_back(p.diameter[k]);
+    rows.push_back(p.mass[k]);
+    put3(rows, p.force[k]);
+    put3(rows, p.torque[k]);
+    rows.push_back(p.is_frozen(k) ? 1.0 : 0.0);
+    put3(rows, p.has_wall_history() ? p.wall_shear_side[k] : Vec3{});
+    put3(rows, p.has_wall_history() ? p.wall_shear_base[k] : Vec3{});
+    const bool w = walls_.side.size() == p.size();
+    put_force(rows, w ? walls_.side[k] : ContactForce{});
+    put_force(rows, w ? walls_.base[k] : ContactForce{});
+    rows.push_back(w ? walls_.side_touching[k] : 0.0);
+    rows.push_back(w ? walls_.base_touching[k] : 0.0);
+  }
+  const auto all_p = domain_->gather_to_root(rows);
+  rows.clear();
+  for (size_t k = 0; k < pairs_.size(); ++k) {
+    if (!pairs_.touching[k] || pairs_.i[k] >= n_owned_) continue;
+    rows.push_back(static_cast<double>(p.id[pairs_.i[k]]));
+    rows.push_back(static_cast<double>(p.id[pairs_.j[k]]));
+    put3(rows, friction_ ? pairs_.shear[k] : Vec3{});
+    put_force(rows, pairs_.result[k]);
+  }
+  const auto all_c = domain_->gather_to_root(rows);
+  SimulationState s;
+  s.step = step_;
+  s.drag = config_.drag;
+  s.max_overlap = max_overlap_;
+  s.set_up = set_up_;
+  s.energy = energy_;
+  for (double* v : {&s.energy.work, &s.energy.work_gravity, &s.energy.work_drag, &s.energy.inserted_kinetic,
+                    &s.energy.last_power, &s.energy.last_gravity, &s.energy.last_drag})
+    *v = domain_->sum(*v);
+  if (domain_->rank() != 0) return s;
+
+  // Particles in id order with their wall contacts.
+  std::vector<size_t> order(all_p.size() / kParticleRow);
+  std::iota(order.begin(), order.end(), size_t{0});
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return all_p[a * kParticleRow] < all_p[b * kParticleRow]; });
+  auto& q = s.particles;
+  if (particles_.has_frozen()) q.enable_frozen();
+  if (particles_.has_wall_history()) q.enable_wall_history();
+  std::unordered_map<int64_t, uint32_t> index;
+  s.walls.resize(order.size());
+  for (size_t r : order) {
+    const double* c = &all_p[r * kParticleRow];
+    ParticleStore::NewParticle n;
+    n.id = static_cast<int64_t>(*c++);
+    n.position = get3(c);
+    n.velocity = get3(c);
+    n.angular_velocity = get3(c);
+    n.diameter = *c++;
+    n.mass = *c++;
+    const Vec3 f = get3(c), t = get3(c);
+    n.frozen = *c++ != 0.0;
+    const Vec3 side = get3(c), base = get3(c);
+    const size_t k = q.size();
+    q.append(n);
+    q.force[k] = f;
+    q.torque[k] = t;
+    if (q.has_wall_history()) q.wall_shear_side[k] = side, q.wall_shear_base[k] = base;
+    s.walls.side[k] = get_force(c);
+    s.walls.base[k] = get_force(c);
+    s.walls.side_touching[k] = static_cast<uint8_t>(*c++);
+    s.walls.base_touching[k] = static_cast<uint8_t>(*c++);
+    index.emplace(n.id, static_cast<uint32_t>(k));
+  }
+  // Touching pairs by (i, partner id): a valid pair list whose history the next rebuild carries.
+  std::vector<size_t> pairs(all_c.size() / kPairRow);
+  std::iota(pairs.begin(), pairs.end(), size_t{0});
+  std::sort(pairs.begin(), pairs.end(), [&](size_t a, size_t b) {
+    const double* x = &all_c[a * kPairRow];
+    const double* y = &all_c[b * kPairRow];
+    return x[0] != y[0] ? x[0] < y[0] : x[1] < y[1];
+  });
+  for (size_t r : pairs) {
+    const double* c = &all_c[r * kPairRow];
+    s.pairs.i.push_back(index.at(static_cast<int64_t>(c[0])));
+    s.pairs.j.push_back(index.at(static_cast<int64_t>(c[1])));
+    c += 2;
+    const Vec3 sh = get3(c);
+    if (friction_) s.pairs.shear.push_back(sh);
+    s.pairs.result.push_back(get_force(c));
+    s.pairs.touching.push_back(1);
+  }
+  build_pair_entries(q, s.pairs);
+  return s;  // positions_at_build empty: the resumed run rebuilds at its first step
+}
+
 SimulationState Simulation::capture() const {
+  if (parallel()) return capture_parallel();
   SimulationState s;
   s.particles = particles_;
   s.pairs = pairs_;
@@ -150,11 +274,15 @@ SimulationState Simulation::capture() const {
 }
 
 void Simulation::restore(SimulationState s) {
+  const bool frozen = particles_.has_frozen() || s.particles.has_frozen();
   particles_ = std::move(s.particles);
+  if (parallel() && frozen) particles_.enable_frozen();  // same features on every rank
   n_owned_ = particles_.size();
   pairs_ = std::move(s.pairs);
   walls_ = std::move(s.walls);
   neighbors_.set_positions_at_build(std::move(s.positions_at_build));
+  if (walls_.side.size() != particles_.size()) walls_.resize(particles_.size());
+  if (parallel()) neighbors_.invalidate();  // distribute the particles at the first step
   step_ = s.step;
   config_.drag = s.drag;
   max_overlap_ = s.max_overlap;

@@ -119,8 +119,17 @@ class Simulation {
   // Advance n steps. Throws InstabilityError when the state is no longer sound.
   void step(int64_t n = 1);
 
+  // The exact state of this process (one rank), or under MPI the whole run's state
+  // gathered on rank 0 in id order (other ranks get an empty one); collective then.
   SimulationState capture() const;
+  // Restores a state. Under MPI every rank calls it: rank 0 with the state read from the
+  // checkpoint, the others with an empty state of the same step; the next step's rebuild
+  // distributes the particles. A state without positions_at_build (written on several
+  // ranks) is rebuilt at the next step, which does not change the trajectory.
   void restore(SimulationState state);
+  // The state in id order with only the touching pairs, as a run on several ranks writes
+  // it (needs a domain; on one rank it is the same data in another order).
+  SimulationState capture_canonical() const { return capture_parallel(); }
 
   int64_t step_count() const { return step_; }
   void set_step_count(int64_t s) { step_ = s; }
@@ -159,6 +168,7 @@ class Simulation {
   Domain* domain_ = nullptr;
   size_t n_owned_ = 0;
   void refresh_decomposition();
+  SimulationState capture_parallel() const;
   EnergyLedger energy_;
   double pair_overlap_ = 0.0, wall_overlap_ = 0.0, max_overlap_ = 0.0;
   int64_t step_ = 0;

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <sstream>
 
 #include "core/checkpoint.hpp"
@@ -51,22 +52,23 @@ class Runner {
   }
 
   int run() {
-    if (sim_.parallel() && o_.resume)
-      throw InputError(o_.out_dir + ": --resume runs on one rank for now (checkpoints of runs on several ranks "
-                       "are not written yet); resume without mpirun");
-    if (sim_.parallel() && c_.checkpoint_every > 0 && root_)
-      note("checkpoints are not written on several ranks yet: this run has none");
     if (root_) fs::create_directories(o_.out_dir);
     const std::string campaign_text = c_.filled.dump(2) + "\n";
     size_t first_phase = 0;
     bool resumed_mid_phase = false;
     json phase_progress;
     if (o_.resume) {
-      auto ck = store_.load_newest_valid([&](const std::string& m) { note(m); });
-      if (ck) {
-        if (ck->meta.campaign != c_.filled.dump())
+      // Rank 0 reads; every rank learns what it found.
+      std::optional<Checkpoint> ck;
+      if (root_) ck = store_.load_newest_valid([&](const std::string& m) { note(m); });
+      const bool found = o_.domain ? o_.domain->broadcast(ck.has_value()) : ck.has_value();
+      if (found) {
+        const bool foreign = root_ && ck->meta.campaign != c_.filled.dump();
+        if (o_.domain ? o_.domain->broadcast(foreign) : foreign)
           throw InputError(o_.out_dir + ": its checkpoints belong to a different campaign (or one with other "
                            "settings); resume with the campaign that wrote them");
+        if (!root_) ck.emplace();
+        if (o_.domain && o_.domain->parallel()) share_checkpoint(*ck);
         sim_.restore(std::move(ck->state));
         first_phase = static_cast<size_t>(ck->meta.phase_index);
         phase_progress = json::parse(ck->meta.phase_progress);
@@ -77,7 +79,7 @@ class Runner {
         timed_out_ = runner.at("relax_timed_out");
         restored_entry_ = runner.at("current");
         resumed_mid_phase = true;
-        trim_log(sim_.step_count());
+        if (root_) trim_log(sim_.step_count());
         note("resumed from the checkpoint at step " + std::to_string(sim_.step_count()) + " (phase " +
              std::to_string(first_phase) + ", " + c_.phases[first_phase]->label() + ")");
       } else {
@@ -169,7 +171,7 @@ class Runner {
         window_particle_steps = 0;
         window_start = Clock::now();
       }
-      if (c_.checkpoint_every > 0 && step % c_.checkpoint_every == 0 && !sim_.parallel()) {
+      if (c_.checkpoint_every > 0 && step % c_.checkpoint_every == 0) {
         entry["max_overlap"] = phase_overlap;
         entry["particle_steps"] = particle_steps_phase_;
         checkpoint(ph, entry);
@@ -235,9 +237,37 @@ class Runner {
     return new_phase_entry(index, ph);
   }
 
+  // Rank 0's checkpoint meta and state scalars on every rank (the particles stay on rank
+  // 0; the first step's rebuild distributes them).
+  void share_checkpoint(Checkpoint& ck) const {
+    auto& m = ck.meta;
+    auto& st = ck.state;
+    std::string scalars;
+    if (root_)
+      scalars = json{{"step", st.step}, {"drag", st.drag}, {"max_overlap", st.max_overlap}, {"set_up", st.set_up},
+                     {"kinetic_start", st.energy.kinetic_start}, {"elastic_start", st.energy.elastic_start},
+                     {"started", st.energy.started}, {"frozen", st.particles.has_frozen()}, {"phase_index", m.phase_index}}
+                    .dump(-1, ' ', false, json::error_handler_t::strict);
+    for (std::string* t : {&scalars, &m.phase_progress, &m.runner_state, &m.campaign}) o_.domain->broadcast(*t);
+    if (root_) return;
+    const json j = json::parse(scalars);
+    st.step = j["step"];
+    st.drag = j["drag"];
+    st.max_overlap = j["max_overlap"];
+    st.set_up = j["set_up"];
+    st.energy.kinetic_start = j["kinetic_start"];
+    st.energy.elastic_start = j["elastic_start"];
+    st.energy.started = j["started"];
+    if (j["frozen"].get<bool>()) st.particles.enable_frozen();
+    m.step = st.step;
+    m.phase_index = j["phase_index"];
+  }
+
+  // Collective under MPI: every rank takes part in the gather; rank 0 writes.
   void checkpoint(const Phase& ph, const json& entry) {
     auto c = std::make_shared<Checkpoint>();
     c->state = sim_.capture();
+    if (!root_) return;
     c->meta.step = sim_.step_count();
     c->meta.phase_index = static_cast<int64_t>(phase_index_);
     c->meta.phase_progress = ph.save().dump();

@@ -81,12 +81,40 @@ TEST(Mpi, SettledPackOnFourRanksReportsItsImbalance) {
   EXPECT_NE(last.find("\"particles\":8000"), std::string::npos) << last;
 }
 
-TEST(Mpi, ResumeOnSeveralRanksIsRefusedClearly) {
-  const std::string campaign = temp("res.json");
-  std::ofstream(campaign) << kCampaign;
-  const auto r = mpirun(2, {"run", campaign, "--out", temp("res"), "--resume"});
-  EXPECT_EQ(r.status, 2) << r.output;
-  EXPECT_NE(r.output.find("--resume runs on one rank"), std::string::npos) << r.output;
+TEST(Mpi, CheckpointsOfOneRankCountResumeOnAnother) {
+  // Written on 2 ranks, resumed on 3 and on 1 (and written on 1, resumed on 2): the final
+  // snapshot equals that of an uninterrupted run. The first run stops early by a kill-free
+  // route: a campaign whose run phase is cut short is not needed, because resuming from
+  // the newest checkpoint replays the steps after it.
+  std::string text = kCampaign;
+  text.replace(text.find(R"("checkpoint":{"every_steps":0})"), 30, R"("checkpoint":{"every_steps":4000,"keep":3})");
+  const std::string campaign = temp("ck.json");
+  std::ofstream(campaign) << text;
+  ASSERT_EQ(test::run_granpack({"run", campaign, "--out", temp("ck-ref"), "--threads", "1"}).status, 0);
+  const Snapshot expect = read_snapshot(temp("ck-ref") + "/snapshots/final.h5");
+  struct Case { int write, resume; };
+  for (const Case c : {Case{2, 3}, Case{2, 1}, Case{1, 2}}) {
+    const std::string out = temp("ck-" + std::to_string(c.write) + "-" + std::to_string(c.resume));
+    fs::remove_all(out);
+    auto w = c.write == 1 ? test::run_granpack({"run", campaign, "--out", out, "--threads", "1"})
+                          : mpirun(c.write, {"run", campaign, "--out", out, "--threads", "1"});
+    ASSERT_EQ(w.status, 0) << w.output;
+    // Drop the finished run's outputs and the newest checkpoint's successors: resume from
+    // the oldest kept checkpoint, which lies inside the pour.
+    fs::remove(out + "/snapshots/final.h5");
+    std::vector<fs::path> cks;
+    for (auto& e : fs::directory_iterator(out + "/checkpoints"))
+      if (e.path().extension() == ".h5") cks.push_back(e.path());
+    std::sort(cks.begin(), cks.end());
+    ASSERT_GE(cks.size(), 2u);
+    for (size_t k = 1; k < cks.size(); ++k) fs::remove(cks[k]);
+    auto r = c.resume == 1 ? test::run_granpack({"run", campaign, "--out", out, "--resume", "--threads", "1"})
+                           : mpirun(c.resume, {"run", campaign, "--out", out, "--resume", "--threads", "1"});
+    ASSERT_EQ(r.status, 0) << r.output;
+    EXPECT_NE(r.output.find("resumed from the checkpoint at step"), std::string::npos) << r.output;
+    EXPECT_TRUE(identical(expect, read_snapshot(out + "/snapshots/final.h5")))
+        << "written on " << c.write << ", resumed on " << c.resume;
+  }
 }
 
 }  // namespace

@@ -117,3 +117,98 @@ TEST(CheckpointStore, AFailedWriteIsReportedAndNotRecorded) {
 
 }  // namespace
 }  // namespace granpack
+
+namespace granpack {
+namespace {
+
+TEST(Checkpoint, RestoredStateRebuiltAtOnceContinuesBitIdentically) {
+  // A state without the positions of the last rebuild (as runs on several ranks write
+  // it) is rebuilt at the first step; the trajectory does not change.
+  Simulation straight(scene(), settled());
+  straight.step(200);
+  const auto expect = sorted_by_id(straight.particles());
+  Simulation first(scene(), settled());
+  first.step(120);
+  SimulationState s = first.capture();
+  s.positions_at_build.clear();
+  Simulation second(scene(), ParticleStore{});
+  second.restore(std::move(s));
+  second.step(80);
+  const auto got = sorted_by_id(second.particles());
+  EXPECT_EQ(std::memcmp(got.position.data(), expect.position.data(), got.size() * sizeof(Vec3)), 0);
+}
+
+}  // namespace
+}  // namespace granpack
+
+namespace granpack {
+namespace {
+
+TEST(Checkpoint, RebuiltAtOnceWithFrozenParticlesAndDrag) {
+  auto scene_drag = [] {
+    SceneConfig s;
+    s.container = Container{10.0};
+    s.drag = 0.2;
+    return s;
+  };
+  auto pack = [] {
+    ParticleStore p = settled();
+    p.enable_frozen();
+    for (size_t k = 0; k < p.size(); ++k) {
+      p.frozen[k] = p.position[k].z < 1.5;
+      if (p.frozen[k]) p.velocity[k] = p.angular_velocity[k] = Vec3{};
+    }
+    return p;
+  };
+  Simulation straight(scene_drag(), pack());
+  straight.step(300);
+  const auto expect = sorted_by_id(straight.particles());
+  Simulation first(scene_drag(), pack());
+  first.step(120);
+  SimulationState s = first.capture();
+  s.positions_at_build.clear();
+  Simulation second(scene_drag(), ParticleStore{});
+  second.restore(std::move(s));
+  second.step(180);
+  const auto got = sorted_by_id(second.particles());
+  EXPECT_EQ(std::memcmp(got.position.data(), expect.position.data(), got.size() * sizeof(Vec3)), 0);
+}
+
+}  // namespace
+}  // namespace granpack
+
+namespace granpack {
+namespace {
+
+TEST(Checkpoint, CanonicalStateContinuesBitIdentically) {
+  auto scene_drag = [] {
+    SceneConfig s;
+    s.container = Container{10.0};
+    s.drag = 0.2;
+    return s;
+  };
+  auto pack = [] {
+    ParticleStore p = settled();
+    p.enable_frozen();
+    for (size_t k = 0; k < p.size(); ++k) {
+      p.frozen[k] = p.position[k].z < 1.5;
+      if (p.frozen[k]) p.velocity[k] = p.angular_velocity[k] = Vec3{};
+    }
+    return p;
+  };
+  Domain one;
+  Simulation straight(scene_drag(), pack());
+  straight.step(300);
+  const auto expect = sorted_by_id(straight.particles());
+  Simulation first(scene_drag(), pack(), &one);
+  first.step(120);
+  SimulationState s = first.capture_canonical();
+  Simulation second(scene_drag(), ParticleStore{});
+  second.restore(std::move(s));
+  second.step(180);
+  const auto got = sorted_by_id(second.particles());
+  EXPECT_EQ(std::memcmp(got.position.data(), expect.position.data(), got.size() * sizeof(Vec3)), 0);
+}
+
+}  // namespace
+}  // namespace granpack

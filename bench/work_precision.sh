@@ -33,7 +33,7 @@ PY
 }
 {
   echo "# label kn dt phi_bulk n_c sigma_saturation wall_seconds max_overlap"
-  for kn in 2e3 2e4 2e5 2e6; do
+  for kn in 2e3 2e4 2e5 2e6 2e7; do
     dt=$(python3 -c "import math; print(math.pi/math.sqrt($kn/0.5-625)/50)")
     run_case "kn$kn" "$kn" "$dt"
   done

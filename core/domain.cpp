@@ -57,36 +57,26 @@ Domain::Domain(MPI_Comm comm) : comm_(comm) {
   MPI_Comm_size(comm_, &size_);
 }
 
+namespace {
+template <class T>
+T allreduce(MPI_Comm comm, T local, MPI_Datatype type, MPI_Op op) {
+  T r{};
+  MPI_Allreduce(&local, &r, 1, type, op, comm);
+  return r;
+}
+}  // namespace
+
 bool Domain::any(bool local) const {
-  if (!parallel()) return local;
-  int v = local ? 1 : 0, r = 0;
-  MPI_Allreduce(&v, &r, 1, MPI_INT, MPI_MAX, comm_);
-  return r != 0;
+  return parallel() ? allreduce(comm_, local ? 1 : 0, MPI_INT, MPI_MAX) != 0 : local;
 }
-double Domain::max(double local) const {
-  if (!parallel()) return local;
-  double r = 0;
-  MPI_Allreduce(&local, &r, 1, MPI_DOUBLE, MPI_MAX, comm_);
-  return r;
-}
+double Domain::max(double local) const { return parallel() ? allreduce(comm_, local, MPI_DOUBLE, MPI_MAX) : local; }
 int64_t Domain::sum(int64_t local) const {
-  if (!parallel()) return local;
-  int64_t r = 0;
-  MPI_Allreduce(&local, &r, 1, MPI_INT64_T, MPI_SUM, comm_);
-  return r;
+  return parallel() ? allreduce(comm_, local, MPI_INT64_T, MPI_SUM) : local;
 }
 int64_t Domain::max_int(int64_t local) const {
-  if (!parallel()) return local;
-  int64_t r = 0;
-  MPI_Allreduce(&local, &r, 1, MPI_INT64_T, MPI_MAX, comm_);
-  return r;
+  return parallel() ? allreduce(comm_, local, MPI_INT64_T, MPI_MAX) : local;
 }
-double Domain::sum(double local) const {
-  if (!parallel()) return local;
-  double r = 0;
-  MPI_Allreduce(&local, &r, 1, MPI_DOUBLE, MPI_SUM, comm_);
-  return r;
-}
+double Domain::sum(double local) const { return parallel() ? allreduce(comm_, local, MPI_DOUBLE, MPI_SUM) : local; }
 ExactSum Domain::sum(const ExactSum& local) const {
   if (!parallel()) return local;
   std::vector<ExactSum> all(size_);

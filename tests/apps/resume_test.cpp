@@ -90,7 +90,10 @@ TEST_P(KillAndResumeCampaigns, BitIdenticalAfterRandomKills) {
   EXPECT_EQ(identical, resumed);
 }
 
-INSTANTIATE_TEST_SUITE_P(PourAndSediment, KillAndResumeCampaigns, ::testing::Values(kCampaign, kSedimentCampaign));
+INSTANTIATE_TEST_SUITE_P(PourAndSediment, KillAndResumeCampaigns, ::testing::Values(kCampaign, kSedimentCampaign),
+                         [](const ::testing::TestParamInfo<const char*>& info) {
+                           return std::string(info.param == kCampaign ? "pour" : "sediment");
+                         });
 
 TEST(KillAndResume, DamagedNewestCheckpointFallsBackToTheOlderOne) {
   const std::string campaign = temp("kr2.json");

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <functional>
 #include <filesystem>
 #include <fstream>
 
@@ -144,70 +145,53 @@ TEST(Checkpoint, RestoredStateRebuiltAtOnceContinuesBitIdentically) {
 namespace granpack {
 namespace {
 
-TEST(Checkpoint, RebuiltAtOnceWithFrozenParticlesAndDrag) {
-  auto scene_drag = [] {
-    SceneConfig s;
-    s.container = Container{10.0};
-    s.drag = 0.2;
-    return s;
-  };
-  auto pack = [] {
-    ParticleStore p = settled();
-    p.enable_frozen();
-    for (size_t k = 0; k < p.size(); ++k) {
-      p.frozen[k] = p.position[k].z < 1.5;
-      if (p.frozen[k]) p.velocity[k] = p.angular_velocity[k] = Vec3{};
-    }
-    return p;
-  };
-  Simulation straight(scene_drag(), pack());
+SceneConfig scene_with_drag() {
+  SceneConfig s;
+  s.container = Container{10.0};
+  s.drag = 0.2;
+  return s;
+}
+
+// The settled pack with its bottom layer frozen (a rough base) and the rest stirred.
+ParticleStore pack_with_frozen_base() {
+  ParticleStore p = settled();
+  p.enable_frozen();
+  for (size_t k = 0; k < p.size(); ++k) {
+    p.frozen[k] = p.position[k].z < 1.5;
+    if (p.frozen[k]) p.velocity[k] = p.angular_velocity[k] = Vec3{};
+  }
+  return p;
+}
+
+// 300 steps straight, against 120 steps, the state taken by capture, 180 more steps.
+void expect_continuation_identical(const std::function<SimulationState(const Simulation&)>& capture,
+                                   Domain* domain) {
+  Simulation straight(scene_with_drag(), pack_with_frozen_base());
   straight.step(300);
   const auto expect = sorted_by_id(straight.particles());
-  Simulation first(scene_drag(), pack());
+  Simulation first(scene_with_drag(), pack_with_frozen_base(), domain);
   first.step(120);
-  SimulationState s = first.capture();
-  s.positions_at_build.clear();
-  Simulation second(scene_drag(), ParticleStore{});
+  SimulationState s = capture(first);
+  Simulation second(scene_with_drag(), ParticleStore{});
   second.restore(std::move(s));
   second.step(180);
   const auto got = sorted_by_id(second.particles());
   EXPECT_EQ(std::memcmp(got.position.data(), expect.position.data(), got.size() * sizeof(Vec3)), 0);
 }
 
-}  // namespace
-}  // namespace granpack
-
-namespace granpack {
-namespace {
+TEST(Checkpoint, RebuiltAtOnceWithFrozenParticlesAndDrag) {
+  expect_continuation_identical(
+      [](const Simulation& sim) {
+        SimulationState s = sim.capture();
+        s.positions_at_build.clear();
+        return s;
+      },
+      nullptr);
+}
 
 TEST(Checkpoint, CanonicalStateContinuesBitIdentically) {
-  auto scene_drag = [] {
-    SceneConfig s;
-    s.container = Container{10.0};
-    s.drag = 0.2;
-    return s;
-  };
-  auto pack = [] {
-    ParticleStore p = settled();
-    p.enable_frozen();
-    for (size_t k = 0; k < p.size(); ++k) {
-      p.frozen[k] = p.position[k].z < 1.5;
-      if (p.frozen[k]) p.velocity[k] = p.angular_velocity[k] = Vec3{};
-    }
-    return p;
-  };
   Domain one;
-  Simulation straight(scene_drag(), pack());
-  straight.step(300);
-  const auto expect = sorted_by_id(straight.particles());
-  Simulation first(scene_drag(), pack(), &one);
-  first.step(120);
-  SimulationState s = first.capture_canonical();
-  Simulation second(scene_drag(), ParticleStore{});
-  second.restore(std::move(s));
-  second.step(180);
-  const auto got = sorted_by_id(second.particles());
-  EXPECT_EQ(std::memcmp(got.position.data(), expect.position.data(), got.size() * sizeof(Vec3)), 0);
+  expect_continuation_identical([](const Simulation& sim) { return sim.capture_canonical(); }, &one);
 }
 
 }  // namespace

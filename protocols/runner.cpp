@@ -88,7 +88,7 @@ class Runner {
     }
     if (!resumed_mid_phase) {
       std::error_code ec;
-      fs::remove(fs::path(o_.out_dir) / "log.jsonl", ec);
+      if (root_) fs::remove(fs::path(o_.out_dir) / "log.jsonl", ec);  // rank 0 alone owns the files
       if (c_.container && c_.container->rough) {
         sim_.insert(rough_base_particles(c_));
         note("rough base: " + std::to_string(sim_.global_particle_count()) + " frozen particles up to z = " +

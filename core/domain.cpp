@@ -8,9 +8,6 @@ namespace granpack {
 
 namespace {
 
-constexpr int kMigrateWidth = 25;  // doubles per migrating particle
-constexpr int kGhostWidth = 13;    // doubles per new ghost
-constexpr int kUpdateWidth = 9;    // doubles per ghost refresh
 
 void put(std::vector<double>& b, const Vec3& v) {
   b.push_back(v.x);
@@ -172,7 +169,6 @@ void Domain::migrate(ParticleStore& p, std::vector<PairHistory>& history) const 
       p.wall_shear_base.back() = base;
     }
   }
-  static_assert(kMigrateWidth == 25);
 
   // Pair history to the owners of both particles (after the move, by position: a rank
   // knows the new owner of any particle it holds, including ghosts it had).
@@ -216,7 +212,6 @@ void Domain::build_ghosts(ParticleStore& p, double cut) {
   }
   const auto in = exchange(out);
   unpack_ghosts(in, p);
-  static_assert(kGhostWidth == 13);
 }
 
 void Domain::update_ghosts(ParticleStore& p, size_t n_owned) const {
@@ -235,7 +230,6 @@ void Domain::update_ghosts(ParticleStore& p, size_t n_owned) const {
     p.velocity[k] = take(c);
     p.angular_velocity[k] = take(c);
   }
-  static_assert(kUpdateWidth == 9);
 }
 
 ParticleStore Domain::gather_near(const ParticleStore& p, size_t n_owned, double zlo, double zhi) const {

@@ -67,7 +67,6 @@ class Domain {
   std::vector<double> bounds_;  // size_-1 upper bounds of slabs 0..size_-2
   double imbalance_ = 1.0;
   std::vector<std::vector<uint32_t>> ghost_send_;  // local indices sent to each rank
-  std::vector<int> ghost_recv_counts_;
 };
 
 }  // namespace granpack

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <numeric>
 
@@ -25,6 +26,16 @@ std::vector<Vec3> unflatten(const std::vector<double>& v) {
   std::vector<Vec3> out(v.size() / 3);
   for (size_t k = 0; k < out.size(); ++k) out[k] = {v[3 * k], v[3 * k + 1], v[3 * k + 2]};
   return out;
+}
+
+bool snapshots_identical(const Snapshot& a, const Snapshot& b) {
+  auto same = [](const auto& x, const auto& y) {
+    return x.size() == y.size() && std::memcmp(x.data(), y.data(), x.size() * sizeof(x[0])) == 0;
+  };
+  const auto& p = a.particles;
+  const auto& q = b.particles;
+  return a.step == b.step && same(p.id, q.id) && same(p.position, q.position) && same(p.velocity, q.velocity) &&
+         same(p.angular_velocity, q.angular_velocity) && same(a.contacts, b.contacts);
 }
 
 ParticleStore sorted_by_id(const ParticleStore& p) {

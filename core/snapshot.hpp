@@ -31,6 +31,9 @@ Snapshot read_snapshot(const std::string& path);
 // An XDMF file beside the snapshot (same name, .xdmf) so ParaView opens it directly.
 void write_xdmf(const std::string& h5_path, const Snapshot& s);
 
+// True when two snapshots hold the same step, particles and contacts, bit for bit.
+bool snapshots_identical(const Snapshot& a, const Snapshot& b);
+
 // Sorts the particles of a store by id (a copy), as snapshots list them.
 ParticleStore sorted_by_id(const ParticleStore& p);
 

@@ -149,8 +149,6 @@ class Runner {
     const int64_t start_step = entry["start_step"];
     const double wall_at_start = entry["wall_at_start"];
     double phase_overlap = entry["max_overlap"];
-    const size_t n0 = sim_.particles().size();
-    int64_t window_steps = 0;
     double window_particle_steps = 0;
     auto window_start = Clock::now();
     auto last_progress = Clock::now();
@@ -160,7 +158,6 @@ class Runner {
       ph.before_step(ctx);
       if (ph.done(ctx)) break;
       sim_.step();
-      ++window_steps;
       const auto n = static_cast<double>(sim_.owned_count());  // summed over ranks when reported
       window_particle_steps += n;
       particle_steps_phase_ += n;
@@ -181,8 +178,6 @@ class Runner {
         last_progress = Clock::now();
       }
     }
-    (void)n0;
-    (void)window_steps;
     PhaseResult result;
     ph.end(ctx, result);
     if (result.relax_timed_out) timed_out_ = true;
@@ -331,14 +326,14 @@ class Runner {
     s << "\r[" << phase_index_ + 1 << "/" << c_.phases.size() << " " << ph.label() << "] step "
       << sim_.step_count() << "  " << ph.progress(ctx);
     const double steps_done = static_cast<double>(sim_.step_count() - start_step);
-    const double rate = steps_done / std::max(1e-9, wall - phase_wall_start_guess(wall));
+    const double rate = steps_done / std::max(1e-9, wall - phase_wall_start());
     s << "  " << static_cast<long>(rate) << " steps/s";
     if (f > 0.0 && f < 1.0) s << "  ~" << static_cast<long>((1.0 - f) / f * (steps_done / rate)) << " s left";
     s << "   ";
     std::fprintf(stderr, "%s", s.str().c_str());
     std::fflush(stderr);
   }
-  double phase_wall_start_guess(double) const {
+  double phase_wall_start() const {
     return current_entry_.is_object() && current_entry_.contains("wall_at_start") ? current_entry_["wall_at_start"].get<double>() : 0.0;
   }
 

@@ -6,6 +6,7 @@ function(granpack_test name)
   cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(${name} PRIVATE
     GRANPACK_TEST_DATA="${GRANPACK_TEST_DATA}"
     GRANPACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -1,6 +1,8 @@
 // The command line as a user meets it: exit statuses and one clear message.
 #include <gtest/gtest.h>
 
+#include "test_paths.hpp"
+
 #include <filesystem>
 #include <fstream>
 
@@ -12,11 +14,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string temp(const std::string& name) {
-  const auto d = fs::temp_directory_path() / ("granpack-cli-" + std::to_string(::getpid()));
-  fs::create_directories(d);
-  return (d / name).string();
-}
+std::string temp(const std::string& name) { return test::scratch("cli", name); }
 
 std::string write(const std::string& name, const std::string& text) {
   const std::string p = temp(name);

@@ -2,6 +2,8 @@
 // final snapshots are identical to the bit (and to a run without mpirun).
 #include <gtest/gtest.h>
 
+#include "test_paths.hpp"
+
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -14,22 +16,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string temp(const std::string& name) {
-  const auto d = fs::temp_directory_path() / ("granpack-mpi-" + std::to_string(::getpid()));
-  fs::create_directories(d);
-  return (d / name).string();
-}
+std::string temp(const std::string& name) { return test::scratch("mpi", name); }
 
-bool identical(const Snapshot& a, const Snapshot& b) {
-  auto same = [](const auto& x, const auto& y) {
-    return x.size() == y.size() && std::memcmp(x.data(), y.data(), x.size() * sizeof(x[0])) == 0;
-  };
-  bool ok = a.step == b.step && same(a.particles.id, b.particles.id) && same(a.particles.position, b.particles.position) &&
-            same(a.particles.velocity, b.particles.velocity) &&
-            same(a.particles.angular_velocity, b.particles.angular_velocity) && a.contacts.size() == b.contacts.size();
-  for (size_t k = 0; ok && k < a.contacts.size(); ++k) ok = std::memcmp(&a.contacts[k], &b.contacts[k], sizeof(a.contacts[k])) == 0;
-  return ok;
-}
+bool identical(const Snapshot& a, const Snapshot& b) { return snapshots_identical(a, b); }
 
 test::Result mpirun(int ranks, const std::vector<std::string>& args) {
   std::vector<std::string> all{"--oversubscribe", "--allow-run-as-root", "-np", std::to_string(ranks), GRANPACK_EXE};
@@ -83,9 +72,8 @@ TEST(Mpi, SettledPackOnFourRanksReportsItsImbalance) {
 
 TEST(Mpi, CheckpointsOfOneRankCountResumeOnAnother) {
   // Written on 2 ranks, resumed on 3 and on 1 (and written on 1, resumed on 2): the final
-  // snapshot equals that of an uninterrupted run. The first run stops early by a kill-free
-  // route: a campaign whose run phase is cut short is not needed, because resuming from
-  // the newest checkpoint replays the steps after it.
+  // snapshot equals that of an uninterrupted run. Each run completes, then all but its
+  // oldest kept checkpoint are removed, so the resume replays the steps after that one.
   std::string text = kCampaign;
   text.replace(text.find(R"("checkpoint":{"every_steps":0})"), 30, R"("checkpoint":{"every_steps":4000,"keep":3})");
   const std::string campaign = temp("ck.json");

@@ -3,6 +3,8 @@
 // many more rounds than this bounded test.
 #include <gtest/gtest.h>
 
+#include "test_paths.hpp"
+
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -16,11 +18,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string temp(const std::string& name) {
-  const auto d = fs::temp_directory_path() / ("granpack-resume-" + std::to_string(::getpid()));
-  fs::create_directories(d);
-  return (d / name).string();
-}
+std::string temp(const std::string& name) { return test::scratch("resume", name); }
 
 // Pour, sediment-free relax and measure; checkpoints every 1500 steps.
 const char* kCampaign = R"({"name":"kr","seed":5,"container":{"radius":3.0},"phases":[
@@ -31,19 +29,9 @@ const char* kCampaign = R"({"name":"kr","seed":5,"container":{"radius":3.0},"pha
   "checkpoint":{"every_steps":1500,"keep":2},"output":{"log_every_steps":1000}})";
 
 bool same_snapshots(const Snapshot& a, const Snapshot& b, std::string& why) {
-  auto same = [](const std::vector<Vec3>& x, const std::vector<Vec3>& y) {
-    return x.size() == y.size() && std::memcmp(x.data(), y.data(), x.size() * sizeof(Vec3)) == 0;
-  };
-  if (a.step != b.step) return why = "steps differ", false;
-  if (!same(a.particles.position, b.particles.position)) return why = "positions differ", false;
-  if (!same(a.particles.velocity, b.particles.velocity)) return why = "velocities differ", false;
-  if (!same(a.particles.angular_velocity, b.particles.angular_velocity)) return why = "spins differ", false;
-  if (a.contacts.size() != b.contacts.size()) return why = "contact counts differ", false;
-  for (size_t k = 0; k < a.contacts.size(); ++k)
-    if (std::memcmp(&a.contacts[k].force_normal, &b.contacts[k].force_normal, sizeof(Vec3)) ||
-        std::memcmp(&a.contacts[k].shear, &b.contacts[k].shear, sizeof(Vec3)))
-      return why = "contact forces differ", false;
-  return true;
+  if (snapshots_identical(a, b)) return true;
+  why = a.step != b.step ? "steps differ" : "particles or contacts differ";
+  return false;
 }
 
 // A sedimentation (S2 on a rough base) and a relax with drag.

@@ -1,6 +1,8 @@
 // LAMMPS data files and snapshots.
 #include <gtest/gtest.h>
 
+#include "test_paths.hpp"
+
 #include <filesystem>
 #include <fstream>
 
@@ -14,11 +16,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string temp_path(const std::string& name) {
-  const auto dir = fs::temp_directory_path() / ("granpack-io-" + std::to_string(::getpid()));
-  fs::create_directories(dir);
-  return (dir / name).string();
-}
+std::string temp_path(const std::string& name) { return test::scratch("io", name); }
 
 TEST(LammpsData, ReadsTheSharedSettledPacking) {
   const auto d = read_lammps_data(std::string(GRANPACK_TEST_DATA) + "/settled-s2-n8000-r10.data");

@@ -104,7 +104,9 @@ int cmd_info(const std::string& file) {
 struct MpiSession {
   MpiSession(int& argc, char**& argv) {
     int provided = 0;
-    MPI_Init_thread(&argc, &argv, MPI_THREAD_FUNNELED, &provided);
+    // Serialized: the stages that talk to the other ranks may run on any worker thread,
+    // one at a time (the step graph orders them).
+    MPI_Init_thread(&argc, &argv, MPI_THREAD_SERIALIZED, &provided);
   }
   ~MpiSession() { MPI_Finalize(); }
   static bool root() {

@@ -3,48 +3,63 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <stdexcept>
+
+#include "core/errors.hpp"
 
 namespace granpack {
 
 namespace {
 
+// Message tags: each kind of exchange has its own, so that a late message of one kind
+// can never be taken for another.
+constexpr int kSizeTag = 1, kDataTag = 2, kGhostUpdateTag = 3;
 
-void put(std::vector<double>& b, const Vec3& v) {
-  b.push_back(v.x);
-  b.push_back(v.y);
-  b.push_back(v.z);
-}
-Vec3 take(const double*& c) {
-  const Vec3 v{c[0], c[1], c[2]};
-  c += 3;
-  return v;
-}
-
-void pack_ghost(const ParticleStore& p, size_t k, std::vector<double>& b) {
-  b.push_back(static_cast<double>(p.id[k]));
-  put(b, p.position[k]);
-  put(b, p.velocity[k]);
-  put(b, p.angular_velocity[k]);
-  b.push_back(p.diameter[k]);
-  b.push_back(p.mass[k]);
-  b.push_back(p.is_frozen(k) ? 1.0 : 0.0);
+template <class T>
+T allreduce(MPI_Comm comm, T local, MPI_Datatype type, MPI_Op op) {
+  T r{};
+  MPI_Allreduce(&local, &r, 1, type, op, comm);
+  return r;
 }
 
-void unpack_ghosts(const std::vector<double>& in, ParticleStore& p) {
-  for (const double* c = in.data(); c < in.data() + in.size();) {
-    ParticleStore::NewParticle n;
-    n.id = static_cast<int64_t>(*c++);
-    n.position = take(c);
-    n.velocity = take(c);
-    n.angular_velocity = take(c);
-    n.diameter = *c++;
-    n.mass = *c++;
-    n.frozen = *c++ != 0.0;
-    p.append(n);
-  }
+void check_whole_records(size_t bytes, size_t record, const char* what) {
+  if (record == 0 ? bytes != 0 : bytes % record != 0)
+    throw std::logic_error(std::string(what) + ": a message does not hold whole particle records (the ranks "
+                           "disagree on the particle fields)");
+}
+
+void append_records(ParticleStore& p, const std::vector<std::byte>& in, FieldMask roles, const char* what) {
+  check_whole_records(in.size(), p.record_bytes(roles), what);
+  for (const std::byte* c = in.data(); c < in.data() + in.size();) p.append_record(c, roles);
 }
 
 }  // namespace
+
+SlabCut cut_slabs(const std::vector<int64_t>& cost_per_bin, double zlo, double zhi, int parts) {
+  SlabCut cut;
+  cut.bounds.assign(static_cast<size_t>(std::max(parts - 1, 0)), INFINITY);
+  const size_t bins = cost_per_bin.size();
+  std::vector<int64_t> cum(bins + 1, 0);  // cum[e]: cost below edge e
+  std::partial_sum(cost_per_bin.begin(), cost_per_bin.end(), cum.begin() + 1);
+  const int64_t total = cum[bins];
+  if (total == 0 || parts <= 1) return cut;
+  const double width = (zhi - zlo) / static_cast<double>(bins);
+  std::vector<size_t> edge(static_cast<size_t>(parts) + 1, 0);
+  edge[static_cast<size_t>(parts)] = bins;
+  for (int r = 1; r < parts; ++r) {
+    const double target = static_cast<double>(total) * r / parts;
+    // First edge at or above the target share, or the one below when that is closer.
+    size_t e = static_cast<size_t>(std::lower_bound(cum.begin(), cum.end(), static_cast<int64_t>(std::ceil(target))) - cum.begin());
+    e = std::min(e, bins);
+    if (e > 0 && target - static_cast<double>(cum[e - 1]) < static_cast<double>(cum[e]) - target) --e;
+    edge[r] = std::max(e, edge[r - 1]);
+    cut.bounds[r - 1] = edge[r] == bins ? INFINITY : zlo + width * static_cast<double>(edge[r]);
+  }
+  int64_t largest = 0;
+  for (int r = 0; r < parts; ++r) largest = std::max(largest, cum[edge[r + 1]] - cum[edge[r]]);
+  cut.imbalance = static_cast<double>(largest) / (static_cast<double>(total) / parts);
+  return cut;
+}
 
 Domain::Domain(MPI_Comm comm) : comm_(comm) {
   int init = 0;
@@ -54,19 +69,13 @@ Domain::Domain(MPI_Comm comm) : comm_(comm) {
   MPI_Comm_size(comm_, &size_);
 }
 
-namespace {
-template <class T>
-T allreduce(MPI_Comm comm, T local, MPI_Datatype type, MPI_Op op) {
-  T r{};
-  MPI_Allreduce(&local, &r, 1, type, op, comm);
-  return r;
-}
-}  // namespace
-
 bool Domain::any(bool local) const {
   return parallel() ? allreduce(comm_, local ? 1 : 0, MPI_INT, MPI_MAX) != 0 : local;
 }
 double Domain::max(double local) const { return parallel() ? allreduce(comm_, local, MPI_DOUBLE, MPI_MAX) : local; }
+void Domain::max(double* values, int n) const {
+  if (parallel()) MPI_Allreduce(MPI_IN_PLACE, values, n, MPI_DOUBLE, MPI_MAX, comm_);
+}
 int64_t Domain::sum(int64_t local) const {
   return parallel() ? allreduce(comm_, local, MPI_INT64_T, MPI_SUM) : local;
 }
@@ -83,9 +92,9 @@ ExactSum Domain::sum(const ExactSum& local) const {
   return total;
 }
 
-std::vector<double> Domain::exchange(const std::vector<std::vector<double>>& out) const {
+Domain::Bytes Domain::exchange_all(const std::vector<Bytes>& out) const {
   std::vector<int> send_counts(size_), recv_counts(size_), sdispl(size_), rdispl(size_);
-  std::vector<double> send;
+  Bytes send;
   for (int r = 0; r < size_; ++r) {
     send_counts[r] = static_cast<int>(out[r].size());
     sdispl[r] = static_cast<int>(send.size());
@@ -94,151 +103,187 @@ std::vector<double> Domain::exchange(const std::vector<std::vector<double>>& out
   MPI_Alltoall(send_counts.data(), 1, MPI_INT, recv_counts.data(), 1, MPI_INT, comm_);
   int total = 0;
   for (int r = 0; r < size_; ++r) rdispl[r] = total, total += recv_counts[r];
-  std::vector<double> recv(total);
-  MPI_Alltoallv(send.data(), send_counts.data(), sdispl.data(), MPI_DOUBLE, recv.data(), recv_counts.data(),
-                rdispl.data(), MPI_DOUBLE, comm_);
+  Bytes recv(static_cast<size_t>(total));
+  MPI_Alltoallv(send.data(), send_counts.data(), sdispl.data(), MPI_BYTE, recv.data(), recv_counts.data(),
+                rdispl.data(), MPI_BYTE, comm_);
   return recv;
 }
 
-void Domain::balance(const ParticleStore& owned) {
+std::vector<Domain::Bytes> Domain::exchange_with_partners(const std::vector<Bytes>& out) const {
+  const size_t n = partners_.size();
+  std::vector<uint64_t> out_sizes(n), in_sizes(n);
+  std::vector<MPI_Request> req;
+  req.reserve(2 * n);
+  for (size_t k = 0; k < n; ++k) {
+    out_sizes[k] = out[k].size();
+    req.emplace_back();
+    MPI_Irecv(&in_sizes[k], 1, MPI_UINT64_T, partners_[k], kSizeTag, comm_, &req.back());
+    req.emplace_back();
+    MPI_Isend(&out_sizes[k], 1, MPI_UINT64_T, partners_[k], kSizeTag, comm_, &req.back());
+  }
+  MPI_Waitall(static_cast<int>(req.size()), req.data(), MPI_STATUSES_IGNORE);
+  req.clear();
+  std::vector<Bytes> in(n);
+  for (size_t k = 0; k < n; ++k) {
+    in[k].resize(in_sizes[k]);
+    if (in_sizes[k] > 0) {
+      req.emplace_back();
+      MPI_Irecv(in[k].data(), static_cast<int>(in_sizes[k]), MPI_BYTE, partners_[k], kDataTag, comm_, &req.back());
+    }
+    if (!out[k].empty()) {
+      req.emplace_back();
+      MPI_Isend(out[k].data(), static_cast<int>(out[k].size()), MPI_BYTE, partners_[k], kDataTag, comm_, &req.back());
+    }
+  }
+  MPI_Waitall(static_cast<int>(req.size()), req.data(), MPI_STATUSES_IGNORE);
+  return in;
+}
+
+void Domain::balance(const ParticleStore& owned, const std::vector<int64_t>& cost) {
   if (!parallel()) return;
-  std::vector<double> z(owned.position.size());
-  for (size_t k = 0; k < z.size(); ++k) z[k] = owned.position[k].z;
-  int n = static_cast<int>(z.size());
-  std::vector<int> counts(size_), displ(size_);
-  MPI_Allgather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, comm_);
-  int total = 0;
-  for (int r = 0; r < size_; ++r) displ[r] = total, total += counts[r];
-  std::vector<double> all(total);
-  MPI_Allgatherv(z.data(), n, MPI_DOUBLE, all.data(), counts.data(), displ.data(), MPI_DOUBLE, comm_);
-  std::sort(all.begin(), all.end());
-  bounds_.assign(size_ - 1, INFINITY);
-  for (int r = 1; r < size_; ++r)
-    if (total > 0) bounds_[r - 1] = all[std::min<size_t>(all.size() - 1, static_cast<size_t>(total) * r / size_)];
-  // Particles per rank under the new bounds, for the imbalance figure.
-  std::vector<int> per(size_, 0);
-  for (double v : all) ++per[owner_of(v)];
-  const double mean = static_cast<double>(total) / size_;
-  imbalance_ = mean > 0 ? *std::max_element(per.begin(), per.end()) / mean : 1.0;
+  // The global z range, then a histogram of cost over it, summed over the ranks (exact
+  // integers: every rank computes the same boundaries). Its size grows with the rank count
+  // so that a slab still spans many bins.
+  double range[2] = {-INFINITY, -INFINITY};  // -zmin, zmax
+  for (const Vec3& x : owned.position) range[0] = std::max(range[0], -x.z), range[1] = std::max(range[1], x.z);
+  max(range, 2);
+  const double zlo = -range[0], zhi = range[1];
+  if (!(zhi >= zlo)) {  // no particles anywhere
+    bounds_.assign(size_ - 1, INFINITY);
+    imbalance_ = particle_imbalance_ = 1.0;
+    return;
+  }
+  const size_t bins = std::max<size_t>(4096, 16 * static_cast<size_t>(size_));
+  const double width = zhi > zlo ? (zhi - zlo) / static_cast<double>(bins) : 1.0;
+  std::vector<int64_t> hist(2 * bins, 0);  // cost per bin, then particles per bin
+  for (size_t k = 0; k < owned.size(); ++k) {
+    const auto b = std::min(bins - 1, static_cast<size_t>(std::max(0.0, (owned.position[k].z - zlo) / width)));
+    hist[b] += cost[k];
+    hist[bins + b] += 1;
+  }
+  MPI_Allreduce(MPI_IN_PLACE, hist.data(), static_cast<int>(hist.size()), MPI_INT64_T, MPI_SUM, comm_);
+  const SlabCut cut = cut_slabs({hist.begin(), hist.begin() + bins}, zlo, zlo + width * bins, size_);
+  bounds_ = cut.bounds;
+  imbalance_ = cut.imbalance;
+  // Particles per rank under the new bounds (by bin, as the cut was made).
+  std::vector<int64_t> per(size_, 0);
+  int64_t total = 0;
+  for (size_t b = 0; b < bins; ++b) {
+    per[owner_of(zlo + width * (static_cast<double>(b) + 0.5))] += hist[bins + b];
+    total += hist[bins + b];
+  }
+  particle_imbalance_ = static_cast<double>(*std::max_element(per.begin(), per.end())) / (static_cast<double>(total) / size_);
 }
 
 int Domain::owner_of(double z) const {
   return static_cast<int>(std::upper_bound(bounds_.begin(), bounds_.end(), z) - bounds_.begin());
 }
 
+double Domain::slab_lo(int r) const { return r == 0 ? -INFINITY : bounds_[r - 1]; }
+double Domain::slab_hi(int r) const { return r == size_ - 1 ? INFINITY : bounds_[r]; }
+
 void Domain::migrate(ParticleStore& p, std::vector<PairHistory>& history) const {
   if (!parallel()) return;
-  std::vector<std::vector<double>> out(size_);
+  // After a balance a particle may belong to any rank: an exchange with every rank
+  // (only rebuilds pay for it).
+  std::vector<Bytes> out(size_);
   std::vector<uint8_t> keep(p.size(), 1);
   for (size_t k = 0; k < p.size(); ++k) {
     const int r = owner_of(p.position[k].z);
     if (r == rank_) continue;
     keep[k] = 0;
-    auto& b = out[r];
-    b.push_back(static_cast<double>(p.id[k]));
-    put(b, p.position[k]);
-    put(b, p.velocity[k]);
-    put(b, p.angular_velocity[k]);
-    b.push_back(p.diameter[k]);
-    b.push_back(p.mass[k]);
-    put(b, p.force[k]);
-    put(b, p.torque[k]);
-    b.push_back(p.is_frozen(k) ? 1.0 : 0.0);
-    put(b, p.has_wall_history() ? p.wall_shear_side[k] : Vec3{});
-    put(b, p.has_wall_history() ? p.wall_shear_base[k] : Vec3{});
+    p.pack_record(k, kMigrantFields, out[r]);
   }
-  const bool walls = p.has_wall_history();
   p.filter(keep);
-  const auto in = exchange(out);
-  for (const double* c = in.data(); c < in.data() + in.size();) {
-    ParticleStore::NewParticle n;
-    n.id = static_cast<int64_t>(*c++);
-    n.position = take(c);
-    n.velocity = take(c);
-    n.angular_velocity = take(c);
-    n.diameter = *c++;
-    n.mass = *c++;
-    const Vec3 f = take(c), t = take(c);
-    n.frozen = *c++ != 0.0;
-    const Vec3 side = take(c), base = take(c);
-    p.append(n);
-    p.force.back() = f;
-    p.torque.back() = t;
-    if (walls) {
-      p.wall_shear_side.back() = side;
-      p.wall_shear_base.back() = base;
-    }
-  }
+  append_records(p, exchange_all(out), kMigrantFields, "migration");
 
-  // Pair history to the owners of both particles (after the move, by position: a rank
-  // knows the new owner of any particle it holds, including ghosts it had).
-  std::vector<std::vector<double>> hout(size_);
-  // Every rank sends its touching pairs' history to all others (a simple, general rule;
-  // only rebuilds pay for it): each keeps what concerns its particles.
-  for (const auto& h : history)
-    for (int r = 0; r < size_; ++r) {
-      if (r == rank_) continue;
-      auto& b = hout[r];
-      b.push_back(static_cast<double>(h.i));
-      b.push_back(static_cast<double>(h.j));
-      put(b, h.shear);
-    }
-  const auto hin = exchange(hout);
-  for (const double* c = hin.data(); c < hin.data() + hin.size();) {
-    PairHistory h;
-    h.i = static_cast<int64_t>(*c++);
-    h.j = static_cast<int64_t>(*c++);
-    h.shear = take(c);
-    history.push_back(h);
+  // Each touching pair's history to the new owners of its two particles (a rank knows
+  // where both go: it held both, one of them as a ghost).
+  std::vector<Bytes> hout(size_);
+  for (const auto& h : history) {
+    const int a = owner_of(h.zi), b = owner_of(h.zj);
+    const auto* bytes = reinterpret_cast<const std::byte*>(&h);
+    if (a != rank_) hout[a].insert(hout[a].end(), bytes, bytes + sizeof(PairHistory));
+    if (b != rank_ && b != a) hout[b].insert(hout[b].end(), bytes, bytes + sizeof(PairHistory));
   }
+  const Bytes hin = exchange_all(hout);
+  const size_t before = history.size();
+  history.resize(before + hin.size() / sizeof(PairHistory));
+  if (!hin.empty()) std::memcpy(history.data() + before, hin.data(), hin.size());
 }
 
 void Domain::build_ghosts(ParticleStore& p, double cut) {
-  ghost_send_.assign(size_, {});
+  partners_.clear();
   if (!parallel()) return;
-  std::vector<std::vector<double>> out(size_);
-  const size_t n = p.size();
-  for (size_t k = 0; k < n; ++k) {
-    const double z = p.position[k].z;
-    for (int r = 0; r < size_; ++r) {
-      if (r == rank_) continue;
-      const double lo = r == 0 ? -INFINITY : bounds_[r - 1];
-      const double hi = r == size_ - 1 ? INFINITY : bounds_[r];
-      if (z >= lo - cut && z < hi + cut) {
-        ghost_send_[r].push_back(static_cast<uint32_t>(k));
-        pack_ghost(p, k, out[r]);
-      }
-    }
+  // Partners: the ranks whose slab is closer than the cut to this one (a symmetric rule,
+  // so both sides know whom to expect; owned particles lie inside their slab).
+  for (int r = 0; r < size_; ++r) {
+    if (r == rank_) continue;
+    const double gap = std::max({0.0, slab_lo(r) - slab_hi(rank_), slab_lo(rank_) - slab_hi(r)});
+    if (gap < cut) partners_.push_back(r);
   }
-  const auto in = exchange(out);
-  unpack_ghosts(in, p);
+  ghost_send_.assign(partners_.size(), {});
+  std::vector<Bytes> out(partners_.size());
+  for (size_t k = 0; k < p.size(); ++k) {
+    const double z = p.position[k].z;
+    for (size_t q = 0; q < partners_.size(); ++q)
+      if (z >= slab_lo(partners_[q]) - cut && z < slab_hi(partners_[q]) + cut) {
+        ghost_send_[q].push_back(static_cast<uint32_t>(k));
+        p.pack_record(k, kGhostFields, out[q]);
+      }
+  }
+  const auto in = exchange_with_partners(out);
+  const size_t record = p.record_bytes(kGhostFields);
+  ghost_recv_.assign(partners_.size(), 0);
+  for (size_t q = 0; q < partners_.size(); ++q) {
+    append_records(p, in[q], kGhostFields, "ghosts");
+    ghost_recv_[q] = record ? in[q].size() / record : 0;
+  }
 }
 
-void Domain::update_ghosts(ParticleStore& p, size_t n_owned) const {
+void Domain::begin_ghost_update(const ParticleStore& p) {
   if (!parallel()) return;
-  std::vector<std::vector<double>> out(size_);
-  for (int r = 0; r < size_; ++r)
-    for (uint32_t k : ghost_send_[r]) {
-      put(out[r], p.position[k]);
-      put(out[r], p.velocity[k]);
-      put(out[r], p.angular_velocity[k]);
-    }
-  const auto in = exchange(out);
-  size_t k = n_owned;
-  for (const double* c = in.data(); c < in.data() + in.size(); ++k) {
-    p.position[k] = take(c);
-    p.velocity[k] = take(c);
-    p.angular_velocity[k] = take(c);
+  const size_t record = p.record_bytes(kMotion);
+  size_t incoming = 0;
+  for (size_t n : ghost_recv_) incoming += n;
+  update_in_.resize(incoming * record);
+  update_out_.resize(partners_.size());
+  update_requests_.clear();
+  std::byte* at = update_in_.data();
+  for (size_t q = 0; q < partners_.size(); ++q) {
+    if (ghost_recv_[q] == 0) continue;  // the partner knows it has nothing to send
+    update_requests_.emplace_back();
+    MPI_Irecv(at, static_cast<int>(ghost_recv_[q] * record), MPI_BYTE, partners_[q], kGhostUpdateTag, comm_,
+              &update_requests_.back());
+    at += ghost_recv_[q] * record;
   }
+  for (size_t q = 0; q < partners_.size(); ++q) {
+    if (ghost_send_[q].empty()) continue;
+    auto& out = update_out_[q];
+    out.clear();
+    for (uint32_t k : ghost_send_[q]) p.pack_record(k, kMotion, out);
+    update_requests_.emplace_back();
+    MPI_Isend(out.data(), static_cast<int>(out.size()), MPI_BYTE, partners_[q], kGhostUpdateTag, comm_,
+              &update_requests_.back());
+  }
+}
+
+void Domain::finish_ghost_update(ParticleStore& p, size_t n_owned) {
+  if (!parallel()) return;
+  MPI_Waitall(static_cast<int>(update_requests_.size()), update_requests_.data(), MPI_STATUSES_IGNORE);
+  update_requests_.clear();
+  const std::byte* c = update_in_.data();
+  for (size_t k = n_owned; k < p.size(); ++k) p.read_record(k, c, kMotion);
 }
 
 ParticleStore Domain::gather_near(const ParticleStore& p, size_t n_owned, double zlo, double zhi) const {
-  std::vector<double> mine;
+  Bytes mine;
   for (size_t k = 0; k < n_owned; ++k)
-    if (p.position[k].z >= zlo && p.position[k].z < zhi) pack_ghost(p, k, mine);
+    if (p.position[k].z >= zlo && p.position[k].z < zhi) p.pack_record(k, kGhostFields, mine);
   ParticleStore out;
+  if (p.has_frozen()) out.enable_frozen();  // the same record layout
   if (!parallel()) {
-    unpack_ghosts(mine, out);
+    append_records(out, mine, kGhostFields, "insertion");
     return out;
   }
   int n = static_cast<int>(mine.size());
@@ -246,9 +291,9 @@ ParticleStore Domain::gather_near(const ParticleStore& p, size_t n_owned, double
   MPI_Allgather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, comm_);
   int total = 0;
   for (int r = 0; r < size_; ++r) displ[r] = total, total += counts[r];
-  std::vector<double> all(total);
-  MPI_Allgatherv(mine.data(), n, MPI_DOUBLE, all.data(), counts.data(), displ.data(), MPI_DOUBLE, comm_);
-  unpack_ghosts(all, out);
+  Bytes all(static_cast<size_t>(total));
+  MPI_Allgatherv(mine.data(), n, MPI_BYTE, all.data(), counts.data(), displ.data(), MPI_BYTE, comm_);
+  append_records(out, all, kGhostFields, "insertion");
   return out;
 }
 
@@ -267,16 +312,44 @@ bool Domain::broadcast(bool flag) const {
   return v != 0;
 }
 
-std::vector<double> Domain::gather_to_root(const std::vector<double>& rows) const {
-  if (!parallel()) return rows;
-  int n = static_cast<int>(rows.size());
+std::vector<std::byte> Domain::gather_bytes_to_root(const Bytes& mine) const {
+  int n = static_cast<int>(mine.size());
   std::vector<int> counts(size_), displ(size_);
   MPI_Gather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, comm_);
   int total = 0;
   for (int r = 0; r < size_; ++r) displ[r] = total, total += counts[r];
-  std::vector<double> all(rank_ == 0 ? total : 0);
-  MPI_Gatherv(rows.data(), n, MPI_DOUBLE, all.data(), counts.data(), displ.data(), MPI_DOUBLE, 0, comm_);
+  Bytes all(rank_ == 0 ? static_cast<size_t>(total) : 0);
+  MPI_Gatherv(mine.data(), n, MPI_BYTE, all.data(), counts.data(), displ.data(), MPI_BYTE, 0, comm_);
   return all;
+}
+
+void Domain::on_root(const std::function<void()>& f) const {
+  if (!parallel()) {
+    f();
+    return;
+  }
+  enum Kind : int { kOk, kRun, kInput, kInstability };
+  int kind = kOk;
+  std::string message;
+  if (rank_ == 0) {
+    try {
+      f();
+    } catch (const InputError& e) {
+      kind = kInput, message = e.what();
+    } catch (const InstabilityError& e) {
+      kind = kInstability, message = e.what();
+    } catch (const std::exception& e) {
+      kind = kRun, message = e.what();
+    } catch (...) {
+      kind = kRun, message = "unknown failure on rank 0";
+    }
+  }
+  MPI_Bcast(&kind, 1, MPI_INT, 0, comm_);
+  if (kind == kOk) return;
+  broadcast(message);
+  if (kind == kInput) throw InputError(message);
+  if (kind == kInstability) throw InstabilityError(message);
+  throw RunError(message);
 }
 
 }  // namespace granpack

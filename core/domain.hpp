@@ -1,13 +1,19 @@
 #pragma once
 // Domain decomposition over MPI ranks: slabs along z (silos are tall), boundaries at the
-// particle-count quantiles, recomputed at every neighbour rebuild so that they follow a
-// growing pile. A rank owns the particles of its slab and holds exact copies (ghosts) of
-// the particles within the cutoff of it. Results do not depend on the decomposition:
+// quantiles of the particles' cost (a particle plus its pairs), recomputed at every
+// neighbour rebuild so that they follow a growing pile. A rank owns the particles of its
+// slab and holds exact copies (ghosts) of the particles within the cutoff of it, which
+// only the ranks of neighbouring slabs send. Results do not depend on the decomposition:
 // every pair is evaluated identically wherever it is evaluated, each particle sums its
 // contacts in id order, and the sums that steer the run are exact (docs/SCALING.md).
 #include <mpi.h>
 
+#include <cstddef>
 #include <cstdint>
+#include <cstring>
+#include <functional>
+#include <string>
+#include <type_traits>
 #include <vector>
 
 #include "core/exact_sum.hpp"
@@ -15,11 +21,22 @@
 
 namespace granpack {
 
-// Tangential history of one touching pair, by ids (travels with migrating particles).
+// Tangential history of one touching pair, by ids, with the heights of both particles
+// when it was taken: it travels to the owners of both after a migration.
 struct PairHistory {
   int64_t i, j;
   Vec3 shear;
+  double zi = 0.0, zj = 0.0;
 };
+
+// Slab boundaries that split a histogram of cost over z into `parts` shares as equal as
+// the bins allow: parts-1 upper bounds, each a bin edge, and the largest share over the
+// mean (1 is perfect balance). Pure, so that the rule is tested without MPI.
+struct SlabCut {
+  std::vector<double> bounds;
+  double imbalance = 1.0;
+};
+SlabCut cut_slabs(const std::vector<int64_t>& cost_per_bin, double zlo, double zhi, int parts);
 
 class Domain {
  public:
@@ -32,41 +49,75 @@ class Domain {
   // Collectives.
   bool any(bool local) const;
   double max(double local) const;
+  void max(double* values, int n) const;  // element-wise, in place
   int64_t sum(int64_t local) const;
   int64_t max_int(int64_t local) const;
   double sum(double local) const;  // not exact: for reports only
   ExactSum sum(const ExactSum& local) const;
 
-  // New slab boundaries from the z of every rank's owned particles.
-  void balance(const ParticleStore& owned);
+  // New slab boundaries from every rank's owned particles and their costs (any positive
+  // integers; a particle's share of the work).
+  void balance(const ParticleStore& owned, const std::vector<int64_t>& cost);
   int owner_of(double z) const;
-  double imbalance() const { return imbalance_; }  // max over mean particles per rank
+  double imbalance() const { return imbalance_; }                     // cost: max over mean per rank
+  double particle_imbalance() const { return particle_imbalance_; }   // particles: max over mean
+  // Ranks this one exchanges ghosts with (slabs closer than the ghost cut), ascending.
+  const std::vector<int>& partners() const { return partners_; }
 
   // Sends every owned particle to the owner of its slab, and each touching pair's history
   // to the owners of both particles. p holds owned particles only, before and after.
   void migrate(ParticleStore& p, std::vector<PairHistory>& history) const;
 
-  // Appends to p (owned particles only) the ghosts other ranks send: their particles
-  // within cut of this rank's slab. Remembers what to send for update_ghosts.
+  // Appends to p (owned particles only) the ghosts the partner ranks send: their
+  // particles within cut of this rank's slab. Remembers what to send for the updates.
   void build_ghosts(ParticleStore& p, double cut);
-  // Refreshes the ghosts' positions, velocities and spins (every step).
-  void update_ghosts(ParticleStore& p, size_t n_owned) const;
+  // Refreshes the ghosts' positions, velocities and spins (every step), in two halves so
+  // that work on the owned particles can run between them: begin posts the messages,
+  // finish waits for them and writes the ghosts.
+  void begin_ghost_update(const ParticleStore& p);
+  void finish_ghost_update(ParticleStore& p, size_t n_owned);
 
   // Every rank's owned particles with zlo <= z < zhi, on every rank (for insertion).
   ParticleStore gather_near(const ParticleStore& p, size_t n_owned, double zlo, double zhi) const;
   // Rank 0's text (or flag) on every rank.
   void broadcast(std::string& text) const;
   bool broadcast(bool flag) const;
-  // Rows of doubles from every rank, concatenated in rank order on rank 0.
-  std::vector<double> gather_to_root(const std::vector<double>& rows) const;
+  // Items from every rank, concatenated in rank order on rank 0 (empty elsewhere).
+  template <class T>
+  std::vector<T> gather_to_root(const std::vector<T>& items) const {
+    static_assert(std::is_trivially_copyable_v<T>);
+    if (!parallel()) return items;
+    const auto* b = reinterpret_cast<const std::byte*>(items.data());
+    const auto all = gather_bytes_to_root(std::vector<std::byte>(b, b + items.size() * sizeof(T)));
+    std::vector<T> out(all.size() / sizeof(T));
+    if (!out.empty()) std::memcpy(out.data(), all.data(), all.size());
+    return out;
+  }
+
+  // Runs f on rank 0 alone and tells every rank how it went: a failure there is raised
+  // on every rank, with its kind and message, so no rank waits for one that stopped.
+  void on_root(const std::function<void()>& f) const;
 
  private:
-  std::vector<double> exchange(const std::vector<std::vector<double>>& out) const;
+  using Bytes = std::vector<std::byte>;
+  std::vector<std::byte> gather_bytes_to_root(const Bytes& mine) const;
+  Bytes exchange_all(const std::vector<Bytes>& out) const;  // with every rank (Alltoallv)
+  // With the partners only: out[k] goes to partners_[k]; returns what each one sent.
+  std::vector<Bytes> exchange_with_partners(const std::vector<Bytes>& out) const;
+  double slab_lo(int r) const;
+  double slab_hi(int r) const;
+
   MPI_Comm comm_;
   int rank_ = 0, size_ = 1;
   std::vector<double> bounds_;  // size_-1 upper bounds of slabs 0..size_-2
-  double imbalance_ = 1.0;
-  std::vector<std::vector<uint32_t>> ghost_send_;  // local indices sent to each rank
+  double imbalance_ = 1.0, particle_imbalance_ = 1.0;
+  std::vector<int> partners_;
+  std::vector<std::vector<uint32_t>> ghost_send_;  // per partner: local indices sent
+  std::vector<size_t> ghost_recv_;                 // per partner: ghosts received
+  // The update in flight between begin and finish.
+  std::vector<Bytes> update_out_;
+  Bytes update_in_;
+  std::vector<MPI_Request> update_requests_;
 };
 
 }  // namespace granpack

@@ -37,16 +37,19 @@ inline double max_of(double a, double b) { return a > b ? a : b; }
 // the same threads in each stage and step, so the data stays in each core's cache (the
 // results do not depend on it: each particle's sums are fixed-order).
 
-// Evaluates every listed pair, particle by particle over its pairs as i (summing those
-// into partial_force/torque in the list's order); returns the largest overlap over the
-// pair's mean diameter.
+// Evaluates the listed pairs, particle by particle over its pairs as i (summing those
+// into partial_force/torque in the list's order): of every particle, or of the particles
+// in `rows` (a subset, as when the pairs with ghosts wait for the ghosts to arrive).
+// Returns the largest overlap over the pair's mean diameter.
 template <class Law, bool kFriction, bool kFrozen>
-double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt, bool update_shear) {
+double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt, bool update_shear,
+                      const std::vector<uint32_t>* rows = nullptr) {
   // Track the smallest (r / radsum)^2: monotone in the overlap ratio, no square root per pair.
   const double closest = tbb::parallel_reduce(
-      tbb::blocked_range<size_t>(0, p.size(), 256), 1.0,
+      tbb::blocked_range<size_t>(0, rows ? rows->size() : p.size(), 256), 1.0,
       [&](const tbb::blocked_range<size_t>& r, double best) {
-        for (size_t a = r.begin(); a < r.end(); ++a) {
+        for (size_t row = r.begin(); row < r.end(); ++row) {
+          const size_t a = rows ? (*rows)[row] : row;
           Vec3 fsum, tsum;
           for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
             const uint32_t b = pl.j[k];

@@ -1,6 +1,7 @@
 #include "core/particles.hpp"
 
 #include <algorithm>
+#include <cstring>
 
 namespace granpack {
 
@@ -51,11 +52,11 @@ void filter_vector(std::vector<T>& v, const std::vector<uint8_t>& keep) {
 }  // namespace
 
 void ParticleStore::permute(const std::vector<uint32_t>& order) {
-  for_each_field([&](const char*, FieldSync, auto& field) { permute_vector(field, order); });
+  for_each_field([&](const char*, unsigned, auto& field) { permute_vector(field, order); });
 }
 
 void ParticleStore::filter(const std::vector<uint8_t>& keep) {
-  for_each_field([&](const char*, FieldSync, auto& field) { filter_vector(field, keep); });
+  for_each_field([&](const char*, unsigned, auto& field) { filter_vector(field, keep); });
 }
 
 int64_t ParticleStore::max_id() const {
@@ -70,9 +71,41 @@ size_t ParticleStore::mobile_count() const {
 size_t ParticleStore::bytes() const {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
   size_t total = 0;
-  auto* self = const_cast<ParticleStore*>(this);
-  self->for_each_field([&](const char*, FieldSync, auto& field) { total += b(field); });
+  for_each_field([&](const char*, unsigned, auto& field) { total += b(field); });
   return total;
+}
+
+size_t ParticleStore::record_bytes(FieldMask roles) const {
+  size_t n = 0;
+  for_each_field([&](const char*, unsigned role, const auto& field) {
+    if (role & roles) n += sizeof(field[0]);
+  });
+  return n;
+}
+
+void ParticleStore::pack_record(size_t k, FieldMask roles, std::vector<std::byte>& out) const {
+  for_each_field([&](const char*, unsigned role, const auto& field) {
+    if (!(role & roles)) return;
+    const auto* b = reinterpret_cast<const std::byte*>(&field[k]);
+    out.insert(out.end(), b, b + sizeof(field[k]));
+  });
+}
+
+void ParticleStore::append_record(const std::byte*& in, FieldMask roles) {
+  for_each_field([&](const char*, unsigned role, auto& field) {
+    field.emplace_back();
+    if (!(role & roles)) return;
+    std::memcpy(&field.back(), in, sizeof(field.back()));
+    in += sizeof(field.back());
+  });
+}
+
+void ParticleStore::read_record(size_t k, const std::byte*& in, FieldMask roles) {
+  for_each_field([&](const char*, unsigned role, auto& field) {
+    if (!(role & roles)) return;
+    std::memcpy(&field[k], in, sizeof(field[k]));
+    in += sizeof(field[k]);
+  });
 }
 
 }  // namespace granpack

@@ -3,6 +3,7 @@
 // frozen flags, the wall tangential history) exist only in scenes that use them.
 // Each field carries how it travels between ranks and checkpoints (FieldTraits), and
 // generic code (reordering, copying) iterates the field table instead of naming fields.
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -11,11 +12,18 @@
 
 namespace granpack {
 
-// How a field moves when particles migrate or are written to a checkpoint.
-enum class FieldSync {
-  owner_state,  // belongs to the particle: migrates with it, checkpointed (x, v, w, id ...)
-  reduced,      // recomputed every step from contacts (force, torque): never sent
+// What a field is to the other ranks, hence which messages carry it. Every field is
+// checkpointed; the roles pick the fields of the records that ranks exchange.
+enum FieldRole : unsigned {
+  kMotion = 1u,    // position, velocity, spin: refreshed on the ghosts every step
+  kIdentity = 2u,  // id, diameter, mass, frozen: sent when a ghost is made
+  kHistory = 4u,   // wall tangential history: travels with a migrating particle only
+  kReduced = 8u,   // force, torque: a step's result, recomputed before it is used again
 };
+using FieldMask = unsigned;
+constexpr FieldMask kGhostFields = kMotion | kIdentity;
+constexpr FieldMask kMigrantFields = kMotion | kIdentity | kHistory;
+constexpr FieldMask kAllFields = kMotion | kIdentity | kHistory | kReduced;
 
 struct ParticleStore {
   // Always present.
@@ -58,28 +66,43 @@ struct ParticleStore {
   int64_t max_id() const;
   size_t mobile_count() const;
 
-  // Apply fn(name, sync, vector&) to every present field; used by generic movers.
+  // Apply fn(name, role, vector&) to every present field, always in this order; the
+  // generic movers (reordering, filtering, records between ranks) use it.
   template <class Fn>
-  void for_each_field(Fn&& fn) {
-    fn("id", FieldSync::owner_state, id);
-    fn("position", FieldSync::owner_state, position);
-    fn("velocity", FieldSync::owner_state, velocity);
-    fn("angular_velocity", FieldSync::owner_state, angular_velocity);
-    fn("diameter", FieldSync::owner_state, diameter);
-    fn("mass", FieldSync::owner_state, mass);
-    fn("force", FieldSync::reduced, force);
-    fn("torque", FieldSync::reduced, torque);
-    if (has_frozen()) fn("frozen", FieldSync::owner_state, frozen);
-    if (has_wall_history()) {
-      fn("wall_shear_side", FieldSync::owner_state, wall_shear_side);
-      fn("wall_shear_base", FieldSync::owner_state, wall_shear_base);
-    }
-  }
+  void for_each_field(Fn&& fn) { visit_fields(*this, fn); }
+  template <class Fn>
+  void for_each_field(Fn&& fn) const { visit_fields(*this, fn); }
+
+  // Records: particle k's fields of the roles in `roles`, as raw bytes in field order.
+  // Both ends must have the same optional fields (every rank enables them together).
+  size_t record_bytes(FieldMask roles) const;
+  void pack_record(size_t k, FieldMask roles, std::vector<std::byte>& out) const;
+  // Appends a particle from a record (its other fields zero); advances `in`.
+  void append_record(const std::byte*& in, FieldMask roles);
+  // Overwrites particle k's fields of `roles` from a record; advances `in`.
+  void read_record(size_t k, const std::byte*& in, FieldMask roles);
 
   // Bytes held by the particle arrays (for the memory comparison of scenes).
   size_t bytes() const;
 
  private:
+  template <class Self, class Fn>
+  static void visit_fields(Self& s, Fn& fn) {
+    fn("id", kIdentity, s.id);
+    fn("position", kMotion, s.position);
+    fn("velocity", kMotion, s.velocity);
+    fn("angular_velocity", kMotion, s.angular_velocity);
+    fn("diameter", kIdentity, s.diameter);
+    fn("mass", kIdentity, s.mass);
+    fn("force", kReduced, s.force);
+    fn("torque", kReduced, s.torque);
+    if (s.has_frozen()) fn("frozen", kIdentity, s.frozen);
+    if (s.has_wall_history()) {
+      fn("wall_shear_side", kHistory, s.wall_shear_side);
+      fn("wall_shear_base", kHistory, s.wall_shear_base);
+    }
+  }
+
   // Presence of the optional fields (an empty store may still have them).
   bool frozen_enabled_ = false;
   bool wall_history_enabled_ = false;

@@ -62,17 +62,31 @@ void Simulation::insert(const std::vector<ParticleStore::NewParticle>& added) {
   neighbors_.invalidate();  // rebuild (and, under MPI, redistribute) at the next step
 }
 
+// Cost of a particle in the balance, in units of half a pair (each pair counts for both
+// its particles): the per-particle stages cost about 1.7 pairs (1 thread, shared settled
+// pack: pair stage 1.53 s against 0.59 s for the rest at 4.4 pairs per particle).
+constexpr int64_t kParticleCost = 3;
+
 // Migration, balancing and new ghosts at a rebuild: the history of every touching pair
 // travels by id pair, the owned particles are sorted by cell, the ghosts appended behind.
 void Simulation::refresh_decomposition() {
   std::vector<PairHistory> history;
   if (friction_)
     for (size_t k = 0; k < pairs_.size(); ++k)
-      if (pairs_.touching[k]) history.push_back({particles_.id[pairs_.i[k]], particles_.id[pairs_.j[k]], pairs_.shear[k]});
+      if (pairs_.touching[k]) {
+        const uint32_t a = pairs_.i[k], b = pairs_.j[k];
+        history.push_back({particles_.id[a], particles_.id[b], pairs_.shear[k], particles_.position[a].z,
+                           particles_.position[b].z});
+      }
+  // Each owned particle's cost: itself and its share of the pairs of the old list.
+  std::vector<int64_t> cost(n_owned_, kParticleCost);
+  if (pairs_.i_offsets.size() == particles_.size() + 1 && pairs_.j_offsets.size() == particles_.size() + 1)
+    for (size_t k = 0; k < n_owned_; ++k)
+      cost[k] += (pairs_.i_offsets[k + 1] - pairs_.i_offsets[k]) + (pairs_.j_offsets[k + 1] - pairs_.j_offsets[k]);
   std::vector<uint8_t> keep(particles_.size(), 0);
   std::fill(keep.begin(), keep.begin() + n_owned_, 1);
   particles_.filter(keep);
-  domain_->balance(particles_);
+  domain_->balance(particles_, cost);
   domain_->migrate(particles_, history);
   double dmax = 0.0;
   for (double d : particles_.diameter) dmax = std::max(dmax, d);
@@ -81,6 +95,19 @@ void Simulation::refresh_decomposition() {
   n_owned_ = particles_.size();
   domain_->build_ghosts(particles_, dmax + config_.skin);
   neighbors_.rebuild(particles_, pairs_, friction_, n_owned_, &history);
+  split_rows_at_ghosts();
+}
+
+void Simulation::split_rows_at_ghosts() {
+  interior_rows_.clear();
+  boundary_rows_.clear();
+  for (size_t a = 0; a < particles_.size(); ++a) {
+    const uint32_t first = pairs_.i_offsets[a], last = pairs_.i_offsets[a + 1];
+    if (first == last) continue;  // no pairs as i: its partial sums stay zero
+    bool ghost = a >= n_owned_;
+    for (uint32_t k = first; k < last && !ghost; ++k) ghost = pairs_.j[k] >= n_owned_;
+    (ghost ? boundary_rows_ : interior_rows_).push_back(static_cast<uint32_t>(a));
+  }
 }
 
 int64_t Simulation::global_particle_count() const {
@@ -134,65 +161,44 @@ void Simulation::restore_contact_history(const std::vector<ContactRecord>& recor
       pairs_.touching[k] = 1;
     }
   }
+  // Under MPI this rank's list holds all its particles without ghosts: the next step
+  // distributes them, carrying this history.
+  if (parallel()) neighbors_.invalidate();
 }
 
 namespace {
 
-void put3(std::vector<double>& b, const Vec3& v) { b.insert(b.end(), {v.x, v.y, v.z}); }
-Vec3 get3(const double*& c) {
-  const Vec3 v{c[0], c[1], c[2]};
-  c += 3;
-  return v;
-}
-void put_force(std::vector<double>& b, const ContactForce& f) {
-  put3(b, f.force);
-  put3(b, f.n_cross_ft);
-  put3(b, f.fn);
-}
-ContactForce get_force(const double*& c) {
-  ContactForce f;
-  f.force = get3(c);
-  f.n_cross_ft = get3(c);
-  f.fn = get3(c);
-  return f;
-}
-constexpr size_t kParticleRow = 45;  // id x v w d m f t frozen shears(6) walls(2 x 9 + 2)
-constexpr size_t kPairRow = 14;      // i j shear result(9)
+// One particle's wall contacts and one touching pair, as gathered from the ranks.
+struct WallRow {
+  ContactForce side, base;
+  uint8_t side_touching = 0, base_touching = 0;
+};
+struct PairRow {
+  int64_t i, j;
+  Vec3 shear;
+  ContactForce result;
+};
 
 }  // namespace
 
 // The gathered state of a run on several ranks, in id order, on rank 0.
 SimulationState Simulation::capture_parallel() const {
   const auto& p = particles_;
-  std::vector<double> rows;
+  std::vector<std::byte> records;
+  std::vector<WallRow> wall_rows;
+  const bool w = walls_.side.size() == p.size();
   for (size_t k = 0; k < n_owned_; ++k) {
-    rows.push_back(static_cast<double>(p.id[k]));
-    put3(rows, p.position[k]);
-    put3(rows, p.velocity[k]);
-    put3(rows, p.angular_velocity[k]);
-    rows.push_back(p.diameter[k]);
-    rows.push_back(p.mass[k]);
-    put3(rows, p.force[k]);
-    put3(rows, p.torque[k]);
-    rows.push_back(p.is_frozen(k) ? 1.0 : 0.0);
-    put3(rows, p.has_wall_history() ? p.wall_shear_side[k] : Vec3{});
-    put3(rows, p.has_wall_history() ? p.wall_shear_base[k] : Vec3{});
-    const bool w = walls_.side.size() == p.size();
-    put_force(rows, w ? walls_.side[k] : ContactForce{});
-    put_force(rows, w ? walls_.base[k] : ContactForce{});
-    rows.push_back(w ? walls_.side_touching[k] : 0.0);
-    rows.push_back(w ? walls_.base_touching[k] : 0.0);
+    p.pack_record(k, kAllFields, records);
+    wall_rows.push_back(w ? WallRow{walls_.side[k], walls_.base[k], walls_.side_touching[k], walls_.base_touching[k]}
+                          : WallRow{});
   }
-  const auto all_p = domain_->gather_to_root(rows);
-  rows.clear();
-  for (size_t k = 0; k < pairs_.size(); ++k) {
-    if (!pairs_.touching[k] || pairs_.i[k] >= n_owned_) continue;
-    rows.push_back(static_cast<double>(p.id[pairs_.i[k]]));
-    rows.push_back(static_cast<double>(p.id[pairs_.j[k]]));
-    put3(rows, friction_ ? pairs_.shear[k] : Vec3{});
-    put_force(rows, pairs_.result[k]);
-  }
-  const auto all_c = domain_->gather_to_root(rows);
+  const auto all_records = domain_->gather_to_root(records);
+  const auto all_walls = domain_->gather_to_root(wall_rows);
+  std::vector<PairRow> pair_rows;
+  for (size_t k = 0; k < pairs_.size(); ++k)
+    if (pairs_.touching[k] && pairs_.i[k] < n_owned_)  // each pair once: by the owner of i
+      pair_rows.push_back({p.id[pairs_.i[k]], p.id[pairs_.j[k]], friction_ ? pairs_.shear[k] : Vec3{}, pairs_.result[k]});
+  auto all_pairs = domain_->gather_to_root(pair_rows);
   SimulationState s;
   s.step = step_;
   s.drag = config_.drag;
@@ -205,53 +211,33 @@ SimulationState Simulation::capture_parallel() const {
   if (domain_->rank() != 0) return s;
 
   // Particles in id order with their wall contacts.
-  std::vector<size_t> order(all_p.size() / kParticleRow);
-  std::iota(order.begin(), order.end(), size_t{0});
-  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return all_p[a * kParticleRow] < all_p[b * kParticleRow]; });
   auto& q = s.particles;
-  if (particles_.has_frozen()) q.enable_frozen();
-  if (particles_.has_wall_history()) q.enable_wall_history();
+  if (p.has_frozen()) q.enable_frozen();
+  if (p.has_wall_history()) q.enable_wall_history();
+  for (const std::byte* c = all_records.data(); c < all_records.data() + all_records.size();) q.append_record(c, kAllFields);
+  std::vector<uint32_t> order(q.size());
+  std::iota(order.begin(), order.end(), 0u);
+  std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return q.id[a] < q.id[b]; });
+  q.permute(order);
+  s.walls.resize(q.size());
   std::unordered_map<int64_t, uint32_t> index;
-  s.walls.resize(order.size());
-  for (size_t r : order) {
-    const double* c = &all_p[r * kParticleRow];
-    ParticleStore::NewParticle n;
-    n.id = static_cast<int64_t>(*c++);
-    n.position = get3(c);
-    n.velocity = get3(c);
-    n.angular_velocity = get3(c);
-    n.diameter = *c++;
-    n.mass = *c++;
-    const Vec3 f = get3(c), t = get3(c);
-    n.frozen = *c++ != 0.0;
-    const Vec3 side = get3(c), base = get3(c);
-    const size_t k = q.size();
-    q.append(n);
-    q.force[k] = f;
-    q.torque[k] = t;
-    if (q.has_wall_history()) q.wall_shear_side[k] = side, q.wall_shear_base[k] = base;
-    s.walls.side[k] = get_force(c);
-    s.walls.base[k] = get_force(c);
-    s.walls.side_touching[k] = static_cast<uint8_t>(*c++);
-    s.walls.base_touching[k] = static_cast<uint8_t>(*c++);
-    index.emplace(n.id, static_cast<uint32_t>(k));
+  for (size_t k = 0; k < q.size(); ++k) {
+    const WallRow& r = all_walls[order[k]];
+    s.walls.side[k] = r.side;
+    s.walls.base[k] = r.base;
+    s.walls.side_touching[k] = r.side_touching;
+    s.walls.base_touching[k] = r.base_touching;
+    index.emplace(q.id[k], static_cast<uint32_t>(k));
   }
   // Touching pairs by (i, partner id): a valid pair list whose history the next rebuild carries.
-  std::vector<size_t> pairs(all_c.size() / kPairRow);
-  std::iota(pairs.begin(), pairs.end(), size_t{0});
-  std::sort(pairs.begin(), pairs.end(), [&](size_t a, size_t b) {
-    const double* x = &all_c[a * kPairRow];
-    const double* y = &all_c[b * kPairRow];
-    return x[0] != y[0] ? x[0] < y[0] : x[1] < y[1];
+  std::sort(all_pairs.begin(), all_pairs.end(), [](const PairRow& x, const PairRow& y) {
+    return x.i != y.i ? x.i < y.i : x.j < y.j;
   });
-  for (size_t r : pairs) {
-    const double* c = &all_c[r * kPairRow];
-    s.pairs.i.push_back(index.at(static_cast<int64_t>(c[0])));
-    s.pairs.j.push_back(index.at(static_cast<int64_t>(c[1])));
-    c += 2;
-    const Vec3 sh = get3(c);
-    if (friction_) s.pairs.shear.push_back(sh);
-    s.pairs.result.push_back(get_force(c));
+  for (const PairRow& r : all_pairs) {
+    s.pairs.i.push_back(index.at(r.i));
+    s.pairs.j.push_back(index.at(r.j));
+    if (friction_) s.pairs.shear.push_back(r.shear);
+    s.pairs.result.push_back(r.result);
     s.pairs.touching.push_back(1);
   }
   build_pair_entries(q, s.pairs);
@@ -300,11 +286,18 @@ void Simulation::set_drag(double b) {
 
 namespace {
 
+// A pair evaluation over every particle's pairs (rows null) or over the listed rows.
+using PairFn = std::function<double(const std::vector<uint32_t>* rows)>;
+
 template <class Law, bool kFriction>
-std::function<double()> pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, const bool& update,
-                                   bool frozen) {
-  if (frozen) return [&p, &pl, law, dt, &update] { return evaluate_pairs<Law, kFriction, true>(p, pl, law, dt, update); };
-  return [&p, &pl, law, dt, &update] { return evaluate_pairs<Law, kFriction, false>(p, pl, law, dt, update); };
+PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, const bool& update, bool frozen) {
+  if (frozen)
+    return [&p, &pl, law, dt, &update](const std::vector<uint32_t>* rows) {
+      return evaluate_pairs<Law, kFriction, true>(p, pl, law, dt, update, rows);
+    };
+  return [&p, &pl, law, dt, &update](const std::vector<uint32_t>* rows) {
+    return evaluate_pairs<Law, kFriction, false>(p, pl, law, dt, update, rows);
+  };
 }
 
 template <class Law, bool kFriction>
@@ -318,8 +311,7 @@ std::function<double()> wall_stage(ParticleStore& p, WallContacts& w, Law law, d
 template <class Factor>
 void make_contact_stages(const ContactParams& c, bool friction, ParticleStore& p, PairList& pl,
                          WallContacts& w, const std::optional<Container>& box, double dt, const bool& update,
-                         bool frozen, const size_t& n_owned, std::function<double()>& pairs,
-                         std::function<double()>& walls) {
+                         bool frozen, const size_t& n_owned, PairFn& pairs, std::function<double()>& walls) {
   if (friction) {
     using Law = SpringDashpot<Factor, true>;
     pairs = pair_stage<Law, true>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu), dt, update, frozen);
@@ -340,7 +332,8 @@ void make_contact_stages(const ContactParams& c, bool friction, ParticleStore& p
 void Simulation::add_force_stages(StepGraph& g) {
   const bool frozen = particles_.has_frozen();
   const bool walls = config_.container.has_value();
-  std::function<double()> pair_fn, wall_fn;
+  PairFn pair_fn;
+  std::function<double()> wall_fn;
   if (config_.contact.law == LawKind::hooke)
     make_contact_stages<HookeFactor>(config_.contact, friction_, particles_, pairs_, walls_, config_.container,
                                      config_.dt, update_shear_, frozen, n_owned_, pair_fn, wall_fn);
@@ -358,16 +351,34 @@ void Simulation::add_force_stages(StepGraph& g) {
              // history moved with the particles; touching contacts are recomputed now).
              walls_.resize(particles_.size());
            } else if (parallel()) {
-             domain_->update_ghosts(particles_, n_owned_);
+             domain_->begin_ghost_update(particles_);  // finished by ghost_exchange
+             ghost_update_pending_ = true;
            }
            if (walls_.side.size() != particles_.size()) walls_.resize(particles_.size());
          }});
-  g.add({"pair_forces", {"pair_list"}, {}, {"pair_contacts"}, [this, pair_fn] { pair_overlap_ = pair_fn(); }});
-  if (walls)
-    // Ordered after the pair forces (optional need) rather than beside them: two loops
-    // sharing the cores lose the cache affinity of the static partition (16.1 against
-    // 13.3 M particle-steps/s at 2 threads on the shared packing, docs/BENCHMARKS.md).
-    g.add({"wall_forces", {"pair_list"}, {"pair_contacts"}, {"wall_contacts"}, [this, wall_fn] { wall_overlap_ = wall_fn(); }});
+  // Walls after the pairs (optional need) rather than beside them: two loops sharing the
+  // cores lose the cache affinity of the static partition (16.1 against 13.3 M
+  // particle-steps/s at 2 threads on the shared packing, docs/BENCHMARKS.md).
+  if (!parallel()) {
+    g.add({"pair_forces", {"pair_list"}, {}, {"pair_contacts"}, [this, pair_fn] { pair_overlap_ = pair_fn(nullptr); }});
+    if (walls)
+      g.add({"wall_forces", {"pair_list"}, {"pair_contacts"}, {"wall_contacts"}, [this, wall_fn] { wall_overlap_ = wall_fn(); }});
+  } else {
+    // The ghost update travels while the pairs among owned particles and the walls are
+    // evaluated; the pairs with ghosts follow once it has arrived. The split changes no
+    // sum: each particle's pairs as i stay together, in the same order.
+    g.add({"pair_forces(interior)", {"pair_list"}, {}, {"interior_contacts"},
+           [this, pair_fn] { interior_overlap_ = pair_fn(&interior_rows_); }});
+    if (walls)
+      g.add({"wall_forces", {"pair_list"}, {"interior_contacts"}, {"wall_contacts"}, [this, wall_fn] { wall_overlap_ = wall_fn(); }});
+    g.add({"ghost_exchange", {"pair_list"}, {"interior_contacts", "wall_contacts"}, {"ghosts"}, [this] {
+             if (!ghost_update_pending_) return;  // a rebuild step sent whole ghosts
+             domain_->finish_ghost_update(particles_, n_owned_);
+             ghost_update_pending_ = false;
+           }});
+    g.add({"pair_forces(boundary)", {"ghosts"}, {}, {"pair_contacts"},
+           [this, pair_fn] { pair_overlap_ = pair_fn(&boundary_rows_); }});
+  }
 
   const bool body = config_.gravity != 0.0 || config_.drag != 0.0;
   std::vector<std::string> gather_out{"contact_forces"};
@@ -379,7 +390,7 @@ void Simulation::add_force_stages(StepGraph& g) {
   else gather = [this] { gather_forces<false, false>(particles_, pairs_, walls_, n_owned_); };
   g.add({"gather", {"pair_contacts"}, {"wall_contacts"}, gather_out, [this, gather] {
            gather();
-           max_overlap_ = std::max(pair_overlap_, wall_overlap_);
+           max_overlap_ = std::max({pair_overlap_, interior_overlap_, wall_overlap_});
          }});
 
   if (body) {
@@ -448,9 +459,11 @@ void Simulation::step(int64_t n) {
     ++step_;
     if (parallel()) {
       // Every rank stops together, with the same message source: the overlap and the
-      // soundness are agreed first.
-      max_overlap_ = domain_->max(max_overlap_);
-      totals_.ok = !domain_->any(!totals_.ok);
+      // soundness are agreed first (one reduction for both).
+      double agreed[2] = {max_overlap_, totals_.ok ? 0.0 : 1.0};
+      domain_->max(agreed, 2);
+      max_overlap_ = agreed[0];
+      totals_.ok = agreed[1] == 0.0;
     }
     check_sound(totals_.ok);
     energy_.work += half_dt * (energy_.last_power + totals_.power);

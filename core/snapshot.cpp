@@ -48,35 +48,17 @@ ParticleStore sorted_by_id(const ParticleStore& p) {
 }
 
 namespace {
-// Under MPI: every rank's owned particles and contacts, gathered to rank 0 as rows.
+// Under MPI: every rank's owned particles and contacts, gathered to rank 0.
 void gather_parallel(const Simulation& sim, Snapshot& s) {
   const auto& p = sim.particles();
-  std::vector<double> rows;
-  for (size_t k = 0; k < sim.owned_count(); ++k) {
-    rows.push_back(static_cast<double>(p.id[k]));
-    for (const Vec3* v : {&p.position[k], &p.velocity[k], &p.angular_velocity[k]}) rows.insert(rows.end(), {v->x, v->y, v->z});
-    rows.insert(rows.end(), {p.diameter[k], p.mass[k], p.is_frozen(k) ? 1.0 : 0.0});
-  }
-  const auto all_p = sim.domain()->gather_to_root(rows);
-  rows.clear();
-  for (const auto& c : sim.contacts()) {
-    rows.insert(rows.end(), {static_cast<double>(c.i), static_cast<double>(c.j)});
-    for (const Vec3* v : {&c.force_normal, &c.force_tangential, &c.point, &c.shear}) rows.insert(rows.end(), {v->x, v->y, v->z});
-  }
-  const auto all_c = sim.domain()->gather_to_root(rows);
+  std::vector<std::byte> records;
+  for (size_t k = 0; k < sim.owned_count(); ++k) p.pack_record(k, kGhostFields, records);
+  const auto all = sim.domain()->gather_to_root(records);
   ParticleStore gathered;
-  for (size_t r = 0; r + 13 <= all_p.size(); r += 13) {
-    const double* d = &all_p[r];
-    gathered.append({static_cast<int64_t>(d[0]), {d[1], d[2], d[3]}, {d[4], d[5], d[6]}, {d[7], d[8], d[9]}, d[10], d[11],
-                     d[12] != 0.0});
-  }
-  if (sim.particles().has_frozen()) gathered.enable_frozen();
+  if (p.has_frozen()) gathered.enable_frozen();  // the same record layout
+  for (const std::byte* c = all.data(); c < all.data() + all.size();) gathered.append_record(c, kGhostFields);
   s.particles = sorted_by_id(gathered);
-  for (size_t r = 0; r + 14 <= all_c.size(); r += 14) {
-    const double* d = &all_c[r];
-    s.contacts.push_back({static_cast<int64_t>(d[0]), static_cast<int64_t>(d[1]), {d[2], d[3], d[4]}, {d[5], d[6], d[7]},
-                          {d[8], d[9], d[10]}, {d[11], d[12], d[13]}});
-  }
+  s.contacts = sim.domain()->gather_to_root(sim.contacts());
   sort_contacts(s.contacts);
 }
 }  // namespace

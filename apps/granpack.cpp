@@ -109,6 +109,11 @@ struct MpiSession {
     MPI_Init_thread(&argc, &argv, MPI_THREAD_SERIALIZED, &provided);
   }
   ~MpiSession() { MPI_Finalize(); }
+  static int ranks() {
+    int n = 1;
+    MPI_Comm_size(MPI_COMM_WORLD, &n);
+    return n;
+  }
   static bool root() {
     int r = 0;
     MPI_Comm_rank(MPI_COMM_WORLD, &r);
@@ -161,8 +166,14 @@ int run_main(int argc, char** argv) {
   } catch (const InstabilityError& e) {
     if (MpiSession::root()) std::fprintf(stderr, "granpack: unstable: %s; the last good checkpoint is kept\n", e.what());
     return 3;
+  } catch (const RunError& e) {
+    if (MpiSession::root()) std::fprintf(stderr, "granpack: error: %s\n", e.what());
+    return 1;
   } catch (const std::exception& e) {
+    // Raised on this rank alone: on a run of several ranks the others could wait for it
+    // forever, so the whole job ends here.
     std::fprintf(stderr, "granpack: error: %s\n", e.what());
+    if (MpiSession::ranks() > 1) MPI_Abort(MPI_COMM_WORLD, 1);
     return 1;
   }
   return 1;

@@ -20,11 +20,15 @@ class MeasurePhase : public Phase {
 
   void begin(PhaseContext& ctx) override {
     if (!ctx.sim.is_set_up()) ctx.sim.setup();
-    namespace fs = std::filesystem;
-    if (!ctx.sim.parallel() || ctx.sim.domain()->rank() == 0) fs::create_directories(fs::path(ctx.out_dir) / "snapshots");
-    const std::string path = (fs::path(ctx.out_dir) / "snapshots" / (name_ + ".h5")).string();
     const Snapshot snap = take_snapshot(ctx.sim, ctx.campaign.filled.dump(), name_);  // gathered to rank 0
-    if (ctx.sim.parallel() && ctx.sim.domain()->rank() != 0) return;
+    // Rank 0 writes and analyzes; every rank learns whether that worked.
+    if (ctx.sim.domain()) ctx.sim.domain()->on_root([&] { write_and_analyze(ctx, snap); });
+    else write_and_analyze(ctx, snap);
+  }
+  void write_and_analyze(PhaseContext& ctx, const Snapshot& snap) {
+    namespace fs = std::filesystem;
+    fs::create_directories(fs::path(ctx.out_dir) / "snapshots");
+    const std::string path = (fs::path(ctx.out_dir) / "snapshots" / (name_ + ".h5")).string();
     write_snapshot(path, snap);
     write_xdmf(path, snap);
     const std::string report_dir = (fs::path(ctx.out_dir) / "report" / name_).string();
@@ -40,6 +44,7 @@ class MeasurePhase : public Phase {
     }
     analysis::write_report(report_, {snap}, report_dir, options_.plots);
   }
+
   bool done(PhaseContext&) override { return true; }
   void end(PhaseContext&, PhaseResult& r) override {
     r.extra["snapshot"] = "snapshots/" + name_ + ".h5";

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <optional>
 #include <sstream>
@@ -52,7 +53,7 @@ class Runner {
   }
 
   int run() {
-    if (root_) fs::create_directories(o_.out_dir);
+    on_root([&] { fs::create_directories(o_.out_dir); });
     const std::string campaign_text = c_.filled.dump(2) + "\n";
     size_t first_phase = 0;
     bool resumed_mid_phase = false;
@@ -60,7 +61,7 @@ class Runner {
     if (o_.resume) {
       // Rank 0 reads; every rank learns what it found.
       std::optional<Checkpoint> ck;
-      if (root_) ck = store_.load_newest_valid([&](const std::string& m) { note(m); });
+      on_root([&] { ck = store_.load_newest_valid([&](const std::string& m) { note(m); }); });
       const bool found = o_.domain ? o_.domain->broadcast(ck.has_value()) : ck.has_value();
       if (found) {
         const bool foreign = root_ && ck->meta.campaign != c_.filled.dump();
@@ -79,7 +80,7 @@ class Runner {
         timed_out_ = runner.at("relax_timed_out");
         restored_entry_ = runner.at("current");
         resumed_mid_phase = true;
-        if (root_) trim_log(sim_.step_count());
+        on_root([&] { trim_log(sim_.step_count()); });
         note("resumed from the checkpoint at step " + std::to_string(sim_.step_count()) + " (phase " +
              std::to_string(first_phase) + ", " + c_.phases[first_phase]->label() + ")");
       } else {
@@ -95,11 +96,11 @@ class Runner {
              std::to_string(c_.container->rough_height));
       }
     }
-    if (root_) {
+    on_root([&] {
       write_file_atomically((fs::path(o_.out_dir) / "campaign.json").string(), campaign_text);
       log_.open(fs::path(o_.out_dir) / "log.jsonl", std::ios::app);
       if (!log_) throw std::runtime_error(o_.out_dir + "/log.jsonl: cannot write");
-    }
+    });
     particles_now_ = sim_.global_particle_count();
 
     start_ = Clock::now();
@@ -115,6 +116,17 @@ class Runner {
       notes_.push_back(e.what());
       write_summary(false);
       throw;
+    } catch (const RunError& e) {
+      // A file could not be written: say so in the summary if it still can be written.
+      store_.drain();
+      status_ = "failed";
+      notes_.push_back(e.what());
+      try {
+        write_summary(false);
+      } catch (const RunError&) {
+        // the disk refuses even that; the error itself is what the user sees
+      }
+      throw;
     }
     store_.drain();
     report_checkpoint_errors();
@@ -124,6 +136,12 @@ class Runner {
   }
 
  private:
+  // Rank 0's file work, its outcome agreed by every rank (a failure stops them all).
+  void on_root(const std::function<void()>& f) const {
+    if (o_.domain) o_.domain->on_root(f);
+    else f();
+  }
+
   double wall_seconds() const {
     return wall_before_ + std::chrono::duration<double>(Clock::now() - start_).count();
   }
@@ -262,7 +280,10 @@ class Runner {
   void checkpoint(const Phase& ph, const json& entry) {
     auto c = std::make_shared<Checkpoint>();
     c->state = sim_.capture();
-    if (!root_) return;
+    on_root([&] { submit_checkpoint(ph, entry, std::move(c)); });
+  }
+
+  void submit_checkpoint(const Phase& ph, const json& entry, std::shared_ptr<Checkpoint> c) {
     c->meta.step = sim_.step_count();
     c->meta.phase_index = static_cast<int64_t>(phase_index_);
     c->meta.phase_progress = ph.save().dump();
@@ -287,7 +308,10 @@ class Runner {
     const double ke = sim_.kinetic_energy_per_particle();
     const int64_t particles = sim_.global_particle_count();
     if (o_.domain) window_particle_steps = o_.domain->sum(window_particle_steps);
-    if (!root_) return;
+    on_root([&] { write_log_line(window > 0 ? window_particle_steps / window : 0.0, ke, particles); });
+  }
+
+  void write_log_line(double particle_steps_per_second, double ke, int64_t particles) {
     json line = {{"step", sim_.step_count()},
                  {"time", sim_.time()},
                  {"phase", phase_label_},
@@ -296,10 +320,14 @@ class Runner {
                  {"ke_per_particle", ke},
                  {"max_overlap", sim_.max_overlap()},
                  {"wall_seconds", wall_seconds()},
-                 {"particle_steps_per_second", window > 0 ? window_particle_steps / window : 0.0}};
-    if (sim_.parallel()) line["imbalance"] = sim_.domain()->imbalance();
+                 {"particle_steps_per_second", particle_steps_per_second}};
+    if (sim_.parallel()) {
+      line["imbalance"] = sim_.domain()->imbalance();
+      line["imbalance_particles"] = sim_.domain()->particle_imbalance();
+    }
     log_ << line.dump() << "\n";
     log_.flush();
+    if (!log_) throw std::runtime_error(o_.out_dir + "/log.jsonl: cannot write");
   }
 
   // Drops log lines written after the checkpoint a resumed run continues from.
@@ -338,7 +366,10 @@ class Runner {
   }
 
   void write_summary(bool final) {
-    if (!root_) return;
+    on_root([&] { write_summary_file(final); });
+  }
+
+  void write_summary_file(bool final) {
     double total_steps = 0, max_overlap = 0;
     for (const auto& p : summary_phases_) {
       total_steps += p["steps"].get<double>();

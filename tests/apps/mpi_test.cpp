@@ -4,7 +4,9 @@
 
 #include "test_paths.hpp"
 
+#include <algorithm>
 #include <cstring>
+#include <iterator>
 #include <filesystem>
 #include <fstream>
 
@@ -21,7 +23,9 @@ std::string temp(const std::string& name) { return test::scratch("mpi", name); }
 bool identical(const Snapshot& a, const Snapshot& b) { return snapshots_identical(a, b); }
 
 test::Result mpirun(int ranks, const std::vector<std::string>& args) {
-  std::vector<std::string> all{"--oversubscribe", "--allow-run-as-root", "-np", std::to_string(ranks), GRANPACK_EXE};
+  // More ranks than cores: waiting ranks yield their core instead of spinning.
+  std::vector<std::string> all{"--oversubscribe", "--allow-run-as-root", "--mca", "mpi_yield_when_idle", "1",
+                               "-np", std::to_string(ranks), GRANPACK_EXE};
   all.insert(all.end(), args.begin(), args.end());
   return test::run_program("mpirun", all);
 }
@@ -44,7 +48,6 @@ TEST(Mpi, SameBitsOnOneToFourRanksWithOneOrTwoThreads) {
   const Snapshot expect = read_snapshot(temp("serial") + "/snapshots/final.h5");
   for (int ranks : {1, 2, 3, 4})
     for (const char* threads : {"1", "2"}) {
-      if (ranks >= 3 && std::string(threads) == "2") continue;  // keep the suite short on 2 cores
       const std::string out = temp("r" + std::to_string(ranks) + "t" + threads);
       const auto r = mpirun(ranks, {"run", campaign, "--out", out, "--threads", threads});
       ASSERT_EQ(r.status, 0) << ranks << " ranks: " << r.output;
@@ -68,6 +71,40 @@ TEST(Mpi, SettledPackOnFourRanksReportsItsImbalance) {
   while (std::getline(log, line)) last = line;
   EXPECT_NE(last.find("\"imbalance\""), std::string::npos) << last;
   EXPECT_NE(last.find("\"particles\":8000"), std::string::npos) << last;
+  // The ghost update travels while the interior pairs and the walls are evaluated.
+  std::ifstream summary_file(temp("st4") + "/summary.json");
+  const std::string summary((std::istreambuf_iterator<char>(summary_file)), std::istreambuf_iterator<char>());
+  std::vector<size_t> at;
+  for (const char* stage : {"\"neighbors\"", "\"pair_forces(interior)\"", "\"wall_forces\"", "\"ghost_exchange\"",
+                            "\"pair_forces(boundary)\"", "\"gather\""}) {
+    at.push_back(summary.find(stage));
+    ASSERT_NE(at.back(), std::string::npos) << stage << " missing from the stages of " << summary;
+  }
+  EXPECT_TRUE(std::is_sorted(at.begin(), at.end())) << summary;
+}
+
+TEST(Mpi, AWriteFailureOnRankZeroEndsEveryRankWithOneMessage) {
+  // The snapshot folder is blocked by a file: rank 0 cannot write the measurement. Every
+  // rank must stop with the same error instead of waiting for rank 0 in the next step.
+  const std::string campaign = temp("blocked.json");
+  std::ofstream(campaign) << R"({"name":"bl","seed":2,"container":{"radius":3.0},"phases":[
+    {"type":"pour","mode":"fixed","count":30,"height":8.0,"fill_fraction":0.3},
+    {"type":"measure","name":"mid","plots":"none"},{"type":"run","steps":2000}],
+    "checkpoint":{"every_steps":0},"output":{"log_every_steps":1000}})";
+  const std::string out = temp("blocked");
+  fs::remove_all(out);
+  fs::create_directories(out);
+  std::ofstream(out + "/snapshots") << "not a folder";
+  const auto r = test::run_program("mpirun", {"--oversubscribe", "--allow-run-as-root", "-np", "2", GRANPACK_EXE, "run",
+                                              campaign, "--out", out, "--threads", "1"},
+                                   /*kill_after_ms=*/120000);
+  EXPECT_EQ(r.status, 1) << r.output;  // not killed by the time limit: no rank hung
+  EXPECT_NE(r.output.find("granpack: error:"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("snapshots"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("MPI_ABORT"), std::string::npos) << "agreed, not aborted: " << r.output;
+  std::ifstream summary(out + "/summary.json");
+  const std::string text((std::istreambuf_iterator<char>(summary)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("\"status\": \"failed\""), std::string::npos) << text;
 }
 
 TEST(Mpi, CheckpointsOfOneRankCountResumeOnAnother) {

@@ -1,0 +1,123 @@
+// The pieces of the domain decomposition that need no MPI: the slab cut of a cost
+// histogram and the particle records that every message between ranks is made of.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numeric>
+
+#include "core/domain.hpp"
+#include "core/particles.hpp"
+
+namespace granpack {
+namespace {
+
+TEST(SlabCut, UniformCostSplitsIntoEqualSlabs) {
+  const std::vector<int64_t> hist(100, 7);
+  const SlabCut c = cut_slabs(hist, 0.0, 10.0, 4);
+  ASSERT_EQ(c.bounds.size(), 3u);
+  EXPECT_DOUBLE_EQ(c.bounds[0], 2.5);
+  EXPECT_DOUBLE_EQ(c.bounds[1], 5.0);
+  EXPECT_DOUBLE_EQ(c.bounds[2], 7.5);
+  EXPECT_DOUBLE_EQ(c.imbalance, 1.0);
+}
+
+TEST(SlabCut, APileAtTheBottomGetsNarrowSlabs) {
+  // Cost 90 in the lowest tenth, 10 spread over the rest: a settled pile under a stream.
+  std::vector<int64_t> hist(100, 0);
+  for (int b = 0; b < 10; ++b) hist[b] = 9;
+  for (int b = 10; b < 100; ++b) hist[b] = b % 9 == 0 ? 1 : 0;
+  const int64_t total = std::accumulate(hist.begin(), hist.end(), int64_t{0});
+  const SlabCut c = cut_slabs(hist, 0.0, 100.0, 2);
+  ASSERT_EQ(c.bounds.size(), 1u);
+  EXPECT_LT(c.bounds[0], 10.0);  // the boundary lies inside the pile
+  // Brute force: the best single bin edge, and the imbalance it gives.
+  double best = INFINITY;
+  for (size_t e = 0; e <= hist.size(); ++e) {
+    const int64_t below = std::accumulate(hist.begin(), hist.begin() + static_cast<long>(e), int64_t{0});
+    best = std::min(best, std::max(below, total - below) / (total / 2.0));
+  }
+  EXPECT_DOUBLE_EQ(c.imbalance, best);
+}
+
+TEST(SlabCut, BoundariesNeverDecreaseAndEveryCostIsCounted) {
+  // One heavy bin: several boundaries may coincide, none may go backwards.
+  std::vector<int64_t> hist(50, 0);
+  hist[20] = 1000;
+  hist[3] = 1;
+  const SlabCut c = cut_slabs(hist, -5.0, 5.0, 5);
+  ASSERT_EQ(c.bounds.size(), 4u);
+  for (size_t k = 1; k < c.bounds.size(); ++k) EXPECT_GE(c.bounds[k], c.bounds[k - 1]);
+  EXPECT_NEAR(c.imbalance, 1000.0 / (1001.0 / 5.0), 1e-12);  // the heavy bin is one rank's
+}
+
+TEST(SlabCut, NoCostOrOnePartLeavesOneSlab) {
+  EXPECT_TRUE(cut_slabs(std::vector<int64_t>(8, 3), 0.0, 1.0, 1).bounds.empty());
+  const SlabCut c = cut_slabs(std::vector<int64_t>(8, 0), 0.0, 1.0, 3);
+  ASSERT_EQ(c.bounds.size(), 2u);
+  EXPECT_TRUE(std::isinf(c.bounds[0]) && std::isinf(c.bounds[1]));
+}
+
+ParticleStore two_particles(bool frozen, bool walls) {
+  ParticleStore p;
+  if (frozen) p.enable_frozen();
+  if (walls) p.enable_wall_history();
+  p.append({7, {1, 2, 3}, {4, 5, 6}, {7, 8, 9}, 1.0, 0.5, false});
+  p.append({3, {-1, -2, -3}, {-4, -5, -6}, {-7, -8, -9}, 1.1, 0.6, frozen});
+  p.force[1] = {10, 11, 12};
+  p.torque[1] = {13, 14, 15};
+  if (walls) p.wall_shear_side[1] = {0.1, 0.2, 0.3}, p.wall_shear_base[1] = {0.4, 0.5, 0.6};
+  return p;
+}
+
+TEST(ParticleRecords, EveryFieldOfTheChosenRolesRoundTrips) {
+  for (bool frozen : {false, true})
+    for (bool walls : {false, true}) {
+      const ParticleStore p = two_particles(frozen, walls);
+      const size_t vecs = 3 + 2 + (walls ? 2 : 0);
+      EXPECT_EQ(p.record_bytes(kAllFields), 8 + 2 * 8 + vecs * 24 + (frozen ? 1 : 0));
+      EXPECT_EQ(p.record_bytes(kMotion), 3 * 24u);
+      std::vector<std::byte> rec;
+      p.pack_record(1, kAllFields, rec);
+      ASSERT_EQ(rec.size(), p.record_bytes(kAllFields));
+      ParticleStore q;
+      if (frozen) q.enable_frozen();
+      if (walls) q.enable_wall_history();
+      const std::byte* c = rec.data();
+      q.append_record(c, kAllFields);
+      EXPECT_EQ(c, rec.data() + rec.size());
+      ASSERT_EQ(q.size(), 1u);
+      EXPECT_EQ(q.id[0], 3);
+      EXPECT_EQ(q.position[0], p.position[1]);
+      EXPECT_EQ(q.angular_velocity[0], p.angular_velocity[1]);
+      EXPECT_EQ(q.mass[0], 0.6);
+      EXPECT_EQ(q.torque[0], p.torque[1]);
+      EXPECT_EQ(q.is_frozen(0), frozen);
+      if (walls) EXPECT_EQ(q.wall_shear_base[0], p.wall_shear_base[1]);
+    }
+}
+
+TEST(ParticleRecords, GhostRecordsLeaveTheRestZeroAndUpdatesTouchOnlyMotion) {
+  const ParticleStore p = two_particles(true, true);
+  std::vector<std::byte> rec;
+  p.pack_record(1, kGhostFields, rec);
+  ParticleStore q;
+  q.enable_frozen();
+  q.enable_wall_history();
+  const std::byte* c = rec.data();
+  q.append_record(c, kGhostFields);
+  EXPECT_EQ(q.force[0], Vec3{});           // reduced: not sent
+  EXPECT_EQ(q.wall_shear_side[0], Vec3{});  // history: migrants only
+  EXPECT_TRUE(q.is_frozen(0));
+  // A motion update from particle 0 changes x, v, w and nothing else.
+  rec.clear();
+  p.pack_record(0, kMotion, rec);
+  c = rec.data();
+  q.read_record(0, c, kMotion);
+  EXPECT_EQ(q.position[0], p.position[0]);
+  EXPECT_EQ(q.velocity[0], p.velocity[0]);
+  EXPECT_EQ(q.id[0], 3);
+  EXPECT_EQ(q.diameter[0], 1.1);
+}
+
+}  // namespace
+}  // namespace granpack

@@ -78,11 +78,14 @@ void Simulation::refresh_decomposition() {
         history.push_back({particles_.id[a], particles_.id[b], pairs_.shear[k], particles_.position[a].z,
                            particles_.position[b].z});
       }
-  // Each owned particle's cost: itself and its share of the pairs of the old list.
+  // Each owned particle's cost: itself, its share of the pairs of the old list, and its
+  // wall contacts (a whole contact each: 2 halves).
   std::vector<int64_t> cost(n_owned_, kParticleCost);
   if (pairs_.i_offsets.size() == particles_.size() + 1 && pairs_.j_offsets.size() == particles_.size() + 1)
     for (size_t k = 0; k < n_owned_; ++k)
       cost[k] += (pairs_.i_offsets[k + 1] - pairs_.i_offsets[k]) + (pairs_.j_offsets[k + 1] - pairs_.j_offsets[k]);
+  if (walls_.side.size() == particles_.size())
+    for (size_t k = 0; k < n_owned_; ++k) cost[k] += 2 * (walls_.side_touching[k] + walls_.base_touching[k]);
   std::vector<uint8_t> keep(particles_.size(), 0);
   std::fill(keep.begin(), keep.begin() + n_owned_, 1);
   particles_.filter(keep);

@@ -76,6 +76,9 @@ double Domain::max(double local) const { return parallel() ? allreduce(comm_, lo
 void Domain::max(double* values, int n) const {
   if (parallel()) MPI_Allreduce(MPI_IN_PLACE, values, n, MPI_DOUBLE, MPI_MAX, comm_);
 }
+void Domain::sum(double* values, int n) const {
+  if (parallel()) MPI_Allreduce(MPI_IN_PLACE, values, n, MPI_DOUBLE, MPI_SUM, comm_);
+}
 int64_t Domain::sum(int64_t local) const {
   return parallel() ? allreduce(comm_, local, MPI_INT64_T, MPI_SUM) : local;
 }
@@ -266,6 +269,12 @@ void Domain::begin_ghost_update(const ParticleStore& p) {
     MPI_Isend(out.data(), static_cast<int>(out.size()), MPI_BYTE, partners_[q], kGhostUpdateTag, comm_,
               &update_requests_.back());
   }
+}
+
+void Domain::progress_ghost_update() {
+  if (update_requests_.empty()) return;
+  int done = 0;
+  MPI_Testall(static_cast<int>(update_requests_.size()), update_requests_.data(), &done, MPI_STATUSES_IGNORE);
 }
 
 void Domain::finish_ghost_update(ParticleStore& p, size_t n_owned) {

@@ -50,6 +50,7 @@ class Domain {
   bool any(bool local) const;
   double max(double local) const;
   void max(double* values, int n) const;  // element-wise, in place
+  void sum(double* values, int n) const;  // element-wise, in place; for reports only
   int64_t sum(int64_t local) const;
   int64_t max_int(int64_t local) const;
   double sum(double local) const;  // not exact: for reports only
@@ -75,6 +76,7 @@ class Domain {
   // that work on the owned particles can run between them: begin posts the messages,
   // finish waits for them and writes the ghosts.
   void begin_ghost_update(const ParticleStore& p);
+  void progress_ghost_update();  // lets the transport move the messages meanwhile
   void finish_ghost_update(ParticleStore& p, size_t n_owned);
 
   // Every rank's owned particles with zlo <= z < zhi, on every rank (for insertion).

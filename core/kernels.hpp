@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 #include "core/contact_law.hpp"
 #include "core/neighbor.hpp"
@@ -37,19 +38,31 @@ inline double max_of(double a, double b) { return a > b ? a : b; }
 // the same threads in each stage and step, so the data stays in each core's cache (the
 // results do not depend on it: each particle's sums are fixed-order).
 
-// Evaluates the listed pairs, particle by particle over its pairs as i (summing those
-// into partial_force/torque in the list's order): of every particle, or of the particles
-// in `rows` (a subset, as when the pairs with ghosts wait for the ghosts to arrive).
-// Returns the largest overlap over the pair's mean diameter.
+// Which particles' pairs (as i) a pair evaluation covers: storage indices [first, last),
+// or, when `list` is set, the `count` indices it lists (under MPI: the particles with or
+// without ghost partners).
+struct RowSet {
+  size_t first = 0, last = 0;
+  const uint32_t* list = nullptr;
+  size_t count = 0;
+  size_t size() const { return list ? count : last - first; }
+  size_t operator[](size_t k) const { return list ? list[k] : first + k; }
+};
+
+// Evaluates the pairs of the particles in `rows` (by default all; under MPI the pairs
+// with ghosts wait for the ghosts), particle by particle over its pairs as i, summing
+// those into partial_force/torque in the list's order. Returns the largest overlap over
+// the pair's mean diameter.
 template <class Law, bool kFriction, bool kFrozen>
 double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt, bool update_shear,
-                      const std::vector<uint32_t>* rows = nullptr) {
+                      std::optional<RowSet> only = std::nullopt) {
+  const RowSet rows = only ? *only : RowSet{0, p.size()};
   // Track the smallest (r / radsum)^2: monotone in the overlap ratio, no square root per pair.
   const double closest = tbb::parallel_reduce(
-      tbb::blocked_range<size_t>(0, rows ? rows->size() : p.size(), 256), 1.0,
+      tbb::blocked_range<size_t>(0, rows.size(), 256), 1.0,
       [&](const tbb::blocked_range<size_t>& r, double best) {
         for (size_t row = r.begin(); row < r.end(); ++row) {
-          const size_t a = rows ? (*rows)[row] : row;
+          const size_t a = rows[row];
           Vec3 fsum, tsum;
           for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
             const uint32_t b = pl.j[k];

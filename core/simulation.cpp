@@ -289,16 +289,16 @@ void Simulation::set_drag(double b) {
 
 namespace {
 
-// A pair evaluation over every particle's pairs (rows null) or over the listed rows.
-using PairFn = std::function<double(const std::vector<uint32_t>* rows)>;
+// A pair evaluation over every particle's pairs (no rows given) or over some rows.
+using PairFn = std::function<double(std::optional<RowSet> rows)>;
 
 template <class Law, bool kFriction>
 PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, const bool& update, bool frozen) {
   if (frozen)
-    return [&p, &pl, law, dt, &update](const std::vector<uint32_t>* rows) {
+    return [&p, &pl, law, dt, &update](std::optional<RowSet> rows) {
       return evaluate_pairs<Law, kFriction, true>(p, pl, law, dt, update, rows);
     };
-  return [&p, &pl, law, dt, &update](const std::vector<uint32_t>* rows) {
+  return [&p, &pl, law, dt, &update](std::optional<RowSet> rows) {
     return evaluate_pairs<Law, kFriction, false>(p, pl, law, dt, update, rows);
   };
 }
@@ -363,15 +363,25 @@ void Simulation::add_force_stages(StepGraph& g) {
   // cores lose the cache affinity of the static partition (16.1 against 13.3 M
   // particle-steps/s at 2 threads on the shared packing, docs/BENCHMARKS.md).
   if (!parallel()) {
-    g.add({"pair_forces", {"pair_list"}, {}, {"pair_contacts"}, [this, pair_fn] { pair_overlap_ = pair_fn(nullptr); }});
+    g.add({"pair_forces", {"pair_list"}, {}, {"pair_contacts"}, [this, pair_fn] { pair_overlap_ = pair_fn(std::nullopt); }});
     if (walls)
       g.add({"wall_forces", {"pair_list"}, {"pair_contacts"}, {"wall_contacts"}, [this, wall_fn] { wall_overlap_ = wall_fn(); }});
   } else {
     // The ghost update travels while the pairs among owned particles and the walls are
     // evaluated; the pairs with ghosts follow once it has arrived. The split changes no
     // sum: each particle's pairs as i stay together, in the same order.
-    g.add({"pair_forces(interior)", {"pair_list"}, {}, {"interior_contacts"},
-           [this, pair_fn] { interior_overlap_ = pair_fn(&interior_rows_); }});
+    g.add({"pair_forces(interior)", {"pair_list"}, {}, {"interior_contacts"}, [this, pair_fn] {
+             // In slices, with a poke at MPI between them: a transport moves a large message
+             // only inside an MPI call, so the ghost update travels during the slices.
+             constexpr size_t kSlices = 4;
+             const size_t n = interior_rows_.size();
+             interior_overlap_ = 0.0;
+             for (size_t s = 0; s < kSlices; ++s) {
+               const size_t lo = n * s / kSlices, hi = n * (s + 1) / kSlices;
+               interior_overlap_ = std::max(interior_overlap_, pair_fn(RowSet{0, 0, interior_rows_.data() + lo, hi - lo}));
+               if (ghost_update_pending_) domain_->progress_ghost_update();
+             }
+           }});
     if (walls)
       g.add({"wall_forces", {"pair_list"}, {"interior_contacts"}, {"wall_contacts"}, [this, wall_fn] { wall_overlap_ = wall_fn(); }});
     g.add({"ghost_exchange", {"pair_list"}, {"interior_contacts", "wall_contacts"}, {"ghosts"}, [this] {
@@ -380,7 +390,7 @@ void Simulation::add_force_stages(StepGraph& g) {
              ghost_update_pending_ = false;
            }});
     g.add({"pair_forces(boundary)", {"ghosts"}, {}, {"pair_contacts"},
-           [this, pair_fn] { pair_overlap_ = pair_fn(&boundary_rows_); }});
+           [this, pair_fn] { pair_overlap_ = pair_fn(RowSet{0, 0, boundary_rows_.data(), boundary_rows_.size()}); }});
   }
 
   const bool body = config_.gravity != 0.0 || config_.drag != 0.0;

@@ -172,8 +172,8 @@ class Simulation {
   SimulationState capture_parallel() const;
   EnergyLedger energy_;
   double pair_overlap_ = 0.0, interior_overlap_ = 0.0, wall_overlap_ = 0.0, max_overlap_ = 0.0;
-  // Under MPI: the particles whose pairs as i involve no ghost (evaluated while the ghost
-  // update is in flight) and the others (evaluated once it has arrived).
+  // Under MPI: particles whose pairs as i involve no ghost (evaluated while the ghost
+  // update is in flight) and the others with pairs (evaluated once it has arrived).
   std::vector<uint32_t> interior_rows_, boundary_rows_;
   bool ghost_update_pending_ = false;
   int64_t step_ = 0;

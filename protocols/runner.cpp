@@ -365,11 +365,39 @@ class Runner {
     return current_entry_.is_object() && current_entry_.contains("wall_at_start") ? current_entry_["wall_at_start"].get<double>() : 0.0;
   }
 
+  // Collective under MPI (every rank calls it at the same points); rank 0 writes.
   void write_summary(bool final) {
-    on_root([&] { write_summary_file(final); });
+    const json over_ranks = sim_.parallel() ? stage_seconds_over_ranks() : json();
+    on_root([&] { write_summary_file(final, over_ranks); });
   }
 
-  void write_summary_file(bool final) {
+  // Seconds per stage over the ranks, min, mean and max: the spread is the imbalance in
+  // time (the log's `imbalance` is the one in cost), and ghost_exchange is the waiting.
+  json stage_seconds_over_ranks() const {
+    const Domain& d = *o_.domain;
+    std::string names;  // rank 0's stages; a rank without one counts zero
+    for (const auto& [name, sec] : sim_.stage_seconds()) names += name + "\n";
+    d.broadcast(names);
+    std::vector<std::string> list;
+    for (size_t a = 0, b; (b = names.find('\n', a)) != std::string::npos; a = b + 1) list.push_back(names.substr(a, b - a));
+    const auto mine = sim_.stage_seconds();
+    const int n = static_cast<int>(list.size());
+    std::vector<double> hi(n, 0.0), neg_lo(n, 0.0), total(n, 0.0);
+    for (int k = 0; k < n; ++k) {
+      double v = 0.0;
+      for (const auto& [name, sec] : mine)
+        if (name == list[k]) v = sec;
+      hi[k] = v, neg_lo[k] = -v, total[k] = v;
+    }
+    d.max(hi.data(), n);
+    d.max(neg_lo.data(), n);
+    d.sum(total.data(), n);
+    json j = json::object();
+    for (int k = 0; k < n; ++k) j[list[k]] = {{"min", -neg_lo[k]}, {"mean", total[k] / d.size()}, {"max", hi[k]}};
+    return j;
+  }
+
+  void write_summary_file(bool final, const json& stage_seconds_over_ranks) {
     double total_steps = 0, max_overlap = 0;
     for (const auto& p : summary_phases_) {
       total_steps += p["steps"].get<double>();
@@ -394,6 +422,7 @@ class Runner {
                 {"stage_seconds", stage_seconds_json()},
                 {"threads", o_.threads}}},
               {"notes", notes_}};
+    if (!stage_seconds_over_ranks.is_null()) s["totals"]["stage_seconds_over_ranks"] = stage_seconds_over_ranks;
     write_file_atomically((fs::path(o_.out_dir) / "summary.json").string(), s.dump(2) + "\n");
   }
 

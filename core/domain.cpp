@@ -13,7 +13,7 @@ namespace {
 
 // Message tags: each kind of exchange has its own, so that a late message of one kind
 // can never be taken for another.
-constexpr int kSizeTag = 1, kDataTag = 2, kGhostUpdateTag = 3;
+constexpr int kSizeTag = 1, kDataTag = 2, kGhostUpdateTag = 3, kSparseTag = 4;  // 4 and 5
 
 template <class T>
 T allreduce(MPI_Comm comm, T local, MPI_Datatype type, MPI_Op op) {
@@ -95,21 +95,47 @@ ExactSum Domain::sum(const ExactSum& local) const {
   return total;
 }
 
-Domain::Bytes Domain::exchange_all(const std::vector<Bytes>& out) const {
-  std::vector<int> send_counts(size_), recv_counts(size_), sdispl(size_), rdispl(size_);
-  Bytes send;
-  for (int r = 0; r < size_; ++r) {
-    send_counts[r] = static_cast<int>(out[r].size());
-    sdispl[r] = static_cast<int>(send.size());
-    send.insert(send.end(), out[r].begin(), out[r].end());
+Domain::Bytes Domain::exchange_sparse(const std::vector<Bytes>& out) const {
+  // The NBX algorithm (Hoefler, Siebert, Lumsdaine 2010): synchronous sends to the ranks
+  // that get something; receive whatever arrives; once this rank's sends are all taken,
+  // join a non-blocking barrier; when the barrier completes, every message has been
+  // received. Costs grow with the messages, not with the rank count. Consecutive rounds
+  // use alternate tags: a rank can be one round ahead, never two.
+  const int tag = kSparseTag + static_cast<int>(sparse_round_++ % 2);
+  std::vector<MPI_Request> sends;
+  for (int r = 0; r < size_; ++r)
+    if (!out[r].empty()) {
+      sends.emplace_back();
+      MPI_Issend(out[r].data(), static_cast<int>(out[r].size()), MPI_BYTE, r, tag, comm_, &sends.back());
+    }
+  std::vector<std::pair<int, Bytes>> received;
+  MPI_Request barrier = MPI_REQUEST_NULL;
+  bool in_barrier = false;
+  for (;;) {
+    int arrived = 0;
+    MPI_Status st;
+    MPI_Iprobe(MPI_ANY_SOURCE, tag, comm_, &arrived, &st);
+    if (arrived) {
+      int n = 0;
+      MPI_Get_count(&st, MPI_BYTE, &n);
+      received.emplace_back(st.MPI_SOURCE, Bytes(static_cast<size_t>(n)));
+      MPI_Recv(received.back().second.data(), n, MPI_BYTE, st.MPI_SOURCE, tag, comm_, MPI_STATUS_IGNORE);
+    }
+    if (!in_barrier) {
+      int sent = 0;
+      MPI_Testall(static_cast<int>(sends.size()), sends.data(), &sent, MPI_STATUSES_IGNORE);
+      if (sent) MPI_Ibarrier(comm_, &barrier), in_barrier = true;
+    } else {
+      int done = 0;
+      MPI_Test(&barrier, &done, MPI_STATUS_IGNORE);
+      if (done) break;
+    }
   }
-  MPI_Alltoall(send_counts.data(), 1, MPI_INT, recv_counts.data(), 1, MPI_INT, comm_);
-  int total = 0;
-  for (int r = 0; r < size_; ++r) rdispl[r] = total, total += recv_counts[r];
-  Bytes recv(static_cast<size_t>(total));
-  MPI_Alltoallv(send.data(), send_counts.data(), sdispl.data(), MPI_BYTE, recv.data(), recv_counts.data(),
-                rdispl.data(), MPI_BYTE, comm_);
-  return recv;
+  // In source order, whatever the order of arrival: the same run builds the same store.
+  std::sort(received.begin(), received.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  Bytes all;
+  for (const auto& [source, bytes] : received) all.insert(all.end(), bytes.begin(), bytes.end());
+  return all;
 }
 
 std::vector<Domain::Bytes> Domain::exchange_with_partners(const std::vector<Bytes>& out) const {
@@ -187,8 +213,8 @@ double Domain::slab_hi(int r) const { return r == size_ - 1 ? INFINITY : bounds_
 
 void Domain::migrate(ParticleStore& p, std::vector<PairHistory>& history) const {
   if (!parallel()) return;
-  // After a balance a particle may belong to any rank: an exchange with every rank
-  // (only rebuilds pay for it).
+  // After a balance a particle may belong to any rank: a sparse exchange with the ranks
+  // that get something (usually the neighbours).
   std::vector<Bytes> out(size_);
   std::vector<uint8_t> keep(p.size(), 1);
   for (size_t k = 0; k < p.size(); ++k) {
@@ -198,7 +224,7 @@ void Domain::migrate(ParticleStore& p, std::vector<PairHistory>& history) const 
     p.pack_record(k, kMigrantFields, out[r]);
   }
   p.filter(keep);
-  append_records(p, exchange_all(out), kMigrantFields, "migration");
+  append_records(p, exchange_sparse(out), kMigrantFields, "migration");
 
   // Each touching pair's history to the new owners of its two particles (a rank knows
   // where both go: it held both, one of them as a ghost).
@@ -209,7 +235,7 @@ void Domain::migrate(ParticleStore& p, std::vector<PairHistory>& history) const 
     if (a != rank_) hout[a].insert(hout[a].end(), bytes, bytes + sizeof(PairHistory));
     if (b != rank_ && b != a) hout[b].insert(hout[b].end(), bytes, bytes + sizeof(PairHistory));
   }
-  const Bytes hin = exchange_all(hout);
+  const Bytes hin = exchange_sparse(hout);
   const size_t before = history.size();
   history.resize(before + hin.size() / sizeof(PairHistory));
   if (!hin.empty()) std::memcpy(history.data() + before, hin.data(), hin.size());

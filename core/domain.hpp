@@ -103,7 +103,9 @@ class Domain {
  private:
   using Bytes = std::vector<std::byte>;
   std::vector<std::byte> gather_bytes_to_root(const Bytes& mine) const;
-  Bytes exchange_all(const std::vector<Bytes>& out) const;  // with every rank (Alltoallv)
+  // out[r] to rank r, for the ranks with something to get; returns what arrived, in
+  // source order.
+  Bytes exchange_sparse(const std::vector<Bytes>& out) const;
   // With the partners only: out[k] goes to partners_[k]; returns what each one sent.
   std::vector<Bytes> exchange_with_partners(const std::vector<Bytes>& out) const;
   double slab_lo(int r) const;
@@ -114,6 +116,7 @@ class Domain {
   std::vector<double> bounds_;  // size_-1 upper bounds of slabs 0..size_-2
   double imbalance_ = 1.0, particle_imbalance_ = 1.0;
   std::vector<int> partners_;
+  mutable uint64_t sparse_round_ = 0;  // the same on every rank: all take part in each
   std::vector<std::vector<uint32_t>> ghost_send_;  // per partner: local indices sent
   std::vector<size_t> ghost_recv_;                 // per partner: ghosts received
   // The update in flight between begin and finish.

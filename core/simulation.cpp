@@ -62,10 +62,15 @@ void Simulation::insert(const std::vector<ParticleStore::NewParticle>& added) {
   neighbors_.invalidate();  // rebuild (and, under MPI, redistribute) at the next step
 }
 
-// Cost of a particle in the balance, in units of half a pair (each pair counts for both
-// its particles): the per-particle stages cost about 1.7 pairs (1 thread, shared settled
-// pack: pair stage 1.53 s against 0.59 s for the rest at 4.4 pairs per particle).
-constexpr int64_t kParticleCost = 3;
+// The cost model of the balance, in units of half the cost of checking one listed pair
+// (each pair is shared by its two particles), from stage timings on one thread of the
+// shared settled pack: a listed pair that does not touch costs 4.8 ns (from the change
+// with the skin: 3.4 more pairs per particle at skin 0.6 than at 0.2), a touching pair
+// about 41 ns, a particle's own stages (integration, walls, body forces) about 23 ns.
+constexpr int64_t kParticleCost = 10;       // 2 x 23 / 4.8
+constexpr int64_t kListedPairCost = 1;      // per particle of the pair
+constexpr int64_t kTouchingPairExtra = 7;   // per particle, beyond the listed cost (41 / 4.8 - 1)
+constexpr int64_t kWallContactCost = 17;    // a whole contact, one particle: 2 x 41 / 4.8
 
 // Migration, balancing and new ghosts at a rebuild: the history of every touching pair
 // travels by id pair, the owned particles are sorted by cell, the ghosts appended behind.
@@ -78,14 +83,17 @@ void Simulation::refresh_decomposition() {
         history.push_back({particles_.id[a], particles_.id[b], pairs_.shear[k], particles_.position[a].z,
                            particles_.position[b].z});
       }
-  // Each owned particle's cost: itself, its share of the pairs of the old list, and its
-  // wall contacts (a whole contact each: 2 halves).
+  // Each owned particle's cost: itself, its share of the pairs of the old list (more for
+  // those touching), and its wall contacts.
   std::vector<int64_t> cost(n_owned_, kParticleCost);
+  auto pair_cost = [&](uint32_t e) { return kListedPairCost + kTouchingPairExtra * pairs_.touching[e]; };
   if (pairs_.i_offsets.size() == particles_.size() + 1 && pairs_.j_offsets.size() == particles_.size() + 1)
-    for (size_t k = 0; k < n_owned_; ++k)
-      cost[k] += (pairs_.i_offsets[k + 1] - pairs_.i_offsets[k]) + (pairs_.j_offsets[k + 1] - pairs_.j_offsets[k]);
+    for (size_t k = 0; k < n_owned_; ++k) {
+      for (uint32_t e = pairs_.i_offsets[k]; e < pairs_.i_offsets[k + 1]; ++e) cost[k] += pair_cost(e);
+      for (uint32_t e = pairs_.j_offsets[k]; e < pairs_.j_offsets[k + 1]; ++e) cost[k] += pair_cost(pairs_.j_entries[e]);
+    }
   if (walls_.side.size() == particles_.size())
-    for (size_t k = 0; k < n_owned_; ++k) cost[k] += 2 * (walls_.side_touching[k] + walls_.base_touching[k]);
+    for (size_t k = 0; k < n_owned_; ++k) cost[k] += kWallContactCost * (walls_.side_touching[k] + walls_.base_touching[k]);
   std::vector<uint8_t> keep(particles_.size(), 0);
   std::fill(keep.begin(), keep.begin() + n_owned_, 1);
   particles_.filter(keep);

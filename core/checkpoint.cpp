@@ -177,9 +177,7 @@ uint32_t file_crc32(const std::string& path) {
 }
 
 CheckpointStore::CheckpointStore(std::string dir, int keep, int max_in_flight)
-    : dir_(std::move(dir)), keep_(keep), max_in_flight_(max_in_flight), arena_(1, 0) {
-  fs::create_directories(dir_);
-}
+    : dir_(std::move(dir)), keep_(keep), max_in_flight_(max_in_flight), arena_(1, 0) {}
 
 CheckpointStore::~CheckpointStore() { drain(); }
 
@@ -226,6 +224,9 @@ nlohmann::json read_manifest(const std::string& dir) {
 
 // Runs on the writer only: files, manifest and pruning are never touched concurrently.
 void CheckpointStore::write_one(const Checkpoint& c) {
+  // Made by the first checkpoint: a run without checkpoints leaves no folder, and only
+  // the rank that writes touches the disk.
+  fs::create_directories(dir_);
   const std::string name = checkpoint_name(c.meta.step);
   const std::string path = (fs::path(dir_) / name).string();
   write_checkpoint_file(path, c);

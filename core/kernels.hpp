@@ -234,8 +234,10 @@ void integrate_first_half(ParticleStore& p, double dt, size_t n_owned) {
 struct StepTotals {
   bool ok = true;
   double power = 0.0, gravity_power = 0.0, drag_power = 0.0;
+  bool will_move_past_skin = false;  // see integrate_second_half
   StepTotals operator+(const StepTotals& o) const {
-    return {ok && o.ok, power + o.power, gravity_power + o.gravity_power, drag_power + o.drag_power};
+    return {ok && o.ok, power + o.power, gravity_power + o.gravity_power, drag_power + o.drag_power,
+            will_move_past_skin || o.will_move_past_skin};
   }
 };
 
@@ -248,9 +250,15 @@ inline void add_power(const ParticleStore& p, size_t k, double g, double b, Step
 
 // Second half kick. ok is false when some particle is not finite (or, with a container,
 // has left it: centre further out than one radius beyond the side wall or base).
+// With x_at_build, also whether the next step's first half (the same operations as
+// integrate_first_half, so the same bits) will move some particle more than
+// sqrt(limit2) from where it was at the last rebuild: the next rebuild decision, known
+// one step early so that ranks can agree on it with the step's other totals.
 template <bool kFrozen>
 StepTotals integrate_second_half(ParticleStore& p, double dt, double container_radius, double g, double b,
-                                 size_t n_owned) {
+                                 size_t n_owned, const std::vector<Vec3>* x_at_build = nullptr,
+                                 double limit2 = 0.0) {
+  const Vec3* x_build = x_at_build && x_at_build->size() == p.size() ? x_at_build->data() : nullptr;
   const double dtf = 0.5 * dt;
   const double dtfrotate = dtf / 0.4;
   return tbb::parallel_reduce(
@@ -272,6 +280,13 @@ StepTotals integrate_second_half(ParticleStore& p, double dt, double container_r
           if (container_radius > 0.0)
             t.ok = t.ok && x.x * x.x + x.y * x.y < (container_radius + rad) * (container_radius + rad) && x.z > -rad;
           add_power(p, k, g, b, t);
+          if (x_at_build) {
+            Vec3 v_next = p.velocity[k];
+            v_next += dtfm * p.force[k];
+            Vec3 x_next = x;
+            x_next += dt * v_next;
+            t.will_move_past_skin = t.will_move_past_skin || !x_build || norm2(x_next - x_build[k]) > limit2;
+          }
         }
         return t;
       },

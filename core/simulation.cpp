@@ -7,6 +7,7 @@
 #include <numeric>
 #include <unordered_map>
 #include <sstream>
+#include <stdexcept>
 
 #include "core/errors.hpp"
 #include "core/exact_sum.hpp"
@@ -18,12 +19,14 @@ Simulation::Simulation(SceneConfig config, ParticleStore particles, Domain* doma
   // Under MPI, rank 0 starts with every particle; the first rebuild distributes them.
   if (parallel() && domain_->rank() != 0) particles_.filter(std::vector<uint8_t>(particles_.size(), 0));
   n_owned_ = particles_.size();
+  if (parallel()) predicted_build_ = &neighbors_.positions_at_build();
   friction_ = config_.contact.has_friction();
   if (friction_ && config_.container) particles_.enable_wall_history();
   build_graph();
 }
 
 void Simulation::particles_changed() {
+  agreed_rebuild_.reset();
   if (friction_ && config_.container) particles_.enable_wall_history();
   set_up_ = false;
   build_graph();  // the frozen feature may have appeared
@@ -38,7 +41,8 @@ void Simulation::insert(const std::vector<ParticleStore::NewParticle>& added) {
   }
   // Under MPI every rank computes the same insertion; rank 0 takes the particles in (as
   // owned, before its ghosts) and the next rebuild, which the size change forces,
-  // moves them to their slabs.
+  // moves them to their slabs (every rank decides it anew).
+  agreed_rebuild_.reset();
   if (parallel() && domain_->rank() != 0) return;
   if (parallel() && n_owned_ < particles_.size()) {
     std::vector<uint8_t> keep(particles_.size(), 0);
@@ -109,6 +113,20 @@ void Simulation::refresh_decomposition() {
   split_rows_at_ghosts();
 }
 
+// Under MPI every rank rebuilds or none does. The decision was agreed at the end of the
+// last step from the predicted positions, unless something changed the particles since
+// (then it is agreed now, one more reduction). The local check must agree with the
+// prediction: a rank that moved too far while the others were told it would not is a
+// bug, and it stops the run rather than miss a contact.
+bool Simulation::agree_on_rebuild(bool local) {
+  const std::optional<bool> agreed = agreed_rebuild_;
+  agreed_rebuild_.reset();
+  if (!agreed) return domain_->any(local);
+  if (local && !*agreed)
+    throw std::logic_error("a particle moved past half the skin although the step's prediction said none would");
+  return *agreed;
+}
+
 void Simulation::split_rows_at_ghosts() {
   interior_rows_.clear();
   boundary_rows_.clear();
@@ -174,7 +192,7 @@ void Simulation::restore_contact_history(const std::vector<ContactRecord>& recor
   }
   // Under MPI this rank's list holds all its particles without ghosts: the next step
   // distributes them, carrying this history.
-  if (parallel()) neighbors_.invalidate();
+  if (parallel()) neighbors_.invalidate(), agreed_rebuild_.reset();
 }
 
 namespace {
@@ -280,6 +298,7 @@ void Simulation::restore(SimulationState s) {
   neighbors_.set_positions_at_build(std::move(s.positions_at_build));
   if (walls_.side.size() != particles_.size()) walls_.resize(particles_.size());
   if (parallel()) neighbors_.invalidate();  // distribute the particles at the first step
+  agreed_rebuild_.reset();
   step_ = s.step;
   config_.drag = s.drag;
   max_overlap_ = s.max_overlap;
@@ -354,7 +373,7 @@ void Simulation::add_force_stages(StepGraph& g) {
 
   g.add({"neighbors", {}, {"positions"}, {"pair_list"}, [this] {
            bool rebuild = neighbors_.needs_rebuild(particles_);
-           if (parallel()) rebuild = domain_->any(rebuild);
+           if (parallel()) rebuild = agree_on_rebuild(rebuild);
            if (rebuild) {
              if (parallel()) refresh_decomposition();
              else neighbors_.rebuild(particles_, pairs_, friction_);
@@ -446,9 +465,9 @@ void Simulation::build_graph() {
   else graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] { integrate_first_half<false>(particles_, dt, n_owned_); }});
   add_force_stages(*graph_);
   if (frozen)
-    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { totals_ = integrate_second_half<true>(particles_, dt, R, config_.gravity, config_.drag, n_owned_); }});
+    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { totals_ = integrate_second_half<true>(particles_, dt, R, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2()); }});
   else
-    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { totals_ = integrate_second_half<false>(particles_, dt, R, config_.gravity, config_.drag, n_owned_); }});
+    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { totals_ = integrate_second_half<false>(particles_, dt, R, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2()); }});
   graph_->compile();
 
   add_force_stages(*force_graph_);
@@ -480,11 +499,12 @@ void Simulation::step(int64_t n) {
     ++step_;
     if (parallel()) {
       // Every rank stops together, with the same message source: the overlap and the
-      // soundness are agreed first (one reduction for both).
-      double agreed[2] = {max_overlap_, totals_.ok ? 0.0 : 1.0};
-      domain_->max(agreed, 2);
+      // soundness are agreed first, and the next step's rebuild with them (one reduction).
+      double agreed[3] = {max_overlap_, totals_.ok ? 0.0 : 1.0, totals_.will_move_past_skin ? 1.0 : 0.0};
+      domain_->max(agreed, 3);
       max_overlap_ = agreed[0];
       totals_.ok = agreed[1] == 0.0;
+      agreed_rebuild_ = agreed[2] != 0.0;
     }
     check_sound(totals_.ok);
     energy_.work += half_dt * (energy_.last_power + totals_.power);

@@ -91,15 +91,12 @@ class Simulation {
   int64_t global_max_id() const;
   // Every rank's owned particles with zlo <= z < zhi (for insertion), on every rank.
   ParticleStore particles_between(double zlo, double zhi) const;
-  // Mutable access for protocols; call particles_changed() after adding or removing.
-  ParticleStore& mutable_particles() { return particles_; }
+  // After the particles were changed from outside (their features may have changed).
   void particles_changed();
 
   const PairList& pairs() const { return pairs_; }
   const WallContacts& walls() const { return walls_; }
-  NeighborFinder& neighbor_finder() { return neighbors_; }
   long neighbor_rebuilds() const { return neighbors_.rebuild_count(); }
-  PairList& mutable_pairs() { return pairs_; }
 
   // Append particles at rest or moving, not touching anything: their force is the body
   // force, so the next half kick is exact without a separate force evaluation.
@@ -169,6 +166,12 @@ class Simulation {
   size_t n_owned_ = 0;
   void refresh_decomposition();
   void split_rows_at_ghosts();
+  bool agree_on_rebuild(bool local);
+  double rebuild_limit2() const { return 0.25 * config_.skin * config_.skin; }  // as NeighborFinder
+  // Under MPI: the next step's rebuild as agreed at the end of the last (none: agree anew),
+  // and the positions of the last rebuild the prediction compares with.
+  std::optional<bool> agreed_rebuild_;
+  const std::vector<Vec3>* predicted_build_ = nullptr;
   SimulationState capture_parallel() const;
   EnergyLedger energy_;
   double pair_overlap_ = 0.0, interior_overlap_ = 0.0, wall_overlap_ = 0.0, max_overlap_ = 0.0;

@@ -6,6 +6,8 @@
 #include <numeric>
 
 #include "core/domain.hpp"
+#include "core/kernels.hpp"
+#include "core/random.hpp"
 #include "core/particles.hpp"
 
 namespace granpack {
@@ -117,6 +119,53 @@ TEST(ParticleRecords, GhostRecordsLeaveTheRestZeroAndUpdatesTouchOnlyMotion) {
   EXPECT_EQ(q.velocity[0], p.velocity[0]);
   EXPECT_EQ(q.id[0], 3);
   EXPECT_EQ(q.diameter[0], 1.1);
+}
+
+}  // namespace
+}  // namespace granpack
+
+namespace granpack {
+namespace {
+
+// The rebuild decision under MPI is taken one step early, from the positions the second
+// half kick predicts for the next drift: it must equal, to the last bit, the check on the
+// positions the next first half then produces, even for particles within rounding of
+// the threshold.
+TEST(RebuildPrediction, EqualsTheCheckAfterTheNextDrift) {
+  const double dt = 1e-4, skin = 0.2, limit2 = 0.25 * skin * skin;
+  const CounterRandom rng(11, RandomPurpose::test);
+  int agreed_moves = 0;
+  for (uint64_t trial = 0; trial < 400; ++trial) {
+    ParticleStore p;
+    std::vector<Vec3> x_build;
+    for (int k = 0; k < 6; ++k) {
+      double r[12];
+      rng.uniform4(trial, static_cast<uint32_t>(k), 0, r);
+      rng.uniform4(trial, static_cast<uint32_t>(k), 1, r + 4);
+      rng.uniform4(trial, static_cast<uint32_t>(k), 2, r + 8);
+      auto u = [&](int s) { return r[s] - 0.5; };
+      p.append({k + 1, {u(0), u(1), u(2)}, {40 * u(3), 40 * u(4), 40 * u(5)}, {}, 1.0, 1.0 + u(6), false});
+      p.force.back() = {1e4 * u(7), 1e4 * u(8), 1e4 * u(9)};
+      // Where the next drift will put it (after this step's second kick), and a build
+      // position at half the skin from there, give or take a few ulps.
+      Vec3 v = p.velocity.back();
+      v += (0.5 * dt / p.mass.back()) * p.force.back();
+      v += (0.5 * dt / p.mass.back()) * p.force.back();
+      Vec3 x = p.position.back();
+      x += dt * v;
+      const double shrink = 1.0 + (static_cast<double>(trial % 7) - 3.0) * 1e-16;
+      x_build.push_back(x - Vec3{0.5 * skin * shrink, 0.0, 0.0});
+    }
+    const StepTotals t = integrate_second_half<false>(p, dt, 0.0, 0.0, 0.0, p.size(), &x_build, limit2);
+    integrate_first_half<false>(p, dt, p.size());
+    bool moved = false;
+    for (size_t k = 0; k < p.size(); ++k) moved = moved || norm2(p.position[k] - x_build[k]) > limit2;
+    EXPECT_EQ(t.will_move_past_skin, moved) << "trial " << trial;
+    agreed_moves += moved;
+  }
+  // Both outcomes occur: the threshold really is straddled.
+  EXPECT_GT(agreed_moves, 0);
+  EXPECT_LT(agreed_moves, 400);
 }
 
 }  // namespace

@@ -1,6 +1,6 @@
 #pragma once
 // Domain decomposition over MPI ranks: slabs along z (silos are tall), boundaries at the
-// quantiles of the particles' cost (a particle plus its pairs), recomputed at every
+// quantiles of the particles' cost (the particle, its pairs and its contacts), recomputed at every
 // neighbour rebuild so that they follow a growing pile. A rank owns the particles of its
 // slab and holds exact copies (ghosts) of the particles within the cutoff of it, which
 // only the ranks of neighbouring slabs send. Results do not depend on the decomposition:

@@ -1,9 +1,9 @@
 #pragma once
 // Domain decomposition over MPI ranks: slabs along z (silos are tall), boundaries at the
-// quantiles of the particles' cost (the particle, its pairs and its contacts), recomputed at every
-// neighbour rebuild so that they follow a growing pile. A rank owns the particles of its
-// slab and holds exact copies (ghosts) of the particles within the cutoff of it, which
-// only the ranks of neighbouring slabs send. Results do not depend on the decomposition:
+// quantiles of the particles' cost (the particle, its pairs, its contacts), recomputed at
+// every neighbour rebuild so that they follow a growing pile. A rank owns the particles
+// of its slab and holds exact copies (ghosts) of the particles within the cutoff of it,
+// which only the ranks of nearby slabs send. Results do not depend on the decomposition:
 // every pair is evaluated identically wherever it is evaluated, each particle sums its
 // contacts in id order, and the sums that steer the run are exact (docs/SCALING.md).
 #include <mpi.h>

@@ -11,11 +11,7 @@ cd "$(dirname "$0")/.."
 STEPS=${1:-5000}
 REPS=${2:-3}
 COUNT=${3:-1500}
-EXE=$PWD/build/apps/granpack
-DATA=$PWD/tests/data/settled-s2-n8000-r10.data
-WORK=$(mktemp -d /tmp/granpack-mpibench.XXXXXX)
-trap 'rm -rf "$WORK"' EXIT
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+source bench/bench_env.sh
 
 cat > "$WORK/settled.json" <<JSON
 { "name": "settled", "container": { "radius": 10.0 },
@@ -65,8 +61,6 @@ else:
 print(work / loop)
 PY
 }
-median() { python3 -c "import statistics,sys; print(statistics.median(float(x) for x in sys.argv[1:]))" "$@"; }
-fmt() { python3 -c "import sys; print(f'{float(sys.argv[1])/1e6:.2f} M')" "$1"; }
 
 declare -A R
 pour_steps=0

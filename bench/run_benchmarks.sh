@@ -7,11 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 STEPS=${1:-5000}
 REPS=${2:-3}
-EXE=$PWD/build/apps/granpack
-DATA=$PWD/tests/data/settled-s2-n8000-r10.data
-WORK=$(mktemp -d /tmp/granpack-bench.XXXXXX)
-trap 'rm -rf "$WORK"' EXIT
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+source bench/bench_env.sh
 
 campaign() {  # name mu checkpoint_every
   cat > "$WORK/$1.json" <<JSON
@@ -31,7 +27,6 @@ granpack_rate() {  # campaign threads -> particle-steps/s of the run phase
 granpack_bytes() {
   python3 -c "import json,sys; t=json.load(open(sys.argv[1]))['totals']; print(t['state_bytes'], t['peak_rss_bytes'])" "$WORK/out-$1-$2/summary.json"
 }
-median() { python3 -c "import statistics,sys; print(statistics.median(float(x) for x in sys.argv[1:]))" "$@"; }
 
 LMP_IN=$PWD/bench/lammps/in.settled
 lammps_rate() {
@@ -52,7 +47,6 @@ for rep in $(seq 1 "$REPS"); do
 done
 declare -A M
 for k in "${!R[@]}"; do M[$k]=$(median ${R[$k]}); done
-fmt() { python3 -c "import sys; print(f'{float(sys.argv[1])/1e6:.2f}M')" "$1"; }
 ratio() { python3 -c "import sys; print(f'{float(sys.argv[1])/float(sys.argv[2]):.2f}')" "$1" "$2"; }
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); $STEPS steps, median of $REPS"
 echo

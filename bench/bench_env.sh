@@ -1,0 +1,10 @@
+# Shared by the benchmark scripts (sourced from the project root): the executable, the
+# shared settled packing, a scratch folder removed on exit, mpirun as root, and the
+# median and M-format helpers.
+EXE=$PWD/build/apps/granpack
+DATA=$PWD/tests/data/settled-s2-n8000-r10.data
+WORK=$(mktemp -d /tmp/granpack-bench.XXXXXX)
+trap 'rm -rf "$WORK"' EXIT
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+median() { python3 -c "import statistics,sys; print(statistics.median(float(x) for x in sys.argv[1:]))" "$@"; }
+fmt() { python3 -c "import sys; print(f'{float(sys.argv[1])/1e6:.2f} M')" "$1"; }

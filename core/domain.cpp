@@ -61,12 +61,45 @@ SlabCut cut_slabs(const std::vector<int64_t>& cost_per_bin, double zlo, double z
   return cut;
 }
 
+namespace {
+// Combines StepAgreements; MPI's buffers need not be aligned for the 128-bit sum, so the
+// records are copied out and back.
+void combine_agreements(void* in, void* inout, int* len, MPI_Datatype*) {
+  for (int k = 0; k < *len; ++k) {
+    StepAgreement a, b;
+    std::memcpy(&a, static_cast<std::byte*>(in) + k * sizeof(StepAgreement), sizeof a);
+    std::memcpy(&b, static_cast<std::byte*>(inout) + k * sizeof(StepAgreement), sizeof b);
+    b.max_overlap = std::max(a.max_overlap, b.max_overlap);
+    b.unsound = std::max(a.unsound, b.unsound);
+    b.rebuild = std::max(a.rebuild, b.rebuild);
+    b.kinetic += a.kinetic;  // exact: any order of the ranks gives the same bits
+    b.mobile += a.mobile;
+    std::memcpy(static_cast<std::byte*>(inout) + k * sizeof(StepAgreement), &b, sizeof b);
+  }
+}
+}  // namespace
+
 Domain::Domain(MPI_Comm comm) : comm_(comm) {
   int init = 0;
   MPI_Initialized(&init);
   if (!init) return;  // not under MPI: one rank
   MPI_Comm_rank(comm_, &rank_);
   MPI_Comm_size(comm_, &size_);
+  MPI_Type_contiguous(static_cast<int>(sizeof(StepAgreement)), MPI_BYTE, &agreement_type_);
+  MPI_Type_commit(&agreement_type_);
+  MPI_Op_create(combine_agreements, /*commute=*/1, &agreement_op_);
+}
+
+Domain::~Domain() {
+  int finalized = 0;
+  MPI_Finalized(&finalized);
+  if (finalized) return;
+  if (agreement_op_ != MPI_OP_NULL) MPI_Op_free(&agreement_op_);
+  if (agreement_type_ != MPI_DATATYPE_NULL) MPI_Type_free(&agreement_type_);
+}
+
+void Domain::agree(StepAgreement& a) const {
+  if (parallel()) MPI_Allreduce(MPI_IN_PLACE, &a, 1, agreement_type_, agreement_op_, comm_);
 }
 
 bool Domain::any(bool local) const {

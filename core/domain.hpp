@@ -38,9 +38,21 @@ struct SlabCut {
 };
 SlabCut cut_slabs(const std::vector<int64_t>& cost_per_bin, double zlo, double zhi, int parts);
 
+// What every rank needs after a step, agreed in one reduction: maxima (the largest
+// overlap; flags as 0 or 1) and exact sums.
+struct StepAgreement {
+  double max_overlap = 0.0, unsound = 0.0, rebuild = 0.0;
+  ExactSum kinetic;
+  int64_t mobile = 0;
+};
+
 class Domain {
  public:
   explicit Domain(MPI_Comm comm = MPI_COMM_WORLD);
+  ~Domain();
+  Domain(const Domain&) = delete;
+  Domain& operator=(const Domain&) = delete;
+  void agree(StepAgreement& a) const;  // in place, one MPI_Allreduce
   int rank() const { return rank_; }
   int size() const { return size_; }
   bool parallel() const { return size_ > 1; }
@@ -113,6 +125,8 @@ class Domain {
 
   MPI_Comm comm_;
   int rank_ = 0, size_ = 1;
+  MPI_Datatype agreement_type_ = MPI_DATATYPE_NULL;
+  MPI_Op agreement_op_ = MPI_OP_NULL;
   std::vector<double> bounds_;  // size_-1 upper bounds of slabs 0..size_-2
   double imbalance_ = 1.0, particle_imbalance_ = 1.0;
   std::vector<int> partners_;

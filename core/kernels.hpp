@@ -13,6 +13,7 @@
 #include <optional>
 
 #include "core/contact_law.hpp"
+#include "core/exact_sum.hpp"
 #include "core/neighbor.hpp"
 #include "core/particles.hpp"
 
@@ -235,11 +236,22 @@ struct StepTotals {
   bool ok = true;
   double power = 0.0, gravity_power = 0.0, drag_power = 0.0;
   bool will_move_past_skin = false;  // see integrate_second_half
+  ExactSum kinetic;                  // translational + rotational, as kinetic_energy_of
+  int64_t mobile = 0;                // particles integrated (not frozen)
   StepTotals operator+(const StepTotals& o) const {
-    return {ok && o.ok, power + o.power, gravity_power + o.gravity_power, drag_power + o.drag_power,
-            will_move_past_skin || o.will_move_past_skin};
+    StepTotals t{ok && o.ok, power + o.power, gravity_power + o.gravity_power, drag_power + o.drag_power,
+                 will_move_past_skin || o.will_move_past_skin, kinetic, mobile + o.mobile};
+    t.kinetic += o.kinetic;
+    return t;
   }
 };
+
+// One particle's kinetic energy, translational and rotational (solid sphere); the one
+// expression every kinetic sum uses, so that they agree to the bit.
+inline double kinetic_energy_of(const ParticleStore& p, size_t k) {
+  const double rad = 0.5 * p.diameter[k];
+  return 0.5 * p.mass[k] * norm2(p.velocity[k]) + 0.5 * (0.4 * p.mass[k] * rad * rad) * norm2(p.angular_velocity[k]);
+}
 
 inline void add_power(const ParticleStore& p, size_t k, double g, double b, StepTotals& t) {
   const Vec3& v = p.velocity[k];
@@ -280,6 +292,8 @@ StepTotals integrate_second_half(ParticleStore& p, double dt, double container_r
           if (container_radius > 0.0)
             t.ok = t.ok && x.x * x.x + x.y * x.y < (container_radius + rad) * (container_radius + rad) && x.z > -rad;
           add_power(p, k, g, b, t);
+          t.kinetic.add(kinetic_energy_of(p, k));
+          ++t.mobile;
           if (x_at_build) {
             Vec3 v_next = p.velocity[k];
             v_next += dtfm * p.force[k];

@@ -27,6 +27,7 @@ Simulation::Simulation(SceneConfig config, ParticleStore particles, Domain* doma
 
 void Simulation::particles_changed() {
   agreed_rebuild_.reset();
+  kinetic_ = {};
   if (friction_ && config_.container) particles_.enable_wall_history();
   set_up_ = false;
   build_graph();  // the frozen feature may have appeared
@@ -43,6 +44,7 @@ void Simulation::insert(const std::vector<ParticleStore::NewParticle>& added) {
   // owned, before its ghosts) and the next rebuild, which the size change forces,
   // moves them to their slabs (every rank decides it anew).
   agreed_rebuild_.reset();
+  kinetic_ = {};  // the newcomers bring their own
   if (parallel() && domain_->rank() != 0) return;
   if (parallel() && n_owned_ < particles_.size()) {
     std::vector<uint8_t> keep(particles_.size(), 0);
@@ -299,6 +301,7 @@ void Simulation::restore(SimulationState s) {
   if (walls_.side.size() != particles_.size()) walls_.resize(particles_.size());
   if (parallel()) neighbors_.invalidate();  // distribute the particles at the first step
   agreed_rebuild_.reset();
+  kinetic_ = {};
   step_ = s.step;
   config_.drag = s.drag;
   max_overlap_ = s.max_overlap;
@@ -500,12 +503,17 @@ void Simulation::step(int64_t n) {
     if (parallel()) {
       // Every rank stops together, with the same message source: the overlap and the
       // soundness are agreed first, and the next step's rebuild with them (one reduction).
-      double agreed[3] = {max_overlap_, totals_.ok ? 0.0 : 1.0, totals_.will_move_past_skin ? 1.0 : 0.0};
-      domain_->max(agreed, 3);
-      max_overlap_ = agreed[0];
-      totals_.ok = agreed[1] == 0.0;
-      agreed_rebuild_ = agreed[2] != 0.0;
+      StepAgreement a{max_overlap_, totals_.ok ? 0.0 : 1.0, totals_.will_move_past_skin ? 1.0 : 0.0,
+                      totals_.kinetic, totals_.mobile};
+      domain_->agree(a);
+      max_overlap_ = a.max_overlap;
+      totals_.ok = a.unsound == 0.0;
+      agreed_rebuild_ = a.rebuild != 0.0;
+      totals_.kinetic = a.kinetic;
+      totals_.mobile = a.mobile;
     }
+    // The kinetic energy of this step, for whoever asks before the next (relax, the log).
+    kinetic_ = {step_, totals_.kinetic, totals_.mobile};
     check_sound(totals_.ok);
     energy_.work += half_dt * (energy_.last_power + totals_.power);
     energy_.work_gravity += half_dt * (energy_.last_gravity + totals_.gravity_power);
@@ -601,17 +609,14 @@ void Simulation::check_sound(bool finite_and_inside) const {
 }
 
 double Simulation::kinetic_energy() const {
+  if (kinetic_.step == step_) return kinetic_.sum.value();  // summed by the step itself
   const auto& p = particles_;
   // Exact, order-independent sum: the relax threshold then sees the same bits whatever
   // the thread count or the storage order of the particles.
   const ExactSum sum = tbb::parallel_reduce(
       tbb::blocked_range<size_t>(0, n_owned_, kGrain), ExactSum{},
       [&](const tbb::blocked_range<size_t>& r, ExactSum acc) {
-        for (size_t k = r.begin(); k < r.end(); ++k) {
-          const double rad = 0.5 * p.diameter[k];
-          acc.add(0.5 * p.mass[k] * norm2(p.velocity[k]) +
-                  0.5 * (0.4 * p.mass[k] * rad * rad) * norm2(p.angular_velocity[k]));
-        }
+        for (size_t k = r.begin(); k < r.end(); ++k) acc.add(kinetic_energy_of(p, k));
         return acc;
       },
       [](ExactSum a, const ExactSum& b) { return a += b; });
@@ -620,8 +625,12 @@ double Simulation::kinetic_energy() const {
 
 double Simulation::kinetic_energy_per_particle() const {
   int64_t n = 0;
-  for (size_t k = 0; k < n_owned_; ++k) n += !particles_.is_frozen(k);
-  if (parallel()) n = domain_->sum(n);
+  if (kinetic_.step == step_) {
+    n = kinetic_.mobile;
+  } else {
+    for (size_t k = 0; k < n_owned_; ++k) n += !particles_.is_frozen(k);
+    if (parallel()) n = domain_->sum(n);
+  }
   return n == 0 ? 0.0 : kinetic_energy() / static_cast<double>(n);
 }
 

@@ -129,7 +129,6 @@ class Simulation {
   SimulationState capture_canonical() const { return capture_parallel(); }
 
   int64_t step_count() const { return step_; }
-  void set_step_count(int64_t s) { step_ = s; }
   double time() const { return static_cast<double>(step_) * config_.dt; }
   bool is_set_up() const { return set_up_; }
 
@@ -171,6 +170,13 @@ class Simulation {
   // Under MPI: the next step's rebuild as agreed at the end of the last (none: agree anew),
   // and the positions of the last rebuild the prediction compares with.
   std::optional<bool> agreed_rebuild_;
+  // The kinetic energy summed by the last step's integration (step -1: none), agreed over
+  // the ranks with the step's other totals, so that relax needs no pass and no reduction.
+  struct KineticSum {
+    int64_t step = -1;
+    ExactSum sum;
+    int64_t mobile = 0;
+  } kinetic_;
   const std::vector<Vec3>* predicted_build_ = nullptr;
   SimulationState capture_parallel() const;
   EnergyLedger energy_;

@@ -170,3 +170,28 @@ TEST(RebuildPrediction, EqualsTheCheckAfterTheNextDrift) {
 
 }  // namespace
 }  // namespace granpack
+
+#include "core/simulation.hpp"
+#include "test_scenes.hpp"
+
+namespace granpack {
+namespace {
+
+// The step sums the kinetic energy in its integration (so that relax needs no extra pass
+// and, under MPI, no extra reduction): the bits must equal a separate pass over the
+// particles, here forced by restoring the state, which drops the step's sum.
+TEST(StepKineticEnergy, EqualsASeparatePassToTheBit) {
+  Simulation sim(test::free_scene(), test::colliding_lattice(6, 3, true));
+  for (int chunk = 0; chunk < 5; ++chunk) {
+    sim.step(40);
+    const double from_step = sim.kinetic_energy();
+    const double per_particle = sim.kinetic_energy_per_particle();
+    sim.restore(sim.capture());
+    EXPECT_EQ(from_step, sim.kinetic_energy()) << "after " << sim.step_count() << " steps";
+    EXPECT_EQ(per_particle, sim.kinetic_energy_per_particle());
+    EXPECT_GT(from_step, 0.0);
+  }
+}
+
+}  // namespace
+}  // namespace granpack

@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cmath>
 #include <optional>
+#include <span>
 
 #include "core/contact_law.hpp"
 #include "core/exact_sum.hpp"
@@ -39,16 +40,9 @@ inline double max_of(double a, double b) { return a > b ? a : b; }
 // the same threads in each stage and step, so the data stays in each core's cache (the
 // results do not depend on it: each particle's sums are fixed-order).
 
-// Which particles' pairs (as i) a pair evaluation covers: storage indices [first, last),
-// or, when `list` is set, the `count` indices it lists (under MPI: the particles with or
-// without ghost partners).
-struct RowSet {
-  size_t first = 0, last = 0;
-  const uint32_t* list = nullptr;
-  size_t count = 0;
-  size_t size() const { return list ? count : last - first; }
-  size_t operator[](size_t k) const { return list ? list[k] : first + k; }
-};
+// Particles (storage indices) whose pairs as i one pair evaluation covers: under MPI, those
+// with or without ghost partners.
+using Rows = std::span<const uint32_t>;
 
 // Evaluates the pairs of the particles in `rows` (by default all; under MPI the pairs
 // with ghosts wait for the ghosts), particle by particle over its pairs as i, summing
@@ -56,14 +50,13 @@ struct RowSet {
 // the pair's mean diameter.
 template <class Law, bool kFriction, bool kFrozen>
 double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt, bool update_shear,
-                      std::optional<RowSet> only = std::nullopt) {
-  const RowSet rows = only ? *only : RowSet{0, p.size()};
+                      std::optional<Rows> rows = std::nullopt) {
   // Track the smallest (r / radsum)^2: monotone in the overlap ratio, no square root per pair.
   const double closest = tbb::parallel_reduce(
-      tbb::blocked_range<size_t>(0, rows.size(), 256), 1.0,
+      tbb::blocked_range<size_t>(0, rows ? rows->size() : p.size(), 256), 1.0,
       [&](const tbb::blocked_range<size_t>& r, double best) {
         for (size_t row = r.begin(); row < r.end(); ++row) {
-          const size_t a = rows[row];
+          const size_t a = rows ? (*rows)[row] : row;
           Vec3 fsum, tsum;
           for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
             const uint32_t b = pl.j[k];
@@ -106,6 +99,20 @@ double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt,
   return 1.0 - std::sqrt(closest);
 }
 
+// A wall contact that is open: its result is cleared on the transition only (particles
+// far from the wall then cost a read), its history always (the history goes with the
+// contact, whatever the results array says: that is reset at rebuilds).
+template <bool kFriction>
+inline void open_wall_contact(ContactForce& result, uint8_t& touching, std::vector<Vec3>& shear, size_t k) {
+  if (touching) {
+    result = ContactForce{};
+    touching = 0;
+  }
+  if constexpr (kFriction) {
+    if (norm2(shear[k]) != 0.0) shear[k] = Vec3{};
+  }
+}
+
 // Side wall (cylinder of radius R) and base plane z = 0 against every mobile particle.
 template <class Law, bool kFriction, bool kFrozen>
 double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double R, double dt,
@@ -136,15 +143,7 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double 
             w.side_touching[k] = 1;
             worst = max_of(worst, (rad - gap) / p.diameter[k]);
           } else {
-            if (w.side_touching[k]) {
-              w.side[k] = ContactForce{};
-              w.side_touching[k] = 0;
-            }
-            // The history goes with the contact, whatever the results array says (it is
-            // reset at rebuilds, when the particles are reordered).
-            if constexpr (kFriction) {
-              if (norm2(p.wall_shear_side[k]) != 0.0) p.wall_shear_side[k] = Vec3{};
-            }
+            open_wall_contact<kFriction>(w.side[k], w.side_touching[k], p.wall_shear_side, k);
           }
           // Base plane z = 0, normal +z.
           if (x.z < rad) {
@@ -156,13 +155,7 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double 
             w.base_touching[k] = 1;
             worst = max_of(worst, (rad - x.z) / p.diameter[k]);
           } else {
-            if (w.base_touching[k]) {
-              w.base[k] = ContactForce{};
-              w.base_touching[k] = 0;
-            }
-            if constexpr (kFriction) {
-              if (norm2(p.wall_shear_base[k]) != 0.0) p.wall_shear_base[k] = Vec3{};
-            }
+            open_wall_contact<kFriction>(w.base[k], w.base_touching[k], p.wall_shear_base, k);
           }
         }
         return worst;

@@ -25,9 +25,21 @@ Simulation::Simulation(SceneConfig config, ParticleStore particles, Domain* doma
   build_graph();
 }
 
-void Simulation::particles_changed() {
+// What the last step agreed for the next (the rebuild decision, its kinetic energy) no
+// longer holds once the particles changed between steps; every rank forgets it together.
+void Simulation::forget_step_agreement() {
   agreed_rebuild_.reset();
   kinetic_ = {};
+}
+
+void Simulation::drop_ghosts() {
+  std::vector<uint8_t> keep(particles_.size(), 0);
+  std::fill(keep.begin(), keep.begin() + static_cast<long>(n_owned_), 1);
+  particles_.filter(keep);
+}
+
+void Simulation::particles_changed() {
+  forget_step_agreement();
   if (friction_ && config_.container) particles_.enable_wall_history();
   set_up_ = false;
   build_graph();  // the frozen feature may have appeared
@@ -43,14 +55,9 @@ void Simulation::insert(const std::vector<ParticleStore::NewParticle>& added) {
   // Under MPI every rank computes the same insertion; rank 0 takes the particles in (as
   // owned, before its ghosts) and the next rebuild, which the size change forces,
   // moves them to their slabs (every rank decides it anew).
-  agreed_rebuild_.reset();
-  kinetic_ = {};  // the newcomers bring their own
+  forget_step_agreement();
   if (parallel() && domain_->rank() != 0) return;
-  if (parallel() && n_owned_ < particles_.size()) {
-    std::vector<uint8_t> keep(particles_.size(), 0);
-    std::fill(keep.begin(), keep.begin() + n_owned_, 1);
-    particles_.filter(keep);
-  }
+  if (parallel()) drop_ghosts();
   for (const auto& a : added) {
     particles_.append(a);
     Vec3& f = particles_.force.back();
@@ -100,9 +107,7 @@ void Simulation::refresh_decomposition() {
     }
   if (walls_.side.size() == particles_.size())
     for (size_t k = 0; k < n_owned_; ++k) cost[k] += kWallContactCost * (walls_.side_touching[k] + walls_.base_touching[k]);
-  std::vector<uint8_t> keep(particles_.size(), 0);
-  std::fill(keep.begin(), keep.begin() + n_owned_, 1);
-  particles_.filter(keep);
+  drop_ghosts();
   domain_->balance(particles_, cost);
   domain_->migrate(particles_, history);
   double dmax = 0.0;
@@ -194,7 +199,10 @@ void Simulation::restore_contact_history(const std::vector<ContactRecord>& recor
   }
   // Under MPI this rank's list holds all its particles without ghosts: the next step
   // distributes them, carrying this history.
-  if (parallel()) neighbors_.invalidate(), agreed_rebuild_.reset();
+  if (parallel()) {
+    neighbors_.invalidate();
+    forget_step_agreement();
+  }
 }
 
 namespace {
@@ -235,10 +243,7 @@ SimulationState Simulation::capture_parallel() const {
   s.drag = config_.drag;
   s.max_overlap = max_overlap_;
   s.set_up = set_up_;
-  s.energy = energy_;
-  for (double* v : {&s.energy.work, &s.energy.work_gravity, &s.energy.work_drag, &s.energy.inserted_kinetic,
-                    &s.energy.last_power, &s.energy.last_gravity, &s.energy.last_drag})
-    *v = domain_->sum(*v);
+  s.energy = ledger_over_ranks();
   if (domain_->rank() != 0) return s;
 
   // Particles in id order with their wall contacts.
@@ -300,8 +305,7 @@ void Simulation::restore(SimulationState s) {
   neighbors_.set_positions_at_build(std::move(s.positions_at_build));
   if (walls_.side.size() != particles_.size()) walls_.resize(particles_.size());
   if (parallel()) neighbors_.invalidate();  // distribute the particles at the first step
-  agreed_rebuild_.reset();
-  kinetic_ = {};
+  forget_step_agreement();
   step_ = s.step;
   config_.drag = s.drag;
   max_overlap_ = s.max_overlap;
@@ -320,15 +324,15 @@ void Simulation::set_drag(double b) {
 namespace {
 
 // A pair evaluation over every particle's pairs (no rows given) or over some rows.
-using PairFn = std::function<double(std::optional<RowSet> rows)>;
+using PairFn = std::function<double(std::optional<Rows> rows)>;
 
 template <class Law, bool kFriction>
 PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, const bool& update, bool frozen) {
   if (frozen)
-    return [&p, &pl, law, dt, &update](std::optional<RowSet> rows) {
+    return [&p, &pl, law, dt, &update](std::optional<Rows> rows) {
       return evaluate_pairs<Law, kFriction, true>(p, pl, law, dt, update, rows);
     };
-  return [&p, &pl, law, dt, &update](std::optional<RowSet> rows) {
+  return [&p, &pl, law, dt, &update](std::optional<Rows> rows) {
     return evaluate_pairs<Law, kFriction, false>(p, pl, law, dt, update, rows);
   };
 }
@@ -408,7 +412,7 @@ void Simulation::add_force_stages(StepGraph& g) {
              interior_overlap_ = 0.0;
              for (size_t s = 0; s < kSlices; ++s) {
                const size_t lo = n * s / kSlices, hi = n * (s + 1) / kSlices;
-               interior_overlap_ = std::max(interior_overlap_, pair_fn(RowSet{0, 0, interior_rows_.data() + lo, hi - lo}));
+               interior_overlap_ = std::max(interior_overlap_, pair_fn(Rows(interior_rows_).subspan(lo, hi - lo)));
                if (ghost_update_pending_) domain_->progress_ghost_update();
              }
            }});
@@ -420,7 +424,7 @@ void Simulation::add_force_stages(StepGraph& g) {
              ghost_update_pending_ = false;
            }});
     g.add({"pair_forces(boundary)", {"ghosts"}, {}, {"pair_contacts"},
-           [this, pair_fn] { pair_overlap_ = pair_fn(RowSet{0, 0, boundary_rows_.data(), boundary_rows_.size()}); }});
+           [this, pair_fn] { pair_overlap_ = pair_fn(Rows(boundary_rows_)); }});
   }
 
   const bool body = config_.gravity != 0.0 || config_.drag != 0.0;
@@ -483,7 +487,7 @@ void Simulation::setup() {
   update_shear_ = true;
   set_up_ = true;
   if (parallel()) max_overlap_ = domain_->max(max_overlap_);
-  check_sound(parallel() ? !domain_->any(false) : true);
+  check_sound(true);  // nothing moved; only the (agreed) overlap can fail
   const StepTotals t = step_power(particles_, config_.gravity, config_.drag, n_owned_);
   if (!energy_.started) {
     energy_.started = true;
@@ -559,14 +563,22 @@ double Simulation::elastic_energy() const {
   return parallel() ? domain_->sum(e) : e;
 }
 
+// Each rank books its own particles' work; the run's ledger has the sums (one reduction).
+EnergyLedger Simulation::ledger_over_ranks() const {
+  EnergyLedger l = energy_;
+  if (!parallel()) return l;
+  double v[] = {l.work, l.work_gravity, l.work_drag, l.inserted_kinetic, l.last_power, l.last_gravity, l.last_drag};
+  domain_->sum(v, 7);
+  l.work = v[0], l.work_gravity = v[1], l.work_drag = v[2], l.inserted_kinetic = v[3];
+  l.last_power = v[4], l.last_gravity = v[5], l.last_drag = v[6];
+  return l;
+}
+
 EnergyBalance Simulation::energy_balance() const {
   EnergyBalance b{};
   b.kinetic = kinetic_energy();
   b.elastic = elastic_energy();
-  // Each rank books its own particles' work; the totals are the sums.
-  EnergyLedger l = energy_;
-  if (parallel())
-    for (double* v : {&l.work, &l.work_gravity, &l.work_drag, &l.inserted_kinetic}) *v = domain_->sum(*v);
+  const EnergyLedger l = ledger_over_ranks();
   b.gravity_work = l.work_gravity;
   b.inserted_kinetic = l.inserted_kinetic;
   b.initial = l.kinetic_start + l.elastic_start;

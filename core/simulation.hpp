@@ -166,6 +166,9 @@ class Simulation {
   void refresh_decomposition();
   void split_rows_at_ghosts();
   bool agree_on_rebuild(bool local);
+  void forget_step_agreement();
+  void drop_ghosts();  // keeps the owned particles only
+  EnergyLedger ledger_over_ranks() const;
   double rebuild_limit2() const { return 0.25 * config_.skin * config_.skin; }  // as NeighborFinder
   // Under MPI: the next step's rebuild as agreed at the end of the last (none: agree anew),
   // and the positions of the last rebuild the prediction compares with.

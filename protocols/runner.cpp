@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <iostream>
 #include <optional>
 #include <sstream>
@@ -375,18 +376,18 @@ class Runner {
   // time (the log's `imbalance` is the one in cost), and ghost_exchange is the waiting.
   json stage_seconds_over_ranks() const {
     const Domain& d = *o_.domain;
+    const auto mine = sim_.stage_seconds();
     std::string names;  // rank 0's stages; a rank without one counts zero
-    for (const auto& [name, sec] : sim_.stage_seconds()) names += name + "\n";
+    for (const auto& [name, sec] : mine) names += name + "\n";
     d.broadcast(names);
     std::vector<std::string> list;
     for (size_t a = 0, b; (b = names.find('\n', a)) != std::string::npos; a = b + 1) list.push_back(names.substr(a, b - a));
-    const auto mine = sim_.stage_seconds();
+    const std::map<std::string, double> seconds(mine.begin(), mine.end());
     const int n = static_cast<int>(list.size());
     std::vector<double> hi(n, 0.0), neg_lo(n, 0.0), total(n, 0.0);
     for (int k = 0; k < n; ++k) {
-      double v = 0.0;
-      for (const auto& [name, sec] : mine)
-        if (name == list[k]) v = sec;
+      const auto it = seconds.find(list[k]);
+      const double v = it == seconds.end() ? 0.0 : it->second;
       hi[k] = v, neg_lo[k] = -v, total[k] = v;
     }
     d.max(hi.data(), n);

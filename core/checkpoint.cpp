@@ -7,7 +7,9 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
+#include <string_view>
 
 #include "core/errors.hpp"
 #include "core/fsync.hpp"
@@ -20,7 +22,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr int64_t kCheckpointVersion = 1;
+// 2: the file carries the CRC-32 of its own contents (attribute content_crc32).
+constexpr int64_t kCheckpointVersion = 2;
+constexpr const char* kContentDigest = "content_crc32";
 
 std::vector<double> flatten_forces(const std::vector<ContactForce>& v) {
   std::vector<double> out;
@@ -47,6 +51,25 @@ std::string checkpoint_name(int64_t step) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "ckpt-%012lld.h5", static_cast<long long>(step));
   return buf;
+}
+
+// The step a checkpoint file name stands for, or nothing when the name is not one the
+// store writes ("ckpt-" twelve or more digits ".h5", no folder part). Names read from the
+// manifest or the folder pass through here before any file is opened or removed, so an
+// edited manifest cannot reach outside the checkpoint folder.
+std::optional<int64_t> step_of_checkpoint_name(const std::string& name) {
+  static constexpr std::string_view prefix = "ckpt-", suffix = ".h5";
+  if (name.size() < prefix.size() + 12 + suffix.size() || name.size() > prefix.size() + 18 + suffix.size())
+    return std::nullopt;
+  if (name.compare(0, prefix.size(), prefix) != 0 || name.compare(name.size() - suffix.size(), suffix.size(), suffix) != 0)
+    return std::nullopt;
+  int64_t step = 0;
+  for (size_t k = prefix.size(); k < name.size() - suffix.size(); ++k) {
+    if (name[k] < '0' || name[k] > '9') return std::nullopt;
+    step = step * 10 + (name[k] - '0');
+  }
+  if (checkpoint_name(step) != name) return std::nullopt;  // one spelling per step
+  return step;
 }
 
 }  // namespace
@@ -89,6 +112,7 @@ void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
     f.set_attr("phase_progress", c.meta.phase_progress);
     f.set_attr("runner_state", c.meta.runner_state);
     f.set_attr("campaign", c.meta.campaign);
+    f.set_attr(kContentDigest, static_cast<int64_t>(f.content_digest(kContentDigest)));
     f.flush();
     f.close();
     fsync_path(tmp);
@@ -105,8 +129,9 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   auto f = h5::File::open_read(path);
   if (!f.has_attr("format") || f.attr_string("format") != "granpack-checkpoint")
     throw InputError(path + ": not a granpack checkpoint");
-  if (f.attr_int("format_version") != kCheckpointVersion)
-    throw InputError(path + ": unsupported checkpoint format_version " + std::to_string(f.attr_int("format_version")));
+  const int64_t version = f.attr_int("format_version");
+  if (version != 1 && version != kCheckpointVersion)
+    throw InputError(path + ": unsupported checkpoint format_version " + std::to_string(version));
   Checkpoint c;
   auto& s = c.state;
   auto& p = s.particles;
@@ -148,6 +173,22 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   s.walls.side_touching = f.read<uint8_t>("/walls/side_touching");
   s.walls.base_touching = f.read<uint8_t>("/walls/base_touching");
   s.positions_at_build = unflatten(f.read<double>("/neighbor/positions_at_build", 3));
+  // Every per-particle array must cover every particle before anything indexes it.
+  auto per_particle = [&](size_t len, const char* what) {
+    if (len != n)
+      throw InputError(path + ": " + what + " holds " + std::to_string(len) + " rows for " + std::to_string(n) +
+                       " particles");
+  };
+  if (p.has_frozen()) per_particle(p.frozen.size(), "/particles/frozen");
+  if (p.has_wall_history()) {
+    per_particle(p.wall_shear_side.size(), "/particles/wall_shear_side");
+    per_particle(p.wall_shear_base.size(), "/particles/wall_shear_base");
+  }
+  for (const auto& [len, what] : {std::pair{s.walls.side.size(), "/walls/side"}, {s.walls.base.size(), "/walls/base"},
+                                  {s.walls.side_touching.size(), "/walls/side_touching"},
+                                  {s.walls.base_touching.size(), "/walls/base_touching"}})
+    if (len != 0) per_particle(len, what);
+  if (!s.positions_at_build.empty()) per_particle(s.positions_at_build.size(), "/neighbor/positions_at_build");
   const auto e = f.read<double>("/energy/ledger");
   if (e.size() != 10) throw InputError(path + ": /energy/ledger has the wrong length");
   s.energy = {e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8], e[9] != 0.0};
@@ -160,6 +201,12 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   c.meta.phase_progress = f.attr_string("phase_progress");
   c.meta.runner_state = f.attr_string("runner_state");
   c.meta.campaign = f.attr_string("campaign");
+  if (c.meta.phase_index < 0) throw InputError(path + ": negative phase_index " + std::to_string(c.meta.phase_index));
+  if (version >= 2) {
+    const auto stored = static_cast<uint32_t>(f.attr_int(kContentDigest));
+    if (stored != f.content_digest(kContentDigest))
+      throw InputError(path + ": its contents do not match the CRC-32 stored in the file (damaged)");
+  }
   return c;
 }
 
@@ -214,6 +261,15 @@ std::vector<std::string> CheckpointStore::take_errors() {
 }
 
 namespace {
+// An entry of the manifest that names a file of this store and agrees with its own step.
+bool checkpoint_entry_is_sound(const nlohmann::json& e) {
+  if (!e.is_object() || !e.contains("file") || !e["file"].is_string() || !e.contains("step") ||
+      !e["step"].is_number_integer())
+    return false;
+  const auto step = step_of_checkpoint_name(e["file"].get<std::string>());
+  return step && *step == e["step"].get<int64_t>();
+}
+
 nlohmann::json read_manifest(const std::string& dir) {
   const fs::path path = fs::path(dir) / "manifest.json";
   std::ifstream in(path);
@@ -238,8 +294,9 @@ void CheckpointStore::write_one(const Checkpoint& c) {
   }
   auto& list = manifest["checkpoints"];
   nlohmann::json kept = nlohmann::json::array();
-  for (const auto& e : list)
-    if (e.value("file", "") != name) kept.push_back(e);
+  if (list.is_array())
+    for (const auto& e : list)
+      if (checkpoint_entry_is_sound(e) && e["file"].get<std::string>() != name) kept.push_back(e);
   kept.push_back({{"file", name},
                   {"step", c.meta.step},
                   {"phase_index", c.meta.phase_index},
@@ -248,7 +305,9 @@ void CheckpointStore::write_one(const Checkpoint& c) {
   std::sort(kept.begin(), kept.end(), [](const auto& a, const auto& b) { return a["step"] < b["step"]; });
   std::vector<std::string> drop;
   while (static_cast<int>(kept.size()) > keep_) {
-    drop.push_back(kept.front()["file"]);
+    const auto& file = kept.front()["file"];
+    // Only names the store itself writes are ever removed (never a path from an edited manifest).
+    if (file.is_string() && step_of_checkpoint_name(file.get<std::string>())) drop.push_back(file.get<std::string>());
     kept.erase(kept.begin());
   }
   manifest["checkpoints"] = kept;
@@ -267,7 +326,14 @@ std::optional<Checkpoint> CheckpointStore::load_newest_valid(
   try {
     if (!have_manifest) throw std::runtime_error("missing");
     const auto manifest = read_manifest(dir_);
-    for (const auto& e : manifest.at("checkpoints")) candidates.emplace_back(e.at("step").get<int64_t>(), e);
+    for (const auto& e : manifest.at("checkpoints")) {
+      if (!checkpoint_entry_is_sound(e)) {
+        note("checkpoint manifest " + (fs::path(dir_) / "manifest.json").string() + ": ignoring the entry " +
+             e.dump().substr(0, 200) + " (not a checkpoint file of this folder)");
+        continue;
+      }
+      candidates.emplace_back(e.at("step").get<int64_t>(), e);
+    }
   } catch (const std::exception& e) {
     if (have_manifest)
       note("checkpoint manifest " + (fs::path(dir_) / "manifest.json").string() +
@@ -275,8 +341,8 @@ std::optional<Checkpoint> CheckpointStore::load_newest_valid(
     if (fs::exists(dir_))
       for (const auto& ent : fs::directory_iterator(dir_)) {
         const std::string fname = ent.path().filename().string();
-        if (fname.rfind("ckpt-", 0) == 0 && ent.path().extension() == ".h5")
-          candidates.emplace_back(std::atoll(fname.c_str() + 5), nlohmann::json{{"file", fname}});
+        if (const auto step = step_of_checkpoint_name(fname); step && ent.is_regular_file())
+          candidates.emplace_back(*step, nlohmann::json{{"file", fname}});
       }
   }
   std::sort(candidates.begin(), candidates.end(), [](const auto& a, const auto& b) { return a.first > b.first; });

@@ -1,5 +1,8 @@
 #include "core/h5io.hpp"
 
+#include <zlib.h>
+
+#include <cstring>
 #include <mutex>
 
 #include "core/errors.hpp"
@@ -68,6 +71,31 @@ void File::write(const std::string& name, const std::vector<T>& data, size_t col
   if (ds >= 0) H5Dclose(ds);
   H5Sclose(space);
   if (st < 0) fail(path_, "cannot write dataset " + name);
+  record(name, data.data(), data.size() * sizeof(T), dims[0], dims[1]);
+}
+
+void File::record(const std::string& key, const void* bytes, size_t size, uint64_t rows, uint64_t cols) const {
+  uLong crc = crc32(0L, Z_NULL, 0);
+  const uint64_t shape[2] = {rows, cols};
+  crc = crc32(crc, reinterpret_cast<const Bytef*>(shape), sizeof shape);
+  // zlib takes at most 4 GiB a call.
+  const auto* p = static_cast<const Bytef*>(bytes);
+  for (size_t done = 0; done < size;) {
+    const size_t n = std::min<size_t>(size - done, 1u << 30);
+    crc = crc32(crc, p + done, static_cast<uInt>(n));
+    done += n;
+  }
+  digest_[key] = static_cast<uint32_t>(crc);
+}
+
+uint32_t File::content_digest(const std::string& exclude) const {
+  uLong crc = crc32(0L, Z_NULL, 0);
+  for (const auto& [key, value] : digest_) {
+    if (key == "@" + exclude) continue;
+    crc = crc32(crc, reinterpret_cast<const Bytef*>(key.c_str()), static_cast<uInt>(key.size() + 1));
+    crc = crc32(crc, reinterpret_cast<const Bytef*>(&value), sizeof value);
+  }
+  return static_cast<uint32_t>(crc);
 }
 
 bool File::exists(const std::string& name) const {
@@ -98,6 +126,7 @@ std::vector<T> File::read(const std::string& name, size_t cols) const {
   herr_t st = H5Dread(ds, native_type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data());
   H5Dclose(ds);
   if (st < 0) fail(path_, "cannot read dataset " + name + " (damaged file?)");
+  record(name, out.data(), out.size() * sizeof(T), dims[0], cols == 1 ? 1 : dims[1]);
   return out;
 }
 
@@ -124,14 +153,21 @@ void write_attr(const std::string& path, hid_t file, const std::string& name, hi
 }
 }  // namespace
 
-void File::set_attr(const std::string& name, int64_t v) { write_attr(path_, id_, name, H5T_NATIVE_INT64, &v); }
-void File::set_attr(const std::string& name, double v) { write_attr(path_, id_, name, H5T_NATIVE_DOUBLE, &v); }
+void File::set_attr(const std::string& name, int64_t v) {
+  write_attr(path_, id_, name, H5T_NATIVE_INT64, &v);
+  record("@" + name, &v, sizeof v);
+}
+void File::set_attr(const std::string& name, double v) {
+  write_attr(path_, id_, name, H5T_NATIVE_DOUBLE, &v);
+  record("@" + name, &v, sizeof v);
+}
 void File::set_attr(const std::string& name, const std::string& v) {
   hid_t type = H5Tcopy(H5T_C_S1);
   H5Tset_size(type, v.size() + 1);
   H5Tset_strpad(type, H5T_STR_NULLTERM);
   write_attr(path_, id_, name, type, v.c_str());
   H5Tclose(type);
+  record("@" + name, v.data(), v.size());
 }
 
 bool File::has_attr(const std::string& name) const { return H5Aexists(id_, name.c_str()) > 0; }
@@ -157,8 +193,16 @@ T read_scalar_attr(const std::string& path, hid_t file, const std::string& name)
 }
 }  // namespace
 
-int64_t File::attr_int(const std::string& name) const { return read_scalar_attr<int64_t>(path_, id_, name); }
-double File::attr_double(const std::string& name) const { return read_scalar_attr<double>(path_, id_, name); }
+int64_t File::attr_int(const std::string& name) const {
+  const auto v = read_scalar_attr<int64_t>(path_, id_, name);
+  record("@" + name, &v, sizeof v);
+  return v;
+}
+double File::attr_double(const std::string& name) const {
+  const auto v = read_scalar_attr<double>(path_, id_, name);
+  record("@" + name, &v, sizeof v);
+  return v;
+}
 
 std::string File::attr_string(const std::string& name) const {
   hid_t a = open_attr(path_, id_, name);
@@ -173,6 +217,7 @@ std::string File::attr_string(const std::string& name) const {
   H5Aclose(a);
   if (st < 0) fail(path_, "cannot read attribute " + name);
   while (!v.empty() && v.back() == '\0') v.pop_back();
+  record("@" + name, v.data(), v.size());
   return v;
 }
 

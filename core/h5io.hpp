@@ -5,6 +5,7 @@
 #include <hdf5.h>
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -14,7 +15,7 @@ class File {
  public:
   static File create(const std::string& path);  // truncates
   static File open_read(const std::string& path);
-  File(File&& o) noexcept : id_(o.id_), path_(std::move(o.path_)) { o.id_ = -1; }
+  File(File&& o) noexcept : id_(o.id_), path_(std::move(o.path_)), digest_(std::move(o.digest_)) { o.id_ = -1; }
   File(const File&) = delete;
   ~File();
   void close();
@@ -36,10 +37,18 @@ class File {
   std::string attr_string(const std::string& name) const;
   bool has_attr(const std::string& name) const;
 
+  // A CRC-32 over every dataset and attribute this handle has written or read (names,
+  // shapes and bytes, in name order): a writer stores it, a reader that read the same
+  // objects recomputes it, so a file damaged inside its data is caught without a
+  // manifest. The attribute named `exclude` (where the digest itself is kept) is left out.
+  uint32_t content_digest(const std::string& exclude) const;
+
  private:
   File(hid_t id, std::string path) : id_(id), path_(std::move(path)) {}
+  void record(const std::string& key, const void* bytes, size_t size, uint64_t rows = 0, uint64_t cols = 0) const;
   hid_t id_ = -1;
   std::string path_;
+  mutable std::map<std::string, uint32_t> digest_;
 };
 
 

@@ -1,5 +1,6 @@
 #include "protocols/campaign.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -32,6 +33,14 @@ CampaignConfig load_campaign(const std::string& path) {
     throw InputError(path + ": not valid JSON: " + e.what());
   }
   return parse_campaign(doc, path);
+}
+
+bool is_plain_name(const std::string& name) {
+  if (name.empty() || name.size() > 100 || name[0] == '.') return false;
+  return std::all_of(name.begin(), name.end(), [](char ch) {
+    return (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') || ch == '.' || ch == '_' ||
+           ch == '-';
+  });
 }
 
 namespace {
@@ -68,6 +77,10 @@ CampaignConfig parse_campaign(const json& doc, const std::string& file) {
   c.file = file;
   ObjectReader top(doc, file, "");
   c.name = top.string("name", "campaign");
+  // The name becomes a folder (runs/NAME) and a case name in batches: one plain path
+  // component, never a way out of the output folder.
+  if (!is_plain_name(c.name))
+    top.fail("name", "1 to 100 letters, digits, '.', '_' or '-', not starting with '.'", describe(doc.at("name")));
   c.seed = static_cast<uint64_t>(top.integer("seed", 1, 0));
 
   if (top.has("particles")) {

@@ -47,4 +47,7 @@ struct CampaignConfig {
 CampaignConfig load_campaign(const std::string& path);
 CampaignConfig parse_campaign(const json& doc, const std::string& file);
 
+// A name that is one plain path component: 1-100 of [A-Za-z0-9._-], not starting with a dot.
+bool is_plain_name(const std::string& name);
+
 }  // namespace granpack

@@ -64,8 +64,9 @@ class MeasurePhase : public Phase {
 
 std::shared_ptr<Phase> make_measure_phase(ObjectReader& in, const CampaignConfig&) {
   const std::string name = in.string("name", "final");
-  if (name.empty() || name.find_first_of("/\\") != std::string::npos || name[0] == '.')
-    in.fail("name", "a plain file name (no slashes, not starting with '.')", "\"" + name + "\"");
+  if (!is_plain_name(name))
+    in.fail("name", "1 to 100 letters, digits, '.', '_' or '-', not starting with '.' (it names files)",
+            describe(in.raw("name")));
   analysis::Options opt;
   opt.bottom_exclusion = in.non_negative("bottom_exclusion", opt.bottom_exclusion);
   opt.plots = in.string("plots", "png") != "none";

@@ -6,7 +6,10 @@
 #include <filesystem>
 #include <fstream>
 
+#include <hdf5.h>
+
 #include "core/checkpoint.hpp"
+#include "core/errors.hpp"
 #include "core/lammps_data.hpp"
 #include "core/snapshot.hpp"
 
@@ -95,6 +98,68 @@ TEST(CheckpointStore, KeepsTheNewestAndFallsBackPastDamage) {
   // Truncate the other: nothing usable is left.
   fs::resize_file(dir + "/ckpt-000000000020.h5", 1000);
   EXPECT_FALSE(store.load_newest_valid(note));
+}
+
+TEST(CheckpointStore, AnEditedManifestReachesNoFileOutsideTheFolder) {
+  const std::string dir = temp_dir("hostile-manifest");
+  const std::string victim = fs::path(dir).parent_path().string() + "/victim.txt";
+  std::ofstream(victim) << "not the store's";
+  Simulation sim(scene(), settled());
+  fs::create_directories(dir);
+  // A manifest whose oldest entries name files outside the folder, by relative and absolute path.
+  std::ofstream(dir + "/manifest.json") << R"({"format": "granpack-checkpoint-manifest", "checkpoints": [)"
+                                        << R"({"file": "../victim.txt", "step": 1},)"
+                                        << R"({"file": ")" << victim << R"(", "step": 2}]})";
+  {
+    CheckpointStore store(dir, 1);
+    for (int k = 0; k < 2; ++k) {
+      sim.step(5);
+      auto c = std::make_shared<Checkpoint>();
+      c->state = sim.capture();
+      c->meta.step = sim.step_count();
+      store.submit(c);
+    }
+    store.drain();
+    EXPECT_TRUE(store.take_errors().empty());
+  }
+  EXPECT_TRUE(fs::exists(victim)) << "pruning removed a file outside the checkpoint folder";
+  // The same hostile entries on the reading side are ignored with a note, never opened.
+  std::ofstream(dir + "/manifest.json") << R"({"checkpoints": [{"file": "../victim.txt", "step": 99}]})";
+  std::vector<std::string> notes;
+  CheckpointStore store(dir, 1);
+  EXPECT_FALSE(store.load_newest_valid([&](const std::string& m) { notes.push_back(m); }));
+  ASSERT_FALSE(notes.empty());
+  EXPECT_NE(notes.front().find("not a checkpoint file of this folder"), std::string::npos) << notes.front();
+  EXPECT_TRUE(fs::exists(victim));
+  fs::remove(victim);
+}
+
+TEST(Checkpoint, DataChangedInsideTheFileIsCaughtWithoutAManifest) {
+  Simulation sim(scene(), settled());
+  sim.step(10);
+  Checkpoint c;
+  c.state = sim.capture();
+  c.meta.step = sim.step_count();
+  const std::string path = temp_dir("digest") + "/c.h5";
+  write_checkpoint_file(path, c);
+  EXPECT_NO_THROW(read_checkpoint_file(path));
+  // Rewrite one velocity through HDF5 itself: the file stays well-formed, only its data changed.
+  {
+    hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    hid_t ds = H5Dopen2(f, "/particles/velocity", H5P_DEFAULT);
+    std::vector<double> v(3 * c.state.particles.size());
+    ASSERT_GE(H5Dread(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0);
+    v[7] += 1e-9;
+    ASSERT_GE(H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0);
+    H5Dclose(ds);
+    H5Fclose(f);
+  }
+  try {
+    read_checkpoint_file(path);
+    ADD_FAILURE() << "a changed checkpoint was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("CRC-32 stored in the file"), std::string::npos) << e.what();
+  }
 }
 
 TEST(CheckpointStore, AFailedWriteIsReportedAndNotRecorded) {

@@ -33,24 +33,6 @@ class PointGrid {
         }
     return false;
   }
-  // Highest z at which a sphere at horizontal (x, y) touches a stored point (diameter d).
-  double highest_touch(double x, double y, double d, double floor_z) const {
-    double best = floor_z;
-    const long cx = cell(x), cy = cell(y);
-    for (long yy = cy - 1; yy <= cy + 1; ++yy)
-      for (long xx = cx - 1; xx <= cx + 1; ++xx)
-        for (long z = 0; z <= max_z_cell_; ++z) {
-          auto it = cells_.find(key(xx, yy, z));
-          if (it == cells_.end()) continue;
-          for (const Sphere& s : it->second) {
-            const Vec3& q = s.x;
-            const double h2 = (q.x - x) * (q.x - x) + (q.y - y) * (q.y - y);
-            if (h2 < d * d) best = std::max(best, q.z + std::sqrt(d * d - h2));
-          }
-        }
-    return best;
-  }
-  void set_max_z(double z) { max_z_cell_ = cell(z) + 1; }
 
  private:
   long cell(double v) const { return static_cast<long>(std::floor(v / h_)); }
@@ -59,7 +41,6 @@ class PointGrid {
            static_cast<uint64_t>(z & 0x1FFFFF);
   }
   double h_;
-  long max_z_cell_ = 0;
   std::unordered_map<uint64_t, std::vector<Sphere>> cells_;
 };
 
@@ -88,41 +69,6 @@ std::vector<Vec3> place_random(const ParticleStore& existing, const CylinderRegi
     if (existing_grid.overlaps(x, d) || placed_grid.overlaps(x, d)) continue;
     placed_grid.add(x, d);
     out.push_back(x);
-  }
-  return out;
-}
-
-std::vector<Vec3> deposit_rough_layer(double radius, double height, double d, const CounterRandom& rng) {
-  PointGrid grid(d);
-  grid.set_max_z(height + d);
-  std::vector<Vec3> out;
-  size_t misses = 0;
-  // Each drop tries 16 spots within 0.6 d of its random point and keeps the lowest landing
-  // height: a cheap stand-in for rolling into the nearest hollow, which fills the floor's
-  // gaps. Stop when 2000 drops in a row land above the height: the layer is complete.
-  for (uint32_t t = 0; misses < 2000; ++t) {
-    double u[4];
-    rng.uniform4(0, t, 0, u);
-    const double r = radius * std::sqrt(u[0]);
-    const double th = kTwoPi * u[1];
-    double bx = r * std::cos(th), by = r * std::sin(th);
-    double best = grid.highest_touch(bx, by, d, 0.5 * d);
-    for (uint32_t c = 1; c <= 16; ++c) {
-      double w[4];
-      rng.uniform4(0, t, c, w);
-      const double rr = 0.6 * d * std::sqrt(w[0]), a = kTwoPi * w[1];
-      const double x = r * std::cos(th) + rr * std::cos(a), y = r * std::sin(th) + rr * std::sin(a);
-      if (x * x + y * y > radius * radius) continue;
-      const double z = grid.highest_touch(x, y, d, 0.5 * d);
-      if (z < best) best = z, bx = x, by = y;
-    }
-    if (best > height - 0.5 * d) {
-      ++misses;
-      continue;
-    }
-    misses = 0;
-    grid.add({bx, by, best}, d);
-    out.push_back({bx, by, best});
   }
   return out;
 }

@@ -21,9 +21,4 @@ struct CylinderRegion {
 std::vector<Vec3> place_random(const ParticleStore& existing, const CylinderRegion& region, size_t count, double d,
                                const CounterRandom& rng, uint64_t group, size_t max_tries);
 
-// Frozen layer for the rough base: spheres dropped at random (x, y) that stick where they
-// first touch the base or an earlier sphere (ballistic deposition), until no drop stays
-// below height. Centres within radius; deterministic in the seed.
-std::vector<Vec3> deposit_rough_layer(double radius, double height, double d, const CounterRandom& rng);
-
 }  // namespace granpack

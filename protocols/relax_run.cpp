@@ -84,10 +84,13 @@ class RunPhase : public Phase {
 
 }  // namespace
 
-std::shared_ptr<Phase> make_relax_phase(ObjectReader& in, const CampaignConfig&) {
+std::shared_ptr<Phase> make_relax_phase(ObjectReader& in, const CampaignConfig& c) {
   const double ke = in.positive("ke_per_particle", 1.0e-8);
   const double max_time = in.positive("max_time", 500.0);
-  const double drag = in.non_negative("drag", 0.0);
+  // By default a relax keeps the drag of the phase before it: an S2 pack settles "in the
+  // presence of a viscous damping term" until it is quiescent (SPEC.md section 4).
+  const double inherited = c.phases.empty() ? 0.0 : c.phases.back()->drag();
+  const double drag = in.non_negative("drag", inherited);
   in.finish({"type"});
   return std::make_shared<RelaxPhase>(ke, max_time, drag);
 }

@@ -19,6 +19,7 @@
 #include "core/fsync.hpp"
 #include "core/random.hpp"
 #include "protocols/insertion.hpp"
+#include "protocols/rough_base.hpp"
 #include "protocols/phase.hpp"
 
 namespace granpack {
@@ -32,16 +33,6 @@ int64_t peak_rss_bytes() {
   struct rusage u {};
   getrusage(RUSAGE_SELF, &u);
   return static_cast<int64_t>(u.ru_maxrss) * 1024;
-}
-
-// The frozen layer of a rough base, generated from the seed.
-std::vector<ParticleStore::NewParticle> rough_base_particles(const CampaignConfig& c) {
-  const CounterRandom rng(c.seed, RandomPurpose::rough_base);
-  auto centres = deposit_rough_layer(c.container->radius - 0.5 * c.diameter, c.container->rough_height, c.diameter, rng);
-  std::vector<ParticleStore::NewParticle> out;
-  int64_t id = 1;
-  for (const Vec3& x : centres) out.push_back({id++, x, Vec3{}, Vec3{}, c.diameter, c.particle_mass(), true});
-  return out;
 }
 
 class Runner {
@@ -92,7 +83,7 @@ class Runner {
       std::error_code ec;
       if (root_) fs::remove(fs::path(o_.out_dir) / "log.jsonl", ec);  // rank 0 alone owns the files
       if (c_.container && c_.container->rough) {
-        sim_.insert(rough_base_particles(c_));
+        sim_.insert(settle_rough_layer(c_));
         note("rough base: " + std::to_string(sim_.global_particle_count()) + " frozen particles up to z = " +
              std::to_string(c_.container->rough_height));
       }

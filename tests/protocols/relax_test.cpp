@@ -1,10 +1,11 @@
-// relax stops at its threshold or at its time limit; the rough base is frozen and covers
-// the floor.
+// relax stops at its threshold or at its time limit; the rough base is a packed frozen
+// layer that covers the floor.
 #include <gtest/gtest.h>
 
 #include <filesystem>
 #include <fstream>
 
+#include "analysis/geometry.hpp"
 #include "campaign_helpers.hpp"
 #include "core/snapshot.hpp"
 #include "protocols/runner.hpp"
@@ -88,6 +89,15 @@ TEST(RoughBase, FrozenLayerOfTheRoughHeightThatNeverMoves) {
     }
   EXPECT_GT(static_cast<double>(covered) / points, 0.97);
   EXPECT_EQ(s.particles.size(), frozen + 80);
+  // A packed layer, not a loose monolayer: below the ragged top (centres reach 1.5 d) the
+  // layer is as dense as the bottom of a settled pack beside a wall (the ballistic layer it
+  // replaced had 0.30 over 0-2 d). R = 4 d: a quarter of the section is the wall's layer.
+  double volume = 0;
+  for (size_t k = 0; k < s0.particles.size(); ++k)
+    volume += analysis::sphere_slab_volume(0.5, s0.particles.position[k].z, 0.0, 1.5);
+  const double phi = volume / (M_PI * 16.0 * 1.5);
+  EXPECT_GT(phi, 0.50) << "phi of the frozen layer over 0-1.5 d";
+  EXPECT_LT(phi, 0.66);
 }
 
 }  // namespace

@@ -1,7 +1,9 @@
 // The granpack command line: a thin layer over the protocols and analysis libraries.
 //   granpack run CAMPAIGN.json [--out DIR] [--threads N] [--resume]
-//   granpack validate CAMPAIGN.json
+//   granpack validate CAMPAIGN.json|SWEEP.json
 //   granpack analyze SNAPSHOT.h5 [SNAPSHOT.h5 ...] [--out DIR]
+//   granpack batch SWEEP.json|DIR [--out DIR] [--jobs K] [--threads T] [--case C]
+//                  [--summary-only] [--reanalyze] [--emit-slurm FILE]
 //   granpack info FILE.h5
 #include <tbb/global_control.h>
 #include <tbb/task_arena.h>
@@ -19,6 +21,8 @@
 #include "core/errors.hpp"
 #include "core/h5io.hpp"
 #include "core/snapshot.hpp"
+#include "core/fsync.hpp"
+#include "protocols/batch.hpp"
 #include "protocols/campaign.hpp"
 #include "protocols/phase.hpp"
 #include "protocols/runner.hpp"
@@ -29,6 +33,14 @@ using namespace granpack;
 namespace {
 
 int cmd_validate(const std::string& file) {
+  if (fs::is_directory(file) || is_sweep_document(read_json_file(file))) {
+    const Sweep s = load_sweep(file);
+    std::printf("%s: valid sweep \"%s\" of %zu cases into %s:", file.c_str(), s.name.c_str(), s.cases.size(),
+                s.out_dir.c_str());
+    for (const auto& c : s.cases) std::printf(" %s", c.name.c_str());
+    std::printf("\n");
+    return 0;
+  }
   const CampaignConfig c = load_campaign(file);
   std::printf("%s: valid campaign \"%s\" with %zu phases:", file.c_str(), c.name.c_str(), c.phases.size());
   for (const auto& p : c.phases) std::printf(" %s", p->label().c_str());
@@ -55,6 +67,30 @@ int cmd_run(const std::string& file, std::string out, int threads, bool resume) 
     std::fprintf(stderr, "granpack: campaign \"%s\" %s; outputs in %s\n", c.name.c_str(),
                rc == 0 ? "completed" : "completed, but a relax phase hit its time limit", o.out_dir.c_str());
   return rc;
+}
+
+int cmd_batch(const std::string& file, const std::string& out, int jobs, int threads, const std::string& only,
+              bool summary_only, bool reanalyze, const std::string& slurm) {
+  const Sweep s = load_sweep(file, out);
+  BatchOptions o;
+  o.executable = fs::read_symlink("/proc/self/exe").string();
+  o.jobs = jobs;
+  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  o.threads = threads > 0 ? threads : std::max(1, cores / std::max(1, jobs));
+  o.reanalyze = reanalyze;
+  if (!only.empty()) o.only_case = only;
+  if (!slurm.empty()) {
+    write_file_atomically(slurm, slurm_array_script(s, file, o));
+    std::printf("%s: Slurm job array of %zu cases; submit with: sbatch %s\n", slurm.c_str(), s.cases.size(),
+                slurm.c_str());
+    return 0;
+  }
+  if (summary_only) {
+    summarize_batch(s, o);
+    std::printf("%s: summary of the completed cases\n", (fs::path(s.out_dir) / "summary.csv").c_str());
+    return 0;
+  }
+  return run_batch(s, o);
 }
 
 int cmd_analyze(const std::vector<std::string>& files, std::string out) {
@@ -109,14 +145,19 @@ struct MpiSession {
     MPI_Init_thread(&argc, &argv, MPI_THREAD_SERIALIZED, &provided);
   }
   ~MpiSession() { MPI_Finalize(); }
+  static bool active() {
+    int on = 0;
+    MPI_Initialized(&on);
+    return on != 0;
+  }
   static int ranks() {
     int n = 1;
-    MPI_Comm_size(MPI_COMM_WORLD, &n);
+    if (active()) MPI_Comm_size(MPI_COMM_WORLD, &n);
     return n;
   }
   static bool root() {
     int r = 0;
-    MPI_Comm_rank(MPI_COMM_WORLD, &r);
+    if (active()) MPI_Comm_rank(MPI_COMM_WORLD, &r);
     return r == 0;
   }
 };
@@ -124,6 +165,9 @@ struct MpiSession {
 int run_main(int argc, char** argv);
 
 int main(int argc, char** argv) {
+  // A batch only launches `granpack run` processes: it is no MPI program itself (and
+  // forks, which an MPI process should not).
+  if (argc > 1 && std::string(argv[1]) == "batch") return run_main(argc, argv);
   MpiSession mpi(argc, argv);
   return run_main(argc, argv);
 }
@@ -139,12 +183,25 @@ int run_main(int argc, char** argv) {
   run->add_option("--out", out, "output directory (default: the campaign's output.dir)");
   run->add_option("--threads", threads, "worker threads (default: all cores)")->check(CLI::PositiveNumber);
   run->add_flag("--resume", resume, "continue from the newest valid checkpoint in the output directory");
-  auto* validate = app.add_subcommand("validate", "check a campaign without running it");
-  validate->add_option("campaign", campaign, "campaign JSON file")->required();
+  auto* validate = app.add_subcommand("validate", "check a campaign or a sweep without running it");
+  validate->add_option("campaign", campaign, "campaign or sweep JSON file (or a folder of campaigns)")->required();
   std::vector<std::string> snapshots;
   auto* analyze = app.add_subcommand("analyze", "measurements of a stored snapshot (several are averaged)");
   analyze->add_option("snapshot", snapshots, "snapshot HDF5 file(s)")->required();
   analyze->add_option("--out", out, "report directory");
+  std::string sweep, only, slurm;
+  int jobs = 1;
+  bool summary_only = false, reanalyze = false;
+  auto* batch = app.add_subcommand("batch", "run every case of a sweep (or folder of campaigns), skipping completed ones");
+  batch->add_option("sweep", sweep, "sweep JSON file or folder of campaign files")->required();
+  batch->add_option("--out", out, "the batch's folder (default: the sweep's output.dir)");
+  batch->add_option("--jobs", jobs, "cases run at once (default 1)")->check(CLI::Range(1, 256));
+  batch->add_option("--threads", threads, "threads of each case (default: the cores over the jobs)")
+      ->check(CLI::Range(1, 1024));
+  batch->add_option("--case", only, "run only this case (its name or index; for job arrays)");
+  batch->add_flag("--summary-only", summary_only, "write the summary and figures of the completed cases; run nothing");
+  batch->add_flag("--reanalyze", reanalyze, "analyze every completed case's snapshot again before the summary");
+  batch->add_option("--emit-slurm", slurm, "write a Slurm job-array script for the sweep instead of running it");
   std::string file;
   auto* info = app.add_subcommand("info", "what a checkpoint or snapshot holds");
   info->add_option("file", file, "HDF5 file")->required();
@@ -158,6 +215,7 @@ int run_main(int argc, char** argv) {
   try {
     if (*run) return cmd_run(campaign, out, threads, resume);
     if (*validate) return cmd_validate(campaign);
+    if (*batch) return cmd_batch(sweep, out, jobs, threads, only, summary_only, reanalyze, slurm);
     if (*analyze) return cmd_analyze(snapshots, out);
     if (*info) return cmd_info(file);
   } catch (const InputError& e) {

@@ -1,0 +1,151 @@
+// granpack batch: twelve small campaigns two at a time; killed with -9 mid-way and
+// started again, it ends with the snapshots of an uninterrupted batch, to the bit; a
+// completed batch runs nothing again; the summary groups the seeds.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "core/snapshot.hpp"
+#include "process.hpp"
+#include "test_paths.hpp"
+
+namespace granpack {
+namespace {
+
+namespace fs = std::filesystem;
+
+// 4 wall frictions x 3 seeds: a short pour, a relax, a measurement; checkpoints often
+// enough that a kill lands between them.
+const char* kSweep = R"({"sweep":"bt","base":{"name":"bt","seed":1,"container":{"radius":3.0},
+  "phases":[{"type":"pour","mode":"fixed","count":30,"height":8.0,"fill_fraction":0.3},
+            {"type":"relax","ke_per_particle":1e-4,"max_time":8.0},
+            {"type":"measure","name":"final","plots":"none"}],
+  "checkpoint":{"every_steps":1000,"keep":2},"output":{"log_every_steps":1000}},
+  "axes":{"contact.mu_wall":[0.0,0.5,1.0,2.0],"seed":[1,2,3]}})";
+
+std::string sweep_file() {
+  const std::string path = test::scratch("batch", "sweep.json");
+  std::ofstream(path) << kSweep;
+  return path;
+}
+
+nlohmann::json read_json(const std::string& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
+
+// Cases of a batch still running after the batch itself was killed.
+int orphans_writing_into(const std::string& dir) {
+  int n = 0;
+  for (const auto& e : fs::directory_iterator("/proc")) {
+    std::ifstream in(e.path() / "cmdline");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    if (ss.str().find(dir + "/cases/") != std::string::npos) ++n;
+  }
+  return n;
+}
+
+TEST(Batch, KilledAndStartedAgainItEndsWithTheUninterruptedSnapshots) {
+  const std::string sweep = sweep_file();
+  const std::string ref = test::scratch("batch", "reference"), cut = test::scratch("batch", "killed");
+  fs::remove_all(ref);
+  fs::remove_all(cut);
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto whole = test::run_granpack({"batch", sweep, "--out", ref, "--jobs", "2", "--threads", "1"});
+  ASSERT_EQ(whole.status, 0) << whole.output;
+  const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+
+  // Killed part-way (some cases done, two running), then started again.
+  const auto killed = test::run_granpack({"batch", sweep, "--out", cut, "--jobs", "2", "--threads", "1"},
+                                         static_cast<int>(0.45 * ms));
+  ASSERT_EQ(killed.status, -SIGKILL) << killed.output;
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  EXPECT_EQ(orphans_writing_into(cut), 0) << "cases outlived their batch";
+  const auto again = test::run_granpack({"batch", sweep, "--out", cut, "--jobs", "2", "--threads", "1"});
+  ASSERT_EQ(again.status, 0) << again.output;
+  EXPECT_NE(again.output.find("already completed"), std::string::npos) << again.output;
+
+  const auto status = read_json(cut + "/batch.json");
+  ASSERT_EQ(status["cases"].size(), 12u);
+  int resumed = 0;
+  for (const auto& c : status["cases"]) {
+    const std::string name = c["name"];
+    EXPECT_TRUE(c["status"] == "completed" || c["status"] == "relax_time_limit") << name << ": " << c["status"];
+    const Snapshot a = read_snapshot(ref + "/" + name + "/snapshots/final.h5");
+    const Snapshot b = read_snapshot(cut + "/" + name + "/snapshots/final.h5");
+    EXPECT_TRUE(snapshots_identical(a, b)) << name;
+    std::ifstream log(cut + "/logs/" + name + ".log");
+    std::stringstream ss;
+    ss << log.rdbuf();
+    resumed += ss.str().find("resumed from the checkpoint") != std::string::npos;
+  }
+  EXPECT_GE(resumed, 1) << "no case was caught mid-run by the kill";
+
+  // A completed batch runs nothing.
+  const auto third = test::run_granpack({"batch", sweep, "--out", cut, "--jobs", "2"});
+  ASSERT_EQ(third.status, 0) << third.output;
+  EXPECT_NE(third.output.find("12 already completed, 0 to run"), std::string::npos) << third.output;
+
+  // The summary: four groups of three seeds, the CSV one row each.
+  const auto summary = read_json(cut + "/summary.json");
+  ASSERT_EQ(summary["groups"].size(), 4u);
+  for (const auto& g : summary["groups"]) {
+    EXPECT_EQ(g["seeds"], 3);
+    EXPECT_EQ(g["coordination_core"]["n"], 3);
+    EXPECT_TRUE(g["axes"].contains("contact.mu_wall"));
+    EXPECT_FALSE(g["axes"].contains("seed"));
+  }
+  EXPECT_EQ(summary["groups"][1]["group"], "bt-mu_wall0.5");
+  std::ifstream csv(cut + "/summary.csv");
+  std::string line;
+  int rows = 0;
+  while (std::getline(csv, line)) ++rows;
+  EXPECT_EQ(rows, 5);
+}
+
+TEST(Batch, OneCaseForAJobArrayAndTheSlurmScript) {
+  const std::string sweep = sweep_file();
+  const std::string out = test::scratch("batch", "array");
+  fs::remove_all(out);
+  const std::string script = out + "-job.sh";
+  auto r = test::run_granpack({"batch", sweep, "--out", out, "--emit-slurm", script});
+  ASSERT_EQ(r.status, 0) << r.output;
+  std::ifstream in(script);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  EXPECT_NE(ss.str().find("#SBATCH --array=0-11"), std::string::npos) << ss.str();
+  EXPECT_NE(ss.str().find("--case ${SLURM_ARRAY_TASK_ID}"), std::string::npos) << ss.str();
+  // What one array task runs: case 4 alone.
+  r = test::run_granpack({"batch", sweep, "--out", out, "--case", "4", "--threads", "1"});
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_TRUE(fs::exists(out + "/bt-mu_wall0.5-seed2/snapshots/final.h5"));
+  EXPECT_FALSE(fs::exists(out + "/bt-mu_wall0-seed1"));
+  r = test::run_granpack({"batch", sweep, "--out", out, "--case", "nosuch"});
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("no case named or numbered \"nosuch\""), std::string::npos) << r.output;
+  // The summary of what is done so far.
+  r = test::run_granpack({"batch", sweep, "--out", out, "--summary-only"});
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(read_json(out + "/summary.json")["cases"], 1);
+}
+
+TEST(Batch, ValidateNamesTheCaseOfABadSweep) {
+  const std::string path = test::scratch("batch", "bad-sweep.json");
+  std::string text = kSweep;
+  text.replace(text.find("[0.0,0.5,1.0,2.0]"), 17, "[0.5,-2.0]");
+  std::ofstream(path) << text;
+  const auto r = test::run_granpack({"validate", path});
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("(case bt-mu_wall-2-seed1): /contact/mu_wall: expected"), std::string::npos) << r.output;
+  const auto ok = test::run_granpack({"validate", sweep_file()});
+  EXPECT_EQ(ok.status, 0) << ok.output;
+  EXPECT_NE(ok.output.find("valid sweep \"bt\" of 12 cases"), std::string::npos) << ok.output;
+}
+
+}  // namespace
+}  // namespace granpack

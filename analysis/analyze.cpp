@@ -4,7 +4,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numeric>
+#include <optional>
 #include <unordered_map>
 
 #include "analysis/fits.hpp"
@@ -25,6 +27,39 @@ struct Scene {
   double density = 0;  // particle material density
 };
 
+// The campaign of a snapshot without what differs between the seeds of one case.
+json case_of(const Snapshot& s) {
+  if (s.campaign.empty()) return json();
+  json c = json::parse(s.campaign, nullptr, false);
+  if (c.is_discarded() || !c.is_object()) return json();
+  for (const char* k : {"seed", "name", "output"}) c.erase(k);
+  return c;
+}
+
+// Refuses what cannot be measured: non-finite positions or velocities, diameters or
+// masses that are not positive, snapshots of different cases pooled together.
+void check_snapshots(const std::vector<Snapshot>& snaps) {
+  const json first = case_of(snaps[0]);
+  for (size_t n = 0; n < snaps.size(); ++n) {
+    const auto& p = snaps[n].particles;
+    for (size_t k = 0; k < p.size(); ++k) {
+      const Vec3 x = p.position[k], v = p.velocity[k];
+      if (!std::isfinite(x.x) || !std::isfinite(x.y) || !std::isfinite(x.z) || !std::isfinite(v.x) ||
+          !std::isfinite(v.y) || !std::isfinite(v.z))
+        throw InputError("analysis: snapshot " + std::to_string(n + 1) + ": particle id " + std::to_string(p.id[k]) +
+                         " has a non-finite position or velocity");
+      if (!(p.diameter[k] > 0.0) || !(p.mass[k] > 0.0) || !std::isfinite(p.diameter[k]) || !std::isfinite(p.mass[k]))
+        throw InputError("analysis: snapshot " + std::to_string(n + 1) + ": particle id " + std::to_string(p.id[k]) +
+                         " has diameter " + std::to_string(p.diameter[k]) + " and mass " + std::to_string(p.mass[k]) +
+                         " (both must be > 0)");
+    }
+    if (n > 0 && !first.is_null() && case_of(snaps[n]) != first)
+      throw InputError("analysis: snapshot " + std::to_string(n + 1) +
+                       " comes from a different campaign than the first (only the seed may differ between "
+                       "snapshots averaged together)");
+  }
+}
+
 Scene scene_of(const std::vector<Snapshot>& snaps) {
   if (snaps.empty()) throw InputError("analysis: no snapshot given");
   Scene sc;
@@ -35,6 +70,7 @@ Scene scene_of(const std::vector<Snapshot>& snaps) {
   sc.mu_wall = snaps[0].mu_wall;
   for (const auto& s : snaps)
     if (s.container_radius != sc.R) throw InputError("analysis: snapshots of different container radii cannot be averaged");
+  check_snapshots(snaps);
   // Base height: the top of the frozen layer (rough base) or 0.
   for (const auto& s : snaps)
     for (size_t k = 0; k < s.particles.size(); ++k)
@@ -68,6 +104,21 @@ std::vector<double> vertical_profile(const std::vector<Snapshot>& snaps, const S
 }
 
 }  // namespace
+
+double packing_fraction_in_cylinder(const Snapshot& s, double radius, double z1, double z2) {
+  const auto& p = s.particles;
+  std::vector<double> part(p.size(), 0.0);
+  tbb::parallel_for(size_t{0}, p.size(), [&](size_t k) {
+    if (p.is_frozen(k)) return;
+    const double a = 0.5 * p.diameter[k];
+    const Vec3 x = p.position[k];
+    if (x.z + a < z1 || x.z - a > z2 || std::hypot(x.x, x.y) - a > radius) return;
+    part[k] = sphere_cylinder_volume(a, std::hypot(x.x, x.y), x.z, radius, z1, z2);
+  });
+  double vol = 0.0;
+  for (double v : part) vol += v;  // in storage order: the same sum whatever the threads
+  return vol / (kPi * radius * radius * (z2 - z1));
+}
 
 double packing_fraction_between(const Snapshot& s, double z1, double z2) {
   double vol = 0.0;
@@ -183,288 +234,567 @@ json zeta_distribution(const std::vector<double>& z) {
 
 }  // namespace
 
-json analyze(const std::vector<Snapshot>& snaps, const Options& opt) {
-  const Scene sc = scene_of(snaps);
-  json r;
-  size_t mobile = 0;
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+json number_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+json number_or_null(const std::optional<double>& v) { return v ? number_or_null(*v) : json(nullptr); }
+
+// --- the pack: height, bulk region, packing fractions ---------------------------------
+
+struct PackShape {
+  double height = 0.0;             // where phi(z) falls to half its bulk value
+  double bulk_lo = 0.0, bulk_hi = 0.0;
+  std::vector<double> z, phi;      // phi(z) of the whole cross-section
+  size_t mobile = 0;               // over all snapshots
+};
+
+PackShape pack_shape(const std::vector<Snapshot>& snaps, const Scene& sc, const Options& opt) {
+  PackShape out;
   double zmax = 0.0;
   for (const auto& s : snaps)
     for (size_t k = 0; k < s.particles.size(); ++k)
       if (!s.particles.is_frozen(k)) {
-        ++mobile;
+        ++out.mobile;
         zmax = std::max(zmax, s.particles.position[k].z + 0.5 * s.particles.diameter[k]);
       }
-  const double nsnap = static_cast<double>(snaps.size());
-  r["snapshots"] = snaps.size();
-  r["particles"] = static_cast<double>(mobile) / nsnap;
-  r["container_radius"] = sc.R;
-  r["base_height"] = sc.base;
-  if (mobile == 0) throw InputError("analysis: the snapshot holds no mobile particle");
-
-  // Vertical profile and pack height: where phi(z) falls below half its bulk value.
+  if (out.mobile == 0) throw InputError("analysis: the snapshot holds no mobile particle");
   const double dzv = 0.5;
   const size_t nslab = static_cast<size_t>(std::ceil(zmax / dzv)) + 1;
-  auto phi_z = vertical_profile(snaps, sc, dzv, nslab);
+  if (nslab > 100000000) throw InputError("analysis: the pack is " + std::to_string(zmax) + " d high: too high to profile");
+  const auto phi_z = vertical_profile(snaps, sc, dzv, nslab);
   auto mean_between = [&](double z1, double z2) {
-    double s = 0;
+    double sum = 0;
     int c = 0;
     for (size_t b = 0; b < nslab; ++b) {
       const double zc = (b + 0.5) * dzv;
-      if (zc >= z1 && zc <= z2) s += phi_z[b], ++c;
+      if (zc >= z1 && zc <= z2) sum += phi_z[b], ++c;
     }
-    return c ? s / c : 0.0;
+    return c ? sum / c : 0.0;
   };
   // First estimate of the bulk: the middle half of the occupied height.
-  double phi_guess = mean_between(sc.base + 0.25 * (zmax - sc.base), sc.base + 0.75 * (zmax - sc.base));
-  double height = zmax;
+  const double guess = mean_between(sc.base + 0.25 * (zmax - sc.base), sc.base + 0.75 * (zmax - sc.base));
+  out.height = zmax;
   for (size_t b = nslab; b-- > 0;)
-    if (phi_z[b] >= 0.5 * phi_guess) {
+    if (phi_z[b] >= 0.5 * guess) {
       const double z_hi = (b + 1.5) * dzv, z_lo = (b + 0.5) * dzv;
       const double p_hi = b + 1 < nslab ? phi_z[b + 1] : 0.0;
-      height = z_lo + (phi_z[b] - 0.5 * phi_guess) / std::max(1e-12, phi_z[b] - p_hi) * (z_hi - z_lo);
+      out.height = z_lo + (phi_z[b] - 0.5 * guess) / std::max(1e-12, phi_z[b] - p_hi) * (z_hi - z_lo);
       break;
     }
-  r["height"] = height;
-  double bulk_lo = sc.base + opt.surface_margin, bulk_hi = height - opt.surface_margin;
-  if (bulk_hi - bulk_lo < 2.0) {  // a shallow pack: take its middle third
-    bulk_lo = sc.base + (height - sc.base) / 3.0;
-    bulk_hi = sc.base + 2.0 * (height - sc.base) / 3.0;
+  out.bulk_lo = sc.base + opt.surface_margin;
+  out.bulk_hi = out.height - opt.surface_margin;
+  if (out.bulk_hi - out.bulk_lo < 2.0) {  // a shallow pack: take its middle third
+    out.bulk_lo = sc.base + (out.height - sc.base) / 3.0;
+    out.bulk_hi = sc.base + 2.0 * (out.height - sc.base) / 3.0;
   }
-  double phi_bulk = 0.0;
-  for (const auto& s : snaps) phi_bulk += packing_fraction_between(s, bulk_lo, bulk_hi) / nsnap;
-  r["phi_bulk"] = phi_bulk;
-  r["bulk_region"] = {{"z_min", bulk_lo}, {"z_max", bulk_hi}};
-  {
-    std::vector<double> z, phi;
-    for (size_t b = 0; b < nslab; ++b) z.push_back((b + 0.5) * dzv), phi.push_back(phi_z[b]);
-    r["phi_vertical"] = {{"z", z}, {"phi", phi}};
-  }
+  for (size_t b = 0; b < nslab; ++b) out.z.push_back((b + 0.5) * dzv), out.phi.push_back(phi_z[b]);
+  return out;
+}
 
-  // Radial profile in the bulk height range, exact sphere-shell volumes.
-  {
-    const size_t nsh = static_cast<size_t>(std::ceil(sc.R / opt.shell));
-    std::vector<double> vol(nsh + 1, 0.0);
-    for (const auto& s : snaps) {
-      const auto& p = s.particles;
-      std::vector<std::vector<double>> part(p.size());
-      tbb::parallel_for(size_t{0}, p.size(), [&](size_t k) {
-        if (p.is_frozen(k)) return;
-        const double a = 0.5 * p.diameter[k];
-        const Vec3 x = p.position[k];
-        if (x.z + a < bulk_lo || x.z - a > bulk_hi) return;
-        const double rho = std::hypot(x.x, x.y);
-        const long first = std::max(0L, static_cast<long>(std::floor((rho - a) / opt.shell)));
-        const long last = std::min(static_cast<long>(nsh) - 1, static_cast<long>(std::floor((rho + a) / opt.shell)));
-        std::vector<double> v(nsh + 1, 0.0);
-        double inner = sphere_cylinder_volume(a, rho, x.z, first * opt.shell, bulk_lo, bulk_hi);
-        for (long b = first; b <= last; ++b) {
-          const double outer = sphere_cylinder_volume(a, rho, x.z, (b + 1) * opt.shell, bulk_lo, bulk_hi);
-          v[b] = outer - inner;
-          inner = outer;
-        }
-        part[k] = std::move(v);
-      });
-      for (const auto& v : part)
-        for (size_t b = 0; b < v.size(); ++b) vol[b] += v[b];
+// The core: more than core_margin from the side wall; in a container narrower than
+// 10 d (twice the margin), the inner half of the radius.
+double core_radius(const Scene& sc, const Options& opt) { return sc.R - std::min(opt.core_margin, 0.5 * sc.R); }
+
+struct RadialProfile {
+  std::vector<double> r, phi;
+};
+
+RadialProfile radial_profile(const std::vector<Snapshot>& snaps, const Scene& sc, double shell, double z1, double z2) {
+  const size_t nsh = static_cast<size_t>(std::ceil(sc.R / shell));
+  std::vector<double> vol(nsh + 1, 0.0);
+  for (const auto& s : snaps) {
+    const auto& p = s.particles;
+    std::vector<std::vector<double>> part(p.size());
+    tbb::parallel_for(size_t{0}, p.size(), [&](size_t k) {
+      if (p.is_frozen(k)) return;
+      const double a = 0.5 * p.diameter[k];
+      const Vec3 x = p.position[k];
+      if (x.z + a < z1 || x.z - a > z2) return;
+      const double rho = std::hypot(x.x, x.y);
+      const long first = std::max(0L, static_cast<long>(std::floor((rho - a) / shell)));
+      const long last = std::min(static_cast<long>(nsh) - 1, static_cast<long>(std::floor((rho + a) / shell)));
+      std::vector<double> v(nsh + 1, 0.0);
+      double inner = sphere_cylinder_volume(a, rho, x.z, first * shell, z1, z2);
+      for (long b = first; b <= last; ++b) {
+        const double outer = sphere_cylinder_volume(a, rho, x.z, (b + 1) * shell, z1, z2);
+        v[b] = outer - inner;
+        inner = outer;
+      }
+      part[k] = std::move(v);
+    });
+    for (const auto& v : part)
+      for (size_t b = 0; b < v.size(); ++b) vol[b] += v[b];
+  }
+  RadialProfile out;
+  for (size_t b = 0; b < nsh; ++b) {
+    const double r1 = b * shell, r2 = std::min(sc.R, (b + 1) * shell);
+    const double shell_vol = kPi * (r2 * r2 - r1 * r1) * (z2 - z1) * static_cast<double>(snaps.size());
+    out.r.push_back(0.5 * (r1 + r2));
+    out.phi.push_back(vol[b] / shell_vol);
+  }
+  return out;
+}
+
+// --- contacts: coordination and the force balance ---------------------------------------
+
+struct Coordination {
+  double mean = 0, mean_no_rattlers = 0, rattler_fraction = 0, particles = 0;
+};
+
+Coordination core_coordination(const std::vector<Snapshot>& snaps, double r_core, double z1, double z2) {
+  double contacts_sum = 0, particles_sum = 0, nr_contacts = 0, nr_particles = 0;
+  for (const auto& s : snaps) {
+    const auto& p = s.particles;
+    std::unordered_map<int64_t, int> count;
+    for (const auto& c : s.contacts) {
+      ++count[c.i];
+      if (c.j >= 0) ++count[c.j];
     }
-    std::vector<double> rr, phi;
-    for (size_t b = 0; b < nsh; ++b) {
-      const double r1 = b * opt.shell, r2 = std::min(sc.R, (b + 1) * opt.shell);
-      const double shell_vol = kPi * (r2 * r2 - r1 * r1) * (bulk_hi - bulk_lo) * nsnap;
-      rr.push_back(0.5 * (r1 + r2));
-      phi.push_back(vol[b] / shell_vol);
+    for (size_t k = 0; k < p.size(); ++k) {
+      if (p.is_frozen(k)) continue;
+      const Vec3 x = p.position[k];
+      if (std::hypot(x.x, x.y) > r_core || x.z < z1 || x.z > z2) continue;
+      const auto it = count.find(p.id[k]);
+      const int n = it == count.end() ? 0 : it->second;
+      contacts_sum += n;
+      particles_sum += 1;
+      if (n >= 2) nr_contacts += n, nr_particles += 1;  // rattlers: fewer than two contacts
     }
-    r["phi_radial"] = {{"r", rr}, {"phi", phi}};
-    // Decay of the wall's layering: log-linear fit of the local maxima of |phi - phi_bulk|
-    // against the distance from the wall.
-    std::vector<double> xs, ys;
-    for (size_t b = 1; b + 1 < phi.size(); ++b) {
-      const double dev = std::fabs(phi[b] - phi_bulk);
-      if (dev > std::fabs(phi[b - 1] - phi_bulk) && dev >= std::fabs(phi[b + 1] - phi_bulk) && dev > 1e-3 &&
-          sc.R - rr[b] < 0.5 * sc.R) {
-        xs.push_back(sc.R - rr[b]);
-        ys.push_back(std::log(dev));
+  }
+  Coordination c;
+  c.mean = particles_sum > 0 ? contacts_sum / particles_sum : 0.0;
+  c.mean_no_rattlers = nr_particles > 0 ? nr_contacts / nr_particles : 0.0;
+  c.rattler_fraction = particles_sum > 0 ? 1.0 - nr_particles / particles_sum : 0.0;
+  c.particles = particles_sum / static_cast<double>(snaps.size());
+  return c;
+}
+
+struct ForceBalance {
+  double weight = 0, base = 0, wall = 0;
+  double residual() const { return weight > 0 ? (weight - base - wall) / weight : 0.0; }
+};
+
+ForceBalance force_balance(const std::vector<Snapshot>& snaps) {
+  ForceBalance fb;
+  for (const auto& s : snaps) {
+    const auto& p = s.particles;
+    std::unordered_map<int64_t, size_t> index;
+    for (size_t k = 0; k < p.size(); ++k) index.emplace(p.id[k], k);
+    for (size_t k = 0; k < p.size(); ++k)
+      if (!p.is_frozen(k)) fb.weight += p.mass[k] * s.gravity;
+    for (const auto& c : s.contacts) {
+      const auto ii = index.find(c.i);
+      if (ii == index.end()) continue;
+      const double fz = c.force_normal.z + c.force_tangential.z;
+      const bool i_frozen = p.is_frozen(ii->second);
+      if (c.j == kBaseId) fb.base += fz;
+      else if (c.j == kSideWallId) fb.wall += fz;
+      else if (c.j >= 0) {
+        const auto jj = index.find(c.j);
+        if (jj == index.end()) continue;
+        const bool j_frozen = p.is_frozen(jj->second);
+        if (i_frozen && !j_frozen) fb.base -= fz;  // force on the mobile j
+        else if (j_frozen && !i_frozen) fb.base += fz;
       }
     }
-    double decay = 0.0;
-    if (xs.size() >= 3) {
-      const double mx = std::accumulate(xs.begin(), xs.end(), 0.0) / xs.size();
-      const double my = std::accumulate(ys.begin(), ys.end(), 0.0) / ys.size();
-      double sxy = 0, sxx = 0;
-      for (size_t k = 0; k < xs.size(); ++k) sxy += (xs[k] - mx) * (ys[k] - my), sxx += (xs[k] - mx) * (xs[k] - mx);
-      const double slope = sxx > 0 ? sxy / sxx : 0.0;
-      decay = slope < 0 ? -1.0 / slope : 0.0;
-    }
-    r["wall_decay_length"] = decay;
   }
+  const double n = static_cast<double>(snaps.size());
+  fb.weight /= n, fb.base /= n, fb.wall /= n;
+  return fb;
+}
 
-  // Coordination in the core (more than core_margin from the side wall, bulk heights;
-  // in a narrow container, the inner half of the radius).
-  {
-    const double core_margin = std::min(opt.core_margin, 0.5 * sc.R);
-    r["core_margin"] = core_margin;
-    double contacts_sum = 0, particles_sum = 0, nr_contacts = 0, nr_particles = 0;
-    for (const auto& s : snaps) {
-      const auto& p = s.particles;
-      std::unordered_map<int64_t, int> count;
-      for (const auto& c : s.contacts) {
-        ++count[c.i];
-        if (c.j >= 0) ++count[c.j];
-      }
-      for (size_t k = 0; k < p.size(); ++k) {
-        if (p.is_frozen(k)) continue;
-        const Vec3 x = p.position[k];
-        if (std::hypot(x.x, x.y) > sc.R - core_margin || x.z < bulk_lo || x.z > bulk_hi) continue;
-        const int n = count.count(p.id[k]) ? count[p.id[k]] : 0;
-        contacts_sum += n;
-        particles_sum += 1;
-        if (n >= 2) nr_contacts += n, nr_particles += 1;  // rattlers: fewer than two contacts
-      }
-    }
-    r["coordination_core"] = particles_sum > 0 ? contacts_sum / particles_sum : 0.0;
-    r["coordination_core_no_rattlers"] = nr_particles > 0 ? nr_contacts / nr_particles : 0.0;
-    r["rattler_fraction_core"] = particles_sum > 0 ? 1.0 - nr_particles / particles_sum : 0.0;
-    r["core_particles"] = particles_sum / nsnap;
-  }
+// --- the stress profile and its fits --------------------------------------------------------
 
-  // Stress profile and force balance.
-  const auto sp = stress_profile(snaps, opt.slab, sc.base);
-  r["stress_zz"] = {{"z", sp.z}, {"sigma", sp.sigma}};
-  {
-    double weight = 0, base = 0, wall = 0;
-    for (const auto& s : snaps) {
-      const auto& p = s.particles;
-      std::unordered_map<int64_t, size_t> index;
-      for (size_t k = 0; k < p.size(); ++k) index.emplace(p.id[k], k);
-      for (size_t k = 0; k < p.size(); ++k)
-        if (!p.is_frozen(k)) weight += p.mass[k] * s.gravity;
-      for (const auto& c : s.contacts) {
-        const double fz = c.force_normal.z + c.force_tangential.z;
-        const bool i_frozen = p.is_frozen(index.at(c.i));
-        if (c.j == kBaseId) base += fz;
-        else if (c.j == kSideWallId) wall += fz;
-        else if (c.j >= 0) {
-          const bool j_frozen = p.is_frozen(index.at(c.j));
-          if (i_frozen && !j_frozen) base -= fz;  // force on the mobile j
-          else if (j_frozen && !i_frozen) base += fz;
-        }
-      }
-    }
-    weight /= nsnap, base /= nsnap, wall /= nsnap;
-    r["force_balance"] = {{"weight", weight},
-                          {"base", base},
-                          {"wall", wall},
-                          {"residual", weight > 0 ? (weight - base - wall) / weight : 0.0}};
-  }
-
-  // Fits of sigma_zz against depth h = height - z, bottom excluded.
-  const double rho_g = phi_bulk * sc.density * sc.g;
+Profile fitted_part(const StressProfile& sp, double z_from, double height) {
   Profile prof;
   for (size_t k = 0; k < sp.z.size(); ++k)
-    if (sp.z[k] >= sc.base + opt.bottom_exclusion && sp.z[k] <= height) {
+    if (sp.z[k] >= z_from && sp.z[k] <= height) {
       prof.h.push_back(height - sp.z[k]);
       prof.sigma.push_back(sp.sigma[k]);
     }
-  json fits;
-  double saturation_depth = 0.0;
-  if (prof.h.size() >= 4 && rho_g > 0) {
-    // The depth-independent stress: mean over the deepest quarter of the fitted data.
-    std::vector<size_t> order(prof.h.size());
-    std::iota(order.begin(), order.end(), 0);
-    std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return prof.h[a] > prof.h[b]; });
-    const size_t q = std::max<size_t>(2, order.size() / 4);
-    double sat = 0;
-    for (size_t k = 0; k < q; ++k) sat += prof.sigma[order[k]];
-    sat /= static_cast<double>(q);
-    // Is there a depth-independent region at all? The slope of sigma(h) over that deepest
-    // quarter, against the hydrostatic slope rho g: a shallow pack is still hydrostatic
-    // there, and its Janssen asymptote is then only a lower bound.
-    double mh = 0, ms = 0;
-    for (size_t k = 0; k < q; ++k) mh += prof.h[order[k]], ms += prof.sigma[order[k]];
-    mh /= static_cast<double>(q), ms /= static_cast<double>(q);
-    double sxy = 0, sxx = 0;
-    for (size_t k = 0; k < q; ++k) {
-      const double dh = prof.h[order[k]] - mh;
-      sxy += dh * (prof.sigma[order[k]] - ms), sxx += dh * dh;
-    }
-    const double deep_slope = sxx > 0 ? sxy / sxx : 0.0;
-    fits["deep_slope_over_rho_g"] = deep_slope / rho_g;
-    fits["saturated"] = deep_slope < 0.25 * rho_g;
-    if (!fits["saturated"].get<bool>())
-      fits["note"] = "the stress still grows with depth in the deepest fitted slabs (slope " +
-                     std::to_string(deep_slope / rho_g) +
-                     " rho g): no depth-independent region; the asymptote and the fits are lower bounds";
-    const double mu_eff = std::min(sc.mu, sc.mu_wall);
-    auto kappa = [&](double l, double mu) { return mu > 0 && l > 0 ? sc.R / (2.0 * mu * l) : 0.0; };
-    const auto j = fit_janssen(prof, rho_g, sat);
-    const auto mj = fit_modified_janssen(prof, rho_g, sat);
-    const auto vc = fit_vanel_clement(prof, rho_g, sat);
-    fits["sigma_saturation"] = sat;
-    fits["rho_g"] = rho_g;
-    fits["janssen"] = {{"l", j.l}, {"kappa", kappa(j.l, sc.mu_wall)}, {"kappa_mu_eff", kappa(j.l, mu_eff)}, {"chi2", j.chi2}};
-    fits["modified_janssen"] = {{"l", mj.l},
-                                {"lbar", mj.lbar},
-                                {"kappa", kappa(mj.l, sc.mu_wall)},
-                                {"kappa_mu_eff", kappa(mj.l, mu_eff)},
-                                {"chi2", mj.chi2}};
-    fits["vanel_clement"] = {{"l", vc.l}, {"a", vc.a}, {"kappa", kappa(vc.l, sc.mu_wall)}, {"kappa_mu_eff", kappa(vc.l, mu_eff)}, {"chi2", vc.chi2}};
-    // Depth where the modified Janssen curve reaches 95 % of its asymptote.
-    saturation_depth = mj.l * std::log(20.0);
-    fits["saturation_depth_over_R"] = saturation_depth / sc.R;
-    fits["fitted_points"] = prof.h.size();
-  } else {
-    fits["note"] = "too few slabs above the excluded bottom region for the fits (pack too shallow)";
-    fits["janssen"] = {{"l", 0.0}, {"kappa", 0.0}, {"chi2", 0.0}};
-    fits["modified_janssen"] = {{"l", 0.0}, {"lbar", 0.0}, {"kappa", 0.0}, {"chi2", 0.0}};
-    fits["vanel_clement"] = {{"l", 0.0}, {"a", 0.0}, {"kappa", 0.0}, {"chi2", 0.0}};
-    fits["saturation_depth_over_R"] = 0.0;
-  }
-  fits["bottom_exclusion"] = opt.bottom_exclusion;
-  r["fits"] = fits;
+  return prof;
+}
 
-  // Contact force distributions and Coulomb mobilization.
+// The depth-independent stress: the mean over the deepest quarter of the fitted data,
+// with its standard error, and the slope of sigma(h) there (is it depth-independent?).
+struct Saturation {
+  double sigma = 0, error = kNaN, slope = 0;
+};
+
+Saturation saturation_of(const Profile& prof) {
+  std::vector<size_t> order(prof.h.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return prof.h[a] > prof.h[b]; });
+  const size_t q = std::max<size_t>(2, order.size() / 4);
+  Saturation s;
+  double mh = 0, ss = 0;
+  for (size_t k = 0; k < q; ++k) s.sigma += prof.sigma[order[k]], mh += prof.h[order[k]];
+  s.sigma /= static_cast<double>(q), mh /= static_cast<double>(q);
+  double sxy = 0, sxx = 0;
+  for (size_t k = 0; k < q; ++k) {
+    const double dh = prof.h[order[k]] - mh, ds = prof.sigma[order[k]] - s.sigma;
+    sxy += dh * ds, sxx += dh * dh, ss += ds * ds;
+  }
+  s.slope = sxx > 0 ? sxy / sxx : 0.0;
+  if (q > 1) s.error = std::sqrt(ss / static_cast<double>(q - 1) / static_cast<double>(q));
+  return s;
+}
+
+struct StressFits {
+  bool fitted = false;
+  std::string note;  // why not, or why the fits are not to be trusted
+  double rho_g = 0, base_region = 0;
+  bool base_region_from_data = true;
+  size_t points = 0;
+  Saturation sat;
+  bool saturated = false;
+  JanssenFit janssen{};
+  ModifiedJanssenFit modified{};
+  VanelClementFit vanel{};
+};
+
+StressFits fit_stress(const StressProfile& sp, const Scene& sc, double height, double rho_g, const Options& opt) {
+  StressFits f;
+  f.rho_g = rho_g;
+  f.base_region_from_data = !opt.bottom_exclusion;
+  f.base_region = opt.bottom_exclusion ? *opt.bottom_exclusion : base_region_height(sp, sc.base, height, rho_g);
+  const Profile prof = fitted_part(sp, sc.base + f.base_region, height);
+  f.points = prof.h.size();
+  if (prof.h.size() < 6 || rho_g <= 0) {
+    f.note = "too few slabs above the base region for the fits (pack too shallow)";
+    return f;
+  }
+  f.fitted = true;
+  f.sat = saturation_of(prof);
+  // Is there a depth-independent region at all? The slope of sigma(h) over the deepest
+  // quarter against the hydrostatic slope rho g: a shallow pack is still hydrostatic there.
+  f.saturated = f.sat.slope < 0.25 * rho_g;
+  if (!f.saturated)
+    f.note = "the stress still grows with depth in the deepest fitted slabs (slope " + std::to_string(f.sat.slope / rho_g) +
+             " rho g): no depth-independent region, so no saturation to fit";
+  f.janssen = fit_janssen(prof, rho_g, f.sat.sigma);
+  f.modified = fit_modified_janssen(prof, rho_g, f.sat.sigma);
+  f.vanel = fit_vanel_clement(prof, rho_g, f.sat.sigma);
+  return f;
+}
+
+// Why a fitted length cannot be trusted, or "" when it can.
+std::string distrust(const StressFits& f, bool converged, const Estimate& l) {
+  if (!f.saturated) return f.note;
+  if (!converged) return "the least-squares fit did not converge";
+  if (!std::isfinite(l.error)) return "the data do not determine l (singular covariance)";
+  if (l.error > 0.5 * l.value)
+    return "l is poorly determined (standard error " + std::to_string(static_cast<int>(100 * l.error / l.value)) +
+           " % of it)";
+  return "";
+}
+
+json fits_json(const StressFits& f, const Scene& sc) {
+  json fits;
+  const double mu_eff = std::min(sc.mu, sc.mu_wall);
+  auto kappa = [&](double l, double mu) { return mu > 0 && l > 0 ? sc.R / (2.0 * mu * l) : kNaN; };
+  auto kappa_error = [&](const Estimate& l, double mu) { return kappa(l.value, mu) * l.error / l.value; };
+  fits["base_region_height"] = f.base_region;
+  fits["base_region_from"] = f.base_region_from_data ? "profile" : "bottom_exclusion";
+  fits["bottom_exclusion"] = f.base_region;
+  fits["fitted_points"] = f.points;
+  if (!f.fitted) {
+    fits["note"] = f.note;
+    for (const char* k : {"janssen", "modified_janssen", "vanel_clement"})
+      fits[k] = {{"l", nullptr}, {"kappa", nullptr}, {"chi2", nullptr}, {"trusted", false}, {"reason", f.note}};
+    fits["saturation_depth_over_R"] = nullptr;
+    fits["saturated"] = false;
+    return fits;
+  }
+  fits["rho_g"] = f.rho_g;
+  fits["rho_from"] = "phi_section";
+  fits["sigma_saturation"] = f.sat.sigma;
+  fits["sigma_saturation_error"] = number_or_null(f.sat.error);
+  fits["deep_slope_over_rho_g"] = f.sat.slope / f.rho_g;
+  fits["saturated"] = f.saturated;
+  if (!f.note.empty()) fits["note"] = f.note;
+  // Janssen: l = lbar, from the asymptote, whose error it carries.
   {
-    std::vector<double> bn, bt, wn, wt, gn, gt;
-    std::vector<double> zb_sat, zw_sat, zb_hyd, zw_hyd;
-    const double sat_depth = saturation_depth > 0 ? saturation_depth : 0.5 * (height - sc.base);
-    const double hyd_depth = std::min(0.5 * sc.R, 0.5 * sat_depth);
-    for (const auto& s : snaps) {
-      const auto& p = s.particles;
-      std::unordered_map<int64_t, size_t> index;
-      for (size_t k = 0; k < p.size(); ++k) index.emplace(p.id[k], k);
-      for (const auto& c : s.contacts) {
-        const double fn = norm(c.force_normal), ft = norm(c.force_tangential);
-        const bool i_frozen = p.is_frozen(index.at(c.i));
-        const bool j_frozen = c.j >= 0 && p.is_frozen(index.at(c.j));
-        const double depth = height - c.point.z;
-        const bool saturated = depth > sat_depth && c.point.z > sc.base + std::min(opt.bottom_exclusion, 0.25 * (height - sc.base));
-        const bool hydrostatic = depth > 0 && depth < hyd_depth;
-        if (c.j == kSideWallId) {
-          wn.push_back(fn), wt.push_back(ft);
-          if (fn > 0 && sc.mu_wall > 0) {
-            const double z = ft / (sc.mu_wall * fn);
-            if (saturated) zw_sat.push_back(z);
-            if (hydrostatic) zw_hyd.push_back(z);
-          }
-        } else if (c.j == kBaseId || i_frozen || j_frozen) {
-          gn.push_back(fn), gt.push_back(ft);
-        } else {
-          bn.push_back(fn), bt.push_back(ft);
-          if (fn > 0 && sc.mu > 0) {
-            const double z = ft / (sc.mu * fn);
-            if (saturated) zb_sat.push_back(z);
-            if (hydrostatic) zb_hyd.push_back(z);
-          }
+    const Estimate l{f.janssen.l, f.sat.error / f.rho_g};
+    const std::string why = f.saturated ? "" : f.note;
+    json j = {{"l", why.empty() ? json(l.value) : json(nullptr)},
+              {"l_error", why.empty() ? number_or_null(l.error) : json(nullptr)},
+              {"kappa", why.empty() ? number_or_null(kappa(l.value, sc.mu_wall)) : json(nullptr)},
+              {"kappa_error", why.empty() ? number_or_null(kappa_error(l, sc.mu_wall)) : json(nullptr)},
+              {"kappa_mu_eff", why.empty() ? number_or_null(kappa(l.value, mu_eff)) : json(nullptr)},
+              {"chi2", f.janssen.chi2},
+              {"trusted", why.empty()}};
+    if (!why.empty()) j["reason"] = why, j["estimate"] = {{"l", l.value}};
+    fits["janssen"] = j;
+  }
+  {
+    const auto& m = f.modified;
+    const std::string why = distrust(f, m.converged, m.l);
+    json j = {{"l", why.empty() ? json(m.l.value) : json(nullptr)},
+              {"l_error", why.empty() ? number_or_null(m.l.error) : json(nullptr)},
+              {"lbar", why.empty() ? json(m.lbar) : json(nullptr)},
+              {"lbar_error", why.empty() ? number_or_null(f.sat.error / f.rho_g) : json(nullptr)},
+              {"kappa", why.empty() ? number_or_null(kappa(m.l.value, sc.mu_wall)) : json(nullptr)},
+              {"kappa_error", why.empty() ? number_or_null(kappa_error(m.l, sc.mu_wall)) : json(nullptr)},
+              {"kappa_mu_eff", why.empty() ? number_or_null(kappa(m.l.value, mu_eff)) : json(nullptr)},
+              {"chi2", m.chi2},
+              {"trusted", why.empty()}};
+    if (!why.empty()) j["reason"] = why, j["estimate"] = {{"l", m.l.value}, {"lbar", m.lbar}};
+    fits["modified_janssen"] = j;
+    // Depth where the modified Janssen curve reaches 95 % of its asymptote.
+    fits["saturation_depth"] = why.empty() ? json(m.l.value * std::log(20.0)) : json(nullptr);
+    fits["saturation_depth_over_R"] = why.empty() ? json(m.l.value * std::log(20.0) / sc.R) : json(nullptr);
+  }
+  {
+    const auto& v = f.vanel;
+    const std::string why = distrust(f, v.converged, v.l);
+    json j = {{"l", why.empty() ? json(v.l.value) : json(nullptr)},
+              {"l_error", why.empty() ? number_or_null(v.l.error) : json(nullptr)},
+              {"a", why.empty() ? json(v.a.value) : json(nullptr)},
+              {"a_error", why.empty() ? number_or_null(v.a.error) : json(nullptr)},
+              {"a_at_bound", v.a_at_bound},
+              {"kappa", why.empty() ? number_or_null(kappa(v.l.value, sc.mu_wall)) : json(nullptr)},
+              {"kappa_error", why.empty() ? number_or_null(kappa_error(v.l, sc.mu_wall)) : json(nullptr)},
+              {"kappa_mu_eff", why.empty() ? number_or_null(kappa(v.l.value, mu_eff)) : json(nullptr)},
+              {"chi2", v.chi2},
+              {"trusted", why.empty()}};
+    if (!why.empty()) j["reason"] = why, j["estimate"] = {{"l", v.l.value}, {"a", v.a.value}};
+    fits["vanel_clement"] = j;
+  }
+  return fits;
+}
+
+// --- contact forces and mobilization ---------------------------------------------------------
+
+// Depth ranges of the two regions where P(zeta) is measured, each empty with a reason
+// when the fits do not define it.
+struct ZetaRegions {
+  std::optional<double> saturated_min;                    // depth below which the stress is saturated
+  std::optional<double> hydrostatic_min, hydrostatic_max; // below the loose surface, above a
+  double base_top = 0;                                    // z above which contacts count (above the base region)
+  std::string saturated_reason, hydrostatic_reason;
+};
+
+ZetaRegions zeta_regions(const StressFits& f, const json& fits, const Scene& sc, const Options& opt) {
+  ZetaRegions z;
+  z.base_top = sc.base + f.base_region;
+  if (fits.contains("saturation_depth") && fits["saturation_depth"].is_number())
+    z.saturated_min = fits["saturation_depth"].get<double>();
+  else
+    z.saturated_reason = "no trusted saturation depth (modified Janssen fit)";
+  const auto& vc = fits["vanel_clement"];
+  if (vc.value("trusted", false) && vc["a"].is_number()) {
+    const double a = vc["a"].get<double>();
+    if (a > opt.loose_surface) {
+      z.hydrostatic_min = opt.loose_surface;
+      z.hydrostatic_max = a;
+    } else {
+      z.hydrostatic_reason = "the Vanel-Clement depth a = " + std::to_string(a) + " d lies within the loose surface layer (" +
+                             std::to_string(opt.loose_surface) + " d)";
+    }
+  } else {
+    z.hydrostatic_reason = "no trusted Vanel-Clement fit to define the hydrostatic region";
+  }
+  return z;
+}
+
+json contact_statistics(const std::vector<Snapshot>& snaps, const Scene& sc, double height, const ZetaRegions& reg) {
+  std::vector<double> bn, bt, wn, wt, gn, gt;
+  std::vector<double> zb_sat, zw_sat, zb_hyd, zw_hyd;
+  for (const auto& s : snaps) {
+    const auto& p = s.particles;
+    std::unordered_map<int64_t, size_t> index;
+    for (size_t k = 0; k < p.size(); ++k) index.emplace(p.id[k], k);
+    auto frozen = [&](int64_t id) {
+      const auto it = index.find(id);
+      return it != index.end() && p.is_frozen(it->second);
+    };
+    for (const auto& c : s.contacts) {
+      const double fn = norm(c.force_normal), ft = norm(c.force_tangential);
+      const bool to_base = c.j == kBaseId || frozen(c.i) || (c.j >= 0 && frozen(c.j));
+      const double depth = height - c.point.z;
+      const bool above_base = c.point.z > reg.base_top;
+      const bool saturated = reg.saturated_min && depth > *reg.saturated_min && above_base;
+      const bool hydrostatic = reg.hydrostatic_min && depth > *reg.hydrostatic_min && depth < *reg.hydrostatic_max;
+      if (c.j == kSideWallId) {
+        wn.push_back(fn), wt.push_back(ft);
+        if (fn > 0 && sc.mu_wall > 0) {
+          const double z = ft / (sc.mu_wall * fn);
+          if (saturated) zw_sat.push_back(z);
+          if (hydrostatic) zw_hyd.push_back(z);
+        }
+      } else if (to_base) {
+        gn.push_back(fn), gt.push_back(ft);
+      } else {
+        bn.push_back(fn), bt.push_back(ft);
+        if (fn > 0 && sc.mu > 0) {
+          const double z = ft / (sc.mu * fn);
+          if (saturated) zb_sat.push_back(z);
+          if (hydrostatic) zb_hyd.push_back(z);
         }
       }
     }
-    r["force_distributions"] = {{"bulk", force_distribution(bn, bt)},
-                                {"side_wall", force_distribution(wn, wt)},
-                                {"base", force_distribution(gn, gt)}};
-    r["zeta"] = {{"saturated", {{"bulk", zeta_distribution(zb_sat)}, {"side_wall", zeta_distribution(zw_sat)}}},
-                 {"hydrostatic", {{"bulk", zeta_distribution(zb_hyd)}, {"side_wall", zeta_distribution(zw_hyd)}}},
-                 {"regions", {{"saturated_depth_min", sat_depth}, {"hydrostatic_depth_max", hyd_depth}}}};
   }
+  json regions = {{"base_region_top", reg.base_top},
+                  {"saturated_depth_min", number_or_null(reg.saturated_min)},
+                  {"hydrostatic_depth_min", number_or_null(reg.hydrostatic_min)},
+                  {"hydrostatic_depth_max", number_or_null(reg.hydrostatic_max)}};
+  if (!reg.saturated_reason.empty()) regions["saturated_reason"] = reg.saturated_reason;
+  if (!reg.hydrostatic_reason.empty()) regions["hydrostatic_reason"] = reg.hydrostatic_reason;
+  return {{"force_distributions",
+           {{"bulk", force_distribution(bn, bt)}, {"side_wall", force_distribution(wn, wt)}, {"base", force_distribution(gn, gt)}}},
+          {"zeta",
+           {{"saturated", {{"bulk", zeta_distribution(zb_sat)}, {"side_wall", zeta_distribution(zw_sat)}}},
+            {"hydrostatic", {{"bulk", zeta_distribution(zb_hyd)}, {"side_wall", zeta_distribution(zw_hyd)}}},
+            {"regions", regions}}}};
+}
+
+}  // namespace
+
+LayeringDecay layering_decay(const std::vector<double>& r, const std::vector<double>& phi, double phi_core, double R,
+                             double core_radius) {
+  LayeringDecay out;
+  // Noise: the RMS deviation of the core shells (the innermost 1 d holds too little volume).
+  double ss = 0;
+  size_t n = 0;
+  for (size_t k = 0; k < r.size() && k < phi.size(); ++k)
+    if (r[k] >= 1.0 && r[k] <= core_radius) ss += (phi[k] - phi_core) * (phi[k] - phi_core), ++n;
+  out.noise = n >= 3 ? std::sqrt(ss / static_cast<double>(n)) : 0.005;
+  // Envelope: the largest deviation in each 1 d window of distance from the wall.
+  const auto windows = static_cast<size_t>(std::floor(R));
+  std::vector<double> env(windows, 0.0), at(windows, 0.0);
+  for (size_t k = 0; k < r.size() && k < phi.size(); ++k) {
+    const double xi = R - r[k];
+    if (xi < 0) continue;
+    const auto w = static_cast<size_t>(xi);
+    if (w >= windows) continue;
+    const double dev = std::fabs(phi[k] - phi_core);
+    if (dev > env[w]) env[w] = dev, at[w] = xi;
+  }
+  std::vector<double> xs, ys;
+  out.extent = static_cast<double>(windows);
+  for (size_t w = 0; w < windows; ++w) {
+    if (env[w] <= 2.0 * out.noise) {
+      out.extent = static_cast<double>(w);
+      break;
+    }
+    xs.push_back(at[w]);
+    ys.push_back(std::log(env[w]));
+  }
+  out.windows = xs.size();
+  if (xs.size() < 3) {
+    out.reason = "fewer than 3 layers stand above the noise (" + std::to_string(out.noise) + ")";
+    return out;
+  }
+  const double mx = std::accumulate(xs.begin(), xs.end(), 0.0) / xs.size();
+  const double my = std::accumulate(ys.begin(), ys.end(), 0.0) / ys.size();
+  double sxy = 0, sxx = 0;
+  for (size_t k = 0; k < xs.size(); ++k) sxy += (xs[k] - mx) * (ys[k] - my), sxx += (xs[k] - mx) * (xs[k] - mx);
+  const double slope = sxy / sxx;
+  if (!(slope < 0)) {
+    out.reason = "the layering does not decay away from the wall";
+    return out;
+  }
+  double res = 0;
+  for (size_t k = 0; k < xs.size(); ++k) {
+    const double e = ys[k] - (my + slope * (xs[k] - mx));
+    res += e * e;
+  }
+  const double slope_error = xs.size() > 2 ? std::sqrt(res / static_cast<double>(xs.size() - 2) / sxx) : kNaN;
+  out.length = -1.0 / slope;
+  out.length_error = slope_error / (slope * slope);
+  return out;
+}
+
+double base_region_height(const StressProfile& sp, double base, double height, double rho_g) {
+  double exclusion = std::clamp(0.25 * (height - base), 2.0, 25.0);
+  for (int round = 0; round < 4; ++round) {
+    const Profile prof = fitted_part(sp, base + exclusion, height);
+    if (prof.h.size() < 6 || rho_g <= 0) return exclusion;
+    const Saturation sat = saturation_of(prof);
+    const auto fit = fit_modified_janssen(prof, rho_g, sat.sigma);
+    double ss = 0;
+    for (size_t k = 0; k < prof.h.size(); ++k) {
+      const double e = prof.sigma[k] - janssen(fit.lbar, fit.l.value, rho_g, prof.h[k]);
+      ss += e * e;
+    }
+    const double threshold = std::max(3.0 * std::sqrt(ss / static_cast<double>(prof.h.size())), 0.03 * sat.sigma);
+    // Upwards from the base: the region ends at the lower face of the first slab the
+    // trend explains.
+    const double half_slab = sp.z.size() > 1 ? 0.5 * (sp.z[1] - sp.z[0]) : 0.5;
+    double top = base;
+    for (size_t k = 0; k < sp.z.size(); ++k) {
+      if (sp.z[k] < base || sp.z[k] > height) continue;
+      const double excess = sp.sigma[k] - janssen(fit.lbar, fit.l.value, rho_g, height - sp.z[k]);
+      if (excess <= threshold) {
+        top = sp.z[k] - half_slab;
+        break;
+      }
+    }
+    const double found = std::max(1.0, std::ceil(top - base - 1e-9));
+    if (found <= exclusion) return found;
+    exclusion = found;  // the uptick reached into the fitted data: fit above it and look again
+  }
+  return exclusion;
+}
+
+json analyze(const std::vector<Snapshot>& snaps, const Options& opt) {
+  const Scene sc = scene_of(snaps);
+  const double nsnap = static_cast<double>(snaps.size());
+  const PackShape pack = pack_shape(snaps, sc, opt);
+  const double r_core = core_radius(sc, opt);
+
+  double phi_section = 0.0, phi_core = 0.0;
+  for (const auto& s : snaps) {
+    phi_section += packing_fraction_between(s, pack.bulk_lo, pack.bulk_hi) / nsnap;
+    phi_core += packing_fraction_in_cylinder(s, r_core, pack.bulk_lo, pack.bulk_hi) / nsnap;
+  }
+  const RadialProfile radial = radial_profile(snaps, sc, opt.shell, pack.bulk_lo, pack.bulk_hi);
+  const LayeringDecay layering = layering_decay(radial.r, radial.phi, phi_core, sc.R, r_core);
+  const Coordination coord = core_coordination(snaps, r_core, pack.bulk_lo, pack.bulk_hi);
+  const ForceBalance balance = force_balance(snaps);
+  const StressProfile sp = stress_profile(snaps, opt.slab, sc.base);
+  // The stress is a whole-section average: its density is the whole section's.
+  const StressFits fits = fit_stress(sp, sc, pack.height, phi_section * sc.density * sc.g, opt);
+  const json fits_report = fits_json(fits, sc);
+  const ZetaRegions regions = zeta_regions(fits, fits_report, sc, opt);
+
+  json r;
+  r["snapshots"] = snaps.size();
+  r["particles"] = static_cast<double>(pack.mobile) / nsnap;
+  r["container_radius"] = sc.R;
+  r["base_height"] = sc.base;
+  r["height"] = pack.height;
+  r["height_over_R"] = (pack.height - sc.base) / sc.R;
+  r["phi_core"] = phi_core;
+  r["phi_section"] = phi_section;
+  r["phi_bulk"] = phi_section;  // the name of earlier reports: the whole section's value
+  r["core_radius"] = r_core;
+  r["core_margin"] = sc.R - r_core;
+  r["bulk_region"] = {{"z_min", pack.bulk_lo}, {"z_max", pack.bulk_hi}};
+  r["phi_vertical"] = {{"z", pack.z}, {"phi", pack.phi}};
+  r["phi_radial"] = {{"r", radial.r}, {"phi", radial.phi}};
+  r["wall_decay_length"] = number_or_null(layering.length);
+  r["wall_layering"] = {{"decay_length", number_or_null(layering.length)},
+                        {"decay_length_error", number_or_null(layering.length_error)},
+                        {"extent", layering.extent},
+                        {"noise", layering.noise},
+                        {"layers_fitted", layering.windows},
+                        {"reference", "phi_core"}};
+  if (!layering.reason.empty()) r["wall_layering"]["reason"] = layering.reason;
+  r["coordination_core"] = coord.mean;
+  r["coordination_core_no_rattlers"] = coord.mean_no_rattlers;
+  r["rattler_fraction_core"] = coord.rattler_fraction;
+  r["core_particles"] = coord.particles;
+  r["stress_zz"] = {{"z", sp.z}, {"sigma", sp.sigma}};
+  r["force_balance"] = {{"weight", balance.weight}, {"base", balance.base}, {"wall", balance.wall},
+                        {"residual", balance.residual()}};
+  r["fits"] = fits_report;
+  const json contacts = contact_statistics(snaps, sc, pack.height, regions);
+  r["force_distributions"] = contacts["force_distributions"];
+  r["zeta"] = contacts["zeta"];
   return r;
 }
 

@@ -1,4 +1,5 @@
 // report.json and the plots a researcher would put in a paper, drawn by gnuplot.
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -48,24 +49,26 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
     // Data files for the plots, kept beside them so the figures can be redrawn.
     const auto& st = report["stress_zz"];
     const double height = report["height"];
-    std::vector<double> h, sig, jan, mjan, vc;
+    std::vector<double> h, sig, hyd, jan, mjan, vc;
     const auto z = vec(st["z"]), s = vec(st["sigma"]);
     const auto& f = report["fits"];
     const bool fitted = f.contains("rho_g");
+    auto number = [](const json& j, const char* k) { return j.contains(k) && j[k].is_number() ? j[k].get<double>() : NAN; };
+    // A fit that is not trusted has null parameters: its curve is drawn from nothing (NaN).
+    const double rg = fitted ? f["rho_g"].get<double>() : NAN, sat = fitted ? f["sigma_saturation"].get<double>() : NAN;
+    const double lj = fitted ? number(f["janssen"], "l") : NAN, lm = fitted ? number(f["modified_janssen"], "l") : NAN;
+    const double av = fitted ? number(f["vanel_clement"], "a") : NAN, lv = fitted ? number(f["vanel_clement"], "l") : NAN;
     for (size_t k = 0; k < z.size(); ++k) {
       if (z[k] > height) continue;
       const double d = height - z[k];
       h.push_back(d);
       sig.push_back(s[k]);
-      if (fitted) {
-        const double rg = f["rho_g"], sat = f["sigma_saturation"];
-        jan.push_back(janssen(sat / rg, f["janssen"]["l"], rg, d));
-        mjan.push_back(janssen(sat / rg, f["modified_janssen"]["l"], rg, d));
-        vc.push_back(vanel_clement(f["vanel_clement"]["a"], f["vanel_clement"]["l"], rg, d));
-      }
+      hyd.push_back(fitted ? rg * d : NAN);
+      jan.push_back(janssen(sat / rg, lj, rg, d));
+      mjan.push_back(janssen(sat / rg, lm, rg, d));
+      vc.push_back(vanel_clement(av, lv, rg, d));
     }
-    write_columns(dir / "stress.dat", fitted ? std::vector<std::vector<double>>{h, sig, jan, mjan, vc}
-                                             : std::vector<std::vector<double>>{h, sig});
+    write_columns(dir / "stress.dat", {h, sig, hyd, jan, mjan, vc});
     write_columns(dir / "phi_radial.dat", {vec(report["phi_radial"]["r"]), vec(report["phi_radial"]["phi"])});
     const auto& fd = report["force_distributions"];
     for (const char* pop : {"bulk", "side_wall", "base"}) {
@@ -79,13 +82,30 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
                       {vec(zt[reg][pop]["x"]), vec(zt[reg][pop]["p"])});
 
     std::string gp = "set terminal pngcairo size 900,650 font 'Sans,12'\nset grid\n";
-    gp += "set output 'stress.png'\nset xlabel 'depth h = z_0 - z  [d]'\nset ylabel 'sigma_{zz}  [m g / d^2]'\n";
+    gp += "set output 'stress.png'\nset xlabel 'depth h = z_0 - z  [d]'\nset ylabel '{/Symbol s}_{zz}  [m g / d^2]'\n";
     gp += "set key left top\n";
-    if (fitted)
-      gp += "plot 'stress.dat' u 1:2 w p pt 7 ps 0.8 t 'simulation', '' u 1:3 w l lw 2 t 'Janssen', "
-            "'' u 1:4 w l lw 2 t 'modified Janssen', '' u 1:5 w l lw 2 dt 2 t 'Vanel-Clement'\n";
-    else
+    gp += "set datafile missing 'nan'\n";
+    if (fitted) {
+      auto pm = [&](double v, const json& e) {
+        char buf[64];
+        if (e.is_number()) std::snprintf(buf, sizeof buf, "%.3g +- %.2g", v, e.get<double>());
+        else std::snprintf(buf, sizeof buf, "%.3g", v);
+        return std::string(buf);
+      };
+      std::string curves = "plot 'stress.dat' u 1:2 w p pt 7 ps 0.8 t 'simulation', '' u 1:3 w l lw 1.5 dt 3 "
+                           "lc rgb 'gray30' t 'hydrostatic {/Symbol r} g h'";
+      if (std::isfinite(lj)) curves += ", '' u 1:4 w l lw 2 t 'Janssen, l = " + pm(lj, f["janssen"]["l_error"]) + " d'";
+      if (std::isfinite(lm))
+        curves += ", '' u 1:5 w l lw 2 t 'modified Janssen, l = " + pm(lm, f["modified_janssen"]["l_error"]) + " d'";
+      if (std::isfinite(lv))
+        curves += ", '' u 1:6 w l lw 2 dt 2 t 'Vanel-Clement, a = " + pm(av, f["vanel_clement"]["a_error"]) +
+                  " d, l = " + pm(lv, f["vanel_clement"]["l_error"]) + " d'";
+      if (!f.value("saturated", false))
+        gp += "set label 1 'not saturated: no depth-independent region, no fit' at graph 0.35, graph 0.1 tc rgb 'red'\n";
+      gp += curves + "\nunset label 1\n";
+    } else {
       gp += "plot 'stress.dat' u 1:2 w lp pt 7 ps 0.8 t 'simulation'\n";
+    }
     gp += "set output 'phi_radial.png'\nset xlabel 'r  [d]'\nset ylabel 'phi(r)'\nunset key\n"
           "plot 'phi_radial.dat' u 1:2 w l lw 2\n";
     gp += "set output 'force_distributions.png'\nset logscale y\nset xlabel 'f = F / <F>'\nset ylabel 'P(f)'\n"

@@ -99,9 +99,10 @@ int cmd_analyze(const std::vector<std::string>& files, std::string out) {
   if (out.empty()) out = (fs::path(files[0]).parent_path() / ("report-" + fs::path(files[0]).stem().string())).string();
   const auto report = analysis::analyze(snaps);
   analysis::write_report(report, snaps, out);
-  std::printf("%s: %zu snapshot(s), %.0f particles, phi_bulk %.4f, n_c(core) %.3f, force balance residual %.2e\n",
+  std::printf("%s: %zu snapshot(s), %.0f particles, phi_core %.4f, phi_section %.4f, n_c(core) %.3f, force balance "
+              "residual %.2e\n",
               (fs::path(out) / "report.json").c_str(), snaps.size(), report["particles"].get<double>(),
-              report["phi_bulk"].get<double>(), report["coordination_core"].get<double>(),
+              report["phi_core"].get<double>(), report["phi_section"].get<double>(), report["coordination_core"].get<double>(),
               report["force_balance"]["residual"].get<double>());
   return 0;
 }

@@ -50,7 +50,8 @@ class MeasurePhase : public Phase {
     r.extra["snapshot"] = "snapshots/" + name_ + ".h5";
     r.extra["report"] = "report/" + name_ + "/report.json";
     if (report_.contains("force_balance")) r.extra["force_balance"] = report_["force_balance"];
-    if (report_.contains("phi_bulk")) r.extra["phi_bulk"] = report_["phi_bulk"];
+    for (const char* k : {"phi_core", "phi_section", "phi_bulk"})
+      if (report_.contains(k)) r.extra[k] = report_[k];
     if (report_.contains("coordination_core")) r.extra["coordination_core"] = report_["coordination_core"];
   }
 
@@ -68,7 +69,8 @@ std::shared_ptr<Phase> make_measure_phase(ObjectReader& in, const CampaignConfig
     in.fail("name", "1 to 100 letters, digits, '.', '_' or '-', not starting with '.' (it names files)",
             describe(in.raw("name")));
   analysis::Options opt;
-  opt.bottom_exclusion = in.non_negative("bottom_exclusion", opt.bottom_exclusion);
+  // Unset: the base region is chosen from the stress profile; the key overrides it.
+  if (in.has("bottom_exclusion")) opt.bottom_exclusion = in.non_negative("bottom_exclusion", std::nullopt);
   opt.plots = in.string("plots", "png") != "none";
   in.finish({"type"});
   return std::make_shared<MeasurePhase>(name, opt);

@@ -4,6 +4,10 @@
 #include <cmath>
 #include <filesystem>
 #include <map>
+#include <random>
+
+#include "analysis/fits.hpp"
+#include "core/errors.hpp"
 
 #include "analysis/analyze.hpp"
 
@@ -52,6 +56,8 @@ TEST(Analyze, CubicLatticePackingFractionAndCoordination) {
   o.plots = false;
   const auto r = analyze({s}, o);
   EXPECT_NEAR(r["phi_bulk"].get<double>(), exact, 1e-3);
+  EXPECT_EQ(r["phi_bulk"], r["phi_section"]);
+  EXPECT_EQ(r["core_radius"].get<double>(), 7.0);  // R - 5 d
   EXPECT_NEAR(r["height"].get<double>(), 40.0, 0.5);
   // Core particles (more than 5 d from the wall, in the bulk heights) have 6 contacts.
   EXPECT_DOUBLE_EQ(r["coordination_core"].get<double>(), 6.0);
@@ -103,7 +109,8 @@ TEST(Analyze, ReportHasTheInterfaceKeys) {
   Options o;
   o.bottom_exclusion = 5.0;
   const auto r = analyze({s}, o);
-  for (const char* k : {"particles", "height", "phi_bulk", "phi_radial", "wall_decay_length", "phi_vertical",
+  for (const char* k : {"particles", "height", "phi_bulk", "phi_core", "phi_section", "phi_radial", "wall_decay_length",
+                        "phi_vertical",
                         "coordination_core", "coordination_core_no_rattlers", "stress_zz", "force_balance", "fits",
                         "force_distributions", "zeta"})
     EXPECT_TRUE(r.contains(k)) << k;
@@ -130,6 +137,119 @@ TEST(Analyze, AShallowHydrostaticColumnIsNotCalledSaturated) {
   const auto r = analyze({s}, o);
   EXPECT_FALSE(r["fits"]["saturated"].get<bool>());
   EXPECT_TRUE(r["fits"].contains("note"));
+}
+
+}  // namespace
+}  // namespace granpack::analysis
+
+namespace granpack::analysis {
+namespace {
+
+TEST(Analyze, CoreFractionAgainstAPointGridOracle) {
+  // The cubic lattice again; the fraction inside the core cylinder r < 3.3, 2 < z < 6 by
+  // Monte Carlo: 4e6 uniform points in the cylinder, each tested against its nearest
+  // lattice sphere (an oracle independent of the exact sphere-cylinder volumes); its
+  // standard error is sqrt(p (1 - p) / N) = 2.5e-4, the tolerance 4 of them.
+  const auto s = cubic_lattice(12.0, 11.0, 8);
+  const double rc = 3.3, z1 = 2.0, z2 = 6.0;
+  std::mt19937_64 gen(11);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const size_t total = 4000000;
+  size_t inside = 0;
+  for (size_t n = 0; n < total; ++n) {
+    const double r = rc * std::sqrt(u(gen)), t = 2.0 * M_PI * u(gen), z = z1 + (z2 - z1) * u(gen);
+    const double x = r * std::cos(t), y = r * std::sin(t);
+    const double cx = std::round(x), cy = std::round(y), cz = std::floor(z) + 0.5;
+    if ((x - cx) * (x - cx) + (y - cy) * (y - cy) + (z - cz) * (z - cz) < 0.25) ++inside;
+  }
+  EXPECT_NEAR(packing_fraction_in_cylinder(s, rc, z1, z2), double(inside) / total, 1e-3);
+  // A narrow container takes the inner half of the radius as its core.
+  Options o;
+  o.plots = false;
+  EXPECT_EQ(analyze({cubic_lattice(8.0, 7.0, 30)}, o)["core_radius"].get<double>(), 4.0);
+}
+
+TEST(Analyze, LayeringDecayOfAKnownProfile) {
+  // phi(r) = phi_core + A exp(-xi / lambda) cos(2 pi xi / 0.9) with shell noise, xi = R - r.
+  const double R = 15.0, phi_core = 0.6, lambda = 1.5;
+  std::mt19937 gen(7);
+  std::normal_distribution<double> noise(0.0, 0.004);
+  std::vector<double> r, phi;
+  for (double x = 0.05; x < R; x += 0.1) {
+    const double xi = R - x;
+    r.push_back(x);
+    phi.push_back(phi_core + 0.4 * std::exp(-xi / lambda) * std::cos(2 * M_PI * xi / 0.9) + noise(gen));
+  }
+  const auto d = layering_decay(r, phi, phi_core, R, R - 5.0);
+  ASSERT_TRUE(d.length) << d.reason;
+  EXPECT_NEAR(*d.length, lambda, 0.15 * lambda);
+  // The noise estimate holds the shell noise and what layering is left in the core shells.
+  EXPECT_GT(d.noise, 0.0035);
+  EXPECT_LT(d.noise, 0.007);
+  EXPECT_GE(d.windows, 4u);
+  // The envelope reaches twice the noise where 0.4 exp(-xi/1.5) = 0.008: xi = 5.9 d.
+  EXPECT_NEAR(d.extent, 5.5, 1.5);
+  // No layering at all: no length, and the reason says so.
+  std::vector<double> flat(phi.size(), phi_core);
+  for (auto& v : flat) v += noise(gen);
+  const auto none = layering_decay(r, flat, phi_core, R, R - 5.0);
+  EXPECT_FALSE(none.length);
+  EXPECT_FALSE(none.reason.empty());
+}
+
+TEST(Analyze, BaseRegionEndsWhereTheUptickEnds) {
+  // A Vanel-Clement profile (a = 3, l = 8, rho g = 1.1) over 50 d with an uptick of 30 %
+  // of the saturated stress in the lowest 6 d above the base at z = 2.
+  const double rho_g = 1.1, a = 3.0, l = 8.0, base = 2.0, height = 52.0;
+  StressProfile sp;
+  std::mt19937 gen(3);
+  std::normal_distribution<double> noise(0.0, 0.02);
+  for (double z = base + 0.5; z < height; z += 1.0) {
+    double s = vanel_clement(a, l, rho_g, height - z) + noise(gen);
+    if (z - base < 6.0) s += 0.3 * rho_g * (a + l);
+    sp.z.push_back(z);
+    sp.sigma.push_back(s);
+  }
+  EXPECT_EQ(base_region_height(sp, base, height, rho_g), 6.0);
+  // Without an uptick the base region is the minimum.
+  for (size_t k = 0; k < sp.z.size(); ++k)
+    if (sp.z[k] - base < 6.0) sp.sigma[k] -= 0.3 * rho_g * (a + l);
+  EXPECT_LE(base_region_height(sp, base, height, rho_g), 1.0);
+}
+
+TEST(Analyze, RefusesWhatCannotBeMeasured) {
+  Options o;
+  o.plots = false;
+  auto bad = cubic_lattice(4.0, 3.0, 5);
+  bad.particles.position[3].z = std::nan("");
+  EXPECT_THROW(analyze({bad}, o), InputError);
+  bad = cubic_lattice(4.0, 3.0, 5);
+  bad.particles.diameter[2] = 0.0;
+  EXPECT_THROW(analyze({bad}, o), InputError);
+  // Snapshots of two different campaigns (not just two seeds) are not averaged.
+  auto a = cubic_lattice(4.0, 3.0, 5), b = a;
+  a.campaign = R"({"name":"x","seed":1,"contact":{"mu":0.5}})";
+  b.campaign = R"({"name":"y","seed":2,"contact":{"mu":0.5}})";
+  EXPECT_NO_THROW(analyze({a, b}, o));
+  b.campaign = R"({"name":"y","seed":2,"contact":{"mu":1.0}})";
+  EXPECT_THROW(analyze({a, b}, o), InputError);
+}
+
+TEST(Analyze, UntrustedFitsAreNullWithAReason) {
+  // The hydrostatic column: no saturation, so every fit is null with the reason, and the
+  // P(zeta) regions say why they are empty.
+  const auto s = cubic_lattice(3.0, 0.5, 60);
+  Options o;
+  o.plots = false;
+  const auto r = analyze({s}, o);
+  for (const char* k : {"janssen", "modified_janssen", "vanel_clement"}) {
+    EXPECT_TRUE(r["fits"][k]["l"].is_null()) << k;
+    EXPECT_FALSE(r["fits"][k]["trusted"].get<bool>()) << k;
+    EXPECT_NE(r["fits"][k]["reason"].get<std::string>().find("no depth-independent region"), std::string::npos) << k;
+  }
+  EXPECT_TRUE(r["fits"]["saturation_depth_over_R"].is_null());
+  EXPECT_TRUE(r["zeta"]["regions"].contains("saturated_reason"));
+  EXPECT_TRUE(r["zeta"]["regions"].contains("hydrostatic_reason"));
 }
 
 }  // namespace

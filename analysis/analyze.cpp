@@ -224,10 +224,11 @@ json force_distribution(const std::vector<double>& fn, const std::vector<double>
 
 json zeta_distribution(const std::vector<double>& z) {
   json h = z.empty() ? json{{"x", json::array()}, {"p", json::array()}} : histogram(z, 0.02, 1.02, true);
-  const double near = z.empty() ? 0.0
-                                : static_cast<double>(std::count_if(z.begin(), z.end(), [](double v) { return v >= 0.99; })) /
-                                      static_cast<double>(z.size());
-  h["fraction_near_one"] = near;
+  // No contact in the region: no fraction (null), not a fraction of zero.
+  h["fraction_near_one"] = z.empty() ? json(nullptr)
+                                     : json(static_cast<double>(std::count_if(z.begin(), z.end(),
+                                                                              [](double v) { return v >= 0.99; })) /
+                                            static_cast<double>(z.size()));
   h["count"] = z.size();
   return h;
 }
@@ -445,6 +446,7 @@ Saturation saturation_of(const Profile& prof) {
 struct StressFits {
   bool fitted = false;
   std::string note;  // why not, or why the fits are not to be trusted
+  double depth_max = 0;  // deepest fitted slab
   double rho_g = 0, base_region = 0;
   bool base_region_from_data = true;
   size_t points = 0;
@@ -467,13 +469,14 @@ StressFits fit_stress(const StressProfile& sp, const Scene& sc, double height, d
     return f;
   }
   f.fitted = true;
+  f.depth_max = *std::max_element(prof.h.begin(), prof.h.end());
   f.sat = saturation_of(prof);
   // Is there a depth-independent region at all? The slope of sigma(h) over the deepest
   // quarter against the hydrostatic slope rho g: a shallow pack is still hydrostatic there.
   f.saturated = f.sat.slope < 0.25 * rho_g;
   if (!f.saturated)
     f.note = "the stress still grows with depth in the deepest fitted slabs (slope " + std::to_string(f.sat.slope / rho_g) +
-             " rho g): no depth-independent region, so no saturation to fit";
+             " rho g): the deepest slabs are not yet depth-independent";
   f.janssen = fit_janssen(prof, rho_g, f.sat.sigma);
   f.modified = fit_modified_janssen(prof, rho_g, f.sat.sigma);
   f.vanel = fit_vanel_clement(prof, rho_g, f.sat.sigma);
@@ -481,13 +484,19 @@ StressFits fit_stress(const StressProfile& sp, const Scene& sc, double height, d
 }
 
 // Why a fitted length cannot be trusted, or "" when it can.
-std::string distrust(const StressFits& f, bool converged, const Estimate& l) {
-  if (!f.saturated) return f.note;
+// A length is trusted when the fit converged, its standard error is at most half of it,
+// and the fitted depths reach at least one decay length past the hydrostatic part (the
+// data show the bend towards saturation rather than an extrapolation of it). Whether the
+// deepest slabs are already depth-independent is reported apart (`saturated`).
+std::string distrust(const StressFits& f, bool converged, const Estimate& l, double a = 0.0) {
   if (!converged) return "the least-squares fit did not converge";
   if (!std::isfinite(l.error)) return "the data do not determine l (singular covariance)";
   if (l.error > 0.5 * l.value)
     return "l is poorly determined (standard error " + std::to_string(static_cast<int>(100 * l.error / l.value)) +
            " % of it)";
+  if (f.depth_max - a < l.value)
+    return "the fitted depths end " + std::to_string(f.depth_max - a) + " d past the hydrostatic part, less than l = " +
+           std::to_string(l.value) + " d: the saturation is extrapolated, not measured";
   return "";
 }
 
@@ -504,7 +513,9 @@ json fits_json(const StressFits& f, const Scene& sc) {
     fits["note"] = f.note;
     for (const char* k : {"janssen", "modified_janssen", "vanel_clement"})
       fits[k] = {{"l", nullptr}, {"kappa", nullptr}, {"chi2", nullptr}, {"trusted", false}, {"reason", f.note}};
+    fits["saturation_depth"] = nullptr;
     fits["saturation_depth_over_R"] = nullptr;
+    fits["depth_independent_from"] = nullptr;
     fits["saturated"] = false;
     return fits;
   }
@@ -517,8 +528,9 @@ json fits_json(const StressFits& f, const Scene& sc) {
   if (!f.note.empty()) fits["note"] = f.note;
   // Janssen: l = lbar, from the asymptote, whose error it carries.
   {
+    // Its length is the asymptote itself: only a depth-independent bottom measures it.
     const Estimate l{f.janssen.l, f.sat.error / f.rho_g};
-    const std::string why = f.saturated ? "" : f.note;
+    const std::string why = f.saturated ? distrust(f, true, l) : f.note;
     json j = {{"l", why.empty() ? json(l.value) : json(nullptr)},
               {"l_error", why.empty() ? number_or_null(l.error) : json(nullptr)},
               {"kappa", why.empty() ? number_or_null(kappa(l.value, sc.mu_wall)) : json(nullptr)},
@@ -530,8 +542,9 @@ json fits_json(const StressFits& f, const Scene& sc) {
     fits["janssen"] = j;
   }
   {
+    // lbar is the asymptote: as for Janssen, only a depth-independent bottom sets it.
     const auto& m = f.modified;
-    const std::string why = distrust(f, m.converged, m.l);
+    const std::string why = f.saturated ? distrust(f, m.converged, m.l) : f.note;
     json j = {{"l", why.empty() ? json(m.l.value) : json(nullptr)},
               {"l_error", why.empty() ? number_or_null(m.l.error) : json(nullptr)},
               {"lbar", why.empty() ? json(m.lbar) : json(nullptr)},
@@ -543,13 +556,10 @@ json fits_json(const StressFits& f, const Scene& sc) {
               {"trusted", why.empty()}};
     if (!why.empty()) j["reason"] = why, j["estimate"] = {{"l", m.l.value}, {"lbar", m.lbar}};
     fits["modified_janssen"] = j;
-    // Depth where the modified Janssen curve reaches 95 % of its asymptote.
-    fits["saturation_depth"] = why.empty() ? json(m.l.value * std::log(20.0)) : json(nullptr);
-    fits["saturation_depth_over_R"] = why.empty() ? json(m.l.value * std::log(20.0) / sc.R) : json(nullptr);
   }
   {
     const auto& v = f.vanel;
-    const std::string why = distrust(f, v.converged, v.l);
+    const std::string why = distrust(f, v.converged, v.l, v.a.value);
     json j = {{"l", why.empty() ? json(v.l.value) : json(nullptr)},
               {"l_error", why.empty() ? number_or_null(v.l.error) : json(nullptr)},
               {"a", why.empty() ? json(v.a.value) : json(nullptr)},
@@ -563,6 +573,24 @@ json fits_json(const StressFits& f, const Scene& sc) {
     if (!why.empty()) j["reason"] = why, j["estimate"] = {{"l", v.l.value}, {"a", v.a.value}};
     fits["vanel_clement"] = j;
   }
+  // Where the stress saturates: the depth at which the fitted curve reaches 95 % of its
+  // asymptote (the depth-independent region, where P(zeta) is measured, from 90 %). The
+  // Vanel-Clement form needs no asymptote from the data, so it is used first.
+  std::optional<double> h95, h90;
+  std::string from;
+  if (fits["vanel_clement"]["trusted"].get<bool>()) {
+    const double a = f.vanel.a.value, l = f.vanel.l.value;
+    // rho g l exp(-(h - a)/l) = (1 - q) rho g (a + l)
+    auto depth = [&](double q) { return a + l * std::max(0.0, std::log(l / ((1.0 - q) * (a + l)))); };
+    h95 = depth(0.95), h90 = depth(0.90), from = "vanel_clement";
+  } else if (fits["modified_janssen"]["trusted"].get<bool>()) {
+    h95 = f.modified.l.value * std::log(20.0), h90 = f.modified.l.value * std::log(10.0), from = "modified_janssen";
+  }
+  fits["saturation_depth"] = number_or_null(h95);
+  fits["saturation_depth_over_R"] = h95 ? json(*h95 / sc.R) : json(nullptr);
+  fits["saturation_from"] = h95 ? json(from) : json(nullptr);
+  fits["saturation_beyond_data"] = h95 ? json(*h95 > f.depth_max) : json(nullptr);
+  fits["depth_independent_from"] = number_or_null(h90);
   return fits;
 }
 
@@ -580,10 +608,10 @@ struct ZetaRegions {
 ZetaRegions zeta_regions(const StressFits& f, const json& fits, const Scene& sc, const Options& opt) {
   ZetaRegions z;
   z.base_top = sc.base + f.base_region;
-  if (fits.contains("saturation_depth") && fits["saturation_depth"].is_number())
-    z.saturated_min = fits["saturation_depth"].get<double>();
+  if (fits.contains("depth_independent_from") && fits["depth_independent_from"].is_number())
+    z.saturated_min = fits["depth_independent_from"].get<double>();
   else
-    z.saturated_reason = "no trusted saturation depth (modified Janssen fit)";
+    z.saturated_reason = "no trusted fit to say where the stress is depth-independent";
   const auto& vc = fits["vanel_clement"];
   if (vc.value("trusted", false) && vc["a"].is_number()) {
     const double a = vc["a"].get<double>();

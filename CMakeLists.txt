@@ -36,6 +36,19 @@ find_path(RANDOM123_INCLUDE_DIR Random123/philox.h REQUIRED)
 find_path(CLI11_INCLUDE_DIR CLI/CLI.hpp REQUIRED)
 find_package(fmt REQUIRED)
 
+# The source revision recorded in every output (summary.json, HDF5 files, --version).
+find_package(Git QUIET)
+set(GRANPACK_SOURCE_REVISION "unknown")
+if(GIT_FOUND AND EXISTS "${PROJECT_SOURCE_DIR}/.git")
+  execute_process(COMMAND ${GIT_EXECUTABLE} describe --always --dirty --abbrev=12
+                  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} OUTPUT_VARIABLE GRANPACK_SOURCE_REVISION
+                  OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+  if(NOT GRANPACK_SOURCE_REVISION)
+    set(GRANPACK_SOURCE_REVISION "unknown")
+  endif()
+endif()
+configure_file(cmake/version.hpp.in ${PROJECT_BINARY_DIR}/generated/granpack/version.hpp @ONLY)
+
 add_subdirectory(core)
 add_subdirectory(protocols)
 add_subdirectory(analysis)

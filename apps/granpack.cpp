@@ -1,5 +1,6 @@
 // The granpack command line: a thin layer over the protocols and analysis libraries.
-//   granpack run CAMPAIGN.json [--out DIR] [--threads N] [--resume]
+//   granpack run CAMPAIGN.json [--out DIR] [--threads N] [--resume] [--set KEY=VALUE ...]
+//   granpack --version
 //   granpack validate CAMPAIGN.json|SWEEP.json
 //   granpack analyze SNAPSHOT.h5 [SNAPSHOT.h5 ...] [--out DIR]
 //   granpack batch SWEEP.json|DIR [--out DIR] [--jobs K] [--threads T] [--case C]
@@ -22,6 +23,7 @@
 #include "core/h5io.hpp"
 #include "core/snapshot.hpp"
 #include "core/fsync.hpp"
+#include "granpack/version.hpp"
 #include "protocols/batch.hpp"
 #include "protocols/campaign.hpp"
 #include "protocols/phase.hpp"
@@ -48,8 +50,30 @@ int cmd_validate(const std::string& file) {
   return 0;
 }
 
-int cmd_run(const std::string& file, std::string out, int threads, bool resume) {
-  const CampaignConfig c = load_campaign(file);
+// The campaign with each --set KEY=VALUE applied (KEY a dotted path; VALUE JSON, or a
+// plain string when it does not parse as JSON).
+CampaignConfig campaign_with_overrides(const std::string& file, const std::vector<std::string>& sets) {
+  if (sets.empty()) return load_campaign(file);
+  json doc = read_json_file(file);
+  if (!doc.is_object()) return parse_campaign(doc, file);  // the parser says what is wrong
+  for (const auto& kv : sets) {
+    const size_t eq = kv.find('=');
+    if (eq == std::string::npos || eq == 0)
+      throw InputError("--set " + kv + ": expected KEY=VALUE, a dotted key path such as contact.mu_wall=2.0");
+    const std::string key = kv.substr(0, eq), text = kv.substr(eq + 1);
+    json value = json::parse(text, nullptr, false);
+    if (value.is_discarded()) value = text;
+    try {
+      set_by_path(doc, key, value);
+    } catch (const std::invalid_argument& e) {
+      throw InputError("--set " + kv + ": the key path cannot be set: " + e.what());
+    }
+  }
+  return parse_campaign(doc, file + " (with --set)");
+}
+
+int cmd_run(const std::string& file, std::string out, int threads, bool resume, const std::vector<std::string>& sets) {
+  const CampaignConfig c = campaign_with_overrides(file, sets);
   Domain domain(MPI_COMM_WORLD);
   RunOptions o;
   o.out_dir = out.empty() ? c.output_dir : out;
@@ -176,6 +200,7 @@ int main(int argc, char** argv) {
 int run_main(int argc, char** argv) {
   CLI::App app{"granpack: discrete-element simulation of granular packings in silos"};
   app.require_subcommand(1);
+  app.set_version_flag("--version", std::string("granpack ") + kVersionString);
   std::string campaign, out;
   int threads = 0;
   bool resume = false;
@@ -184,6 +209,9 @@ int run_main(int argc, char** argv) {
   run->add_option("--out", out, "output directory (default: the campaign's output.dir)");
   run->add_option("--threads", threads, "worker threads (default: all cores)")->check(CLI::PositiveNumber);
   run->add_flag("--resume", resume, "continue from the newest valid checkpoint in the output directory");
+  std::vector<std::string> sets;
+  run->add_option("--set", sets, "override one campaign key: KEY=VALUE, KEY a dotted path (contact.mu_wall=2.0)")
+      ->take_all();
   auto* validate = app.add_subcommand("validate", "check a campaign or a sweep without running it");
   validate->add_option("campaign", campaign, "campaign or sweep JSON file (or a folder of campaigns)")->required();
   std::vector<std::string> snapshots;
@@ -214,7 +242,7 @@ int run_main(int argc, char** argv) {
     return rc == 0 ? 0 : 2;
   }
   try {
-    if (*run) return cmd_run(campaign, out, threads, resume);
+    if (*run) return cmd_run(campaign, out, threads, resume, sets);
     if (*validate) return cmd_validate(campaign);
     if (*batch) return cmd_batch(sweep, out, jobs, threads, only, summary_only, reanalyze, slurm);
     if (*analyze) return cmd_analyze(snapshots, out);

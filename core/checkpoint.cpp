@@ -15,6 +15,7 @@
 #include "core/fsync.hpp"
 #include "core/h5io.hpp"
 #include "core/snapshot.hpp"
+#include "granpack/version.hpp"
 
 namespace granpack {
 
@@ -99,6 +100,7 @@ void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
     f.write("/walls/base_touching", s.walls.base_touching);
     f.write("/neighbor/positions_at_build", flatten(s.positions_at_build), 3);
     f.set_attr("format", std::string("granpack-checkpoint"));
+    f.set_attr("version", std::string(kVersionString));
     f.set_attr("format_version", kCheckpointVersion);
     f.set_attr("step", s.step);
     f.set_attr("drag", s.drag);
@@ -201,6 +203,8 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   c.meta.phase_progress = f.attr_string("phase_progress");
   c.meta.runner_state = f.attr_string("runner_state");
   c.meta.campaign = f.attr_string("campaign");
+  // Every attribute the writer stores is read back here: the content digest covers them all.
+  if (version >= 2) c.meta.written_by = f.attr_string("version");
   if (c.meta.phase_index < 0) throw InputError(path + ": negative phase_index " + std::to_string(c.meta.phase_index));
   if (version >= 2) {
     const auto stored = static_cast<uint32_t>(f.attr_int(kContentDigest));

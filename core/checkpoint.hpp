@@ -24,6 +24,7 @@ struct CheckpointMeta {
   std::string phase_progress = "{}";  // JSON text of the phase's own progress
   std::string runner_state = "{}";    // JSON text of the runner's progress (summary so far)
   std::string campaign;               // JSON text of the campaign as run
+  std::string written_by;             // granpack version that wrote it (format 2)
 };
 
 struct Checkpoint {

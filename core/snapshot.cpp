@@ -9,6 +9,7 @@
 #include "core/errors.hpp"
 #include "core/fsync.hpp"
 #include "core/h5io.hpp"
+#include "granpack/version.hpp"
 
 namespace granpack {
 
@@ -124,6 +125,7 @@ void write_snapshot(const std::string& path, const Snapshot& s) {
     f.set_attr("container_radius", s.container_radius);
     f.set_attr("format_version", kSnapshotFormatVersion);
     f.set_attr("campaign", s.campaign);
+    f.set_attr("version", std::string(kVersionString));
     f.set_attr("gravity", s.gravity);
     f.set_attr("mu", s.mu);
     f.set_attr("mu_wall", s.mu_wall);

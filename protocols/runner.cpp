@@ -18,6 +18,7 @@
 #include "core/errors.hpp"
 #include "core/fsync.hpp"
 #include "core/random.hpp"
+#include "granpack/version.hpp"
 #include "protocols/insertion.hpp"
 #include "protocols/rough_base.hpp"
 #include "protocols/phase.hpp"
@@ -397,6 +398,7 @@ class Runner {
     }
     const double wall = wall_seconds();
     json s = {{"campaign", c_.name},
+              {"version", kVersionString},
               {"status", final ? (timed_out_ ? "relax_time_limit" : "completed") : status_},
               {"phases", summary_phases_},
               {"totals",

@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <nlohmann/json.hpp>
+
 #include "core/snapshot.hpp"
 #include "process.hpp"
 
@@ -89,6 +91,36 @@ TEST(Cli, RunWritesTheInterfaceOutputsAndInfoReadsThem) {
   const auto an = test::run_granpack({"analyze", out + "/snapshots/final.h5", "--out", out + "/re"});
   EXPECT_EQ(an.status, 0) << an.output;
   EXPECT_TRUE(fs::exists(out + "/re/report.json"));
+}
+
+TEST(Cli, VersionAndSetOverridesRecordedInTheOutputs) {
+  const auto v = test::run_granpack({"--version"});
+  EXPECT_EQ(v.status, 0) << v.output;
+  EXPECT_EQ(v.output.rfind("granpack 0.", 0), 0u) << v.output;
+  const std::string out = temp("set");
+  fs::remove_all(out);
+  const auto c = write("set.json", R"({"name":"set","container":{"radius":3.0},"phases":[
+    {"type":"pour","mode":"fixed","count":20,"height":10.0,"fill_fraction":0.3},
+    {"type":"measure","name":"final","plots":"none"}],"checkpoint":{"every_steps":0}})");
+  const auto r = test::run_granpack({"run", c, "--out", out, "--set", "contact.mu_wall=2.0", "--set", "seed=3",
+                                     "--set", "phases.0.count=25"});
+  ASSERT_EQ(r.status, 0) << r.output;
+  std::ifstream in(out + "/campaign.json");
+  const auto written = nlohmann::json::parse(in);
+  EXPECT_EQ(written["contact"]["mu_wall"].get<double>(), 2.0);
+  EXPECT_EQ(written["seed"].get<int>(), 3);
+  EXPECT_EQ(written["phases"][0]["count"].get<int>(), 25);
+  std::ifstream sin(out + "/summary.json");
+  const auto summary = nlohmann::json::parse(sin);
+  EXPECT_EQ(summary["version"].get<std::string>().rfind("0.", 0), 0u) << summary["version"];
+  EXPECT_EQ(read_snapshot(out + "/snapshots/final.h5").particles.size(), 25u);
+  // A bad override is invalid input, named.
+  const auto bad = test::run_granpack({"run", c, "--out", out, "--set", "contact.mu_wall=-1"});
+  EXPECT_EQ(bad.status, 2) << bad.output;
+  EXPECT_NE(bad.output.find("(with --set): /contact/mu_wall"), std::string::npos) << bad.output;
+  const auto form = test::run_granpack({"run", c, "--out", out, "--set", "novalue"});
+  EXPECT_EQ(form.status, 2) << form.output;
+  EXPECT_NE(form.output.find("expected KEY=VALUE"), std::string::npos) << form.output;
 }
 
 TEST(Cli, RelaxTimeLimitExitsFourAfterWritingItsOutputs) {

@@ -207,7 +207,7 @@ int run_main(int argc, char** argv) {
   auto* run = app.add_subcommand("run", "run a campaign's phases");
   run->add_option("campaign", campaign, "campaign JSON file")->required();
   run->add_option("--out", out, "output directory (default: the campaign's output.dir)");
-  run->add_option("--threads", threads, "worker threads (default: all cores)")->check(CLI::PositiveNumber);
+  run->add_option("--threads", threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
   run->add_flag("--resume", resume, "continue from the newest valid checkpoint in the output directory");
   std::vector<std::string> sets;
   run->add_option("--set", sets, "override one campaign key: KEY=VALUE, KEY a dotted path (contact.mu_wall=2.0)")

@@ -23,17 +23,7 @@ SceneConfig CampaignConfig::scene() const {
   return s;
 }
 
-CampaignConfig load_campaign(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw InputError(path + ": cannot open the campaign file");
-  json doc;
-  try {
-    doc = json::parse(in);
-  } catch (const json::parse_error& e) {
-    throw InputError(path + ": not valid JSON: " + e.what());
-  }
-  return parse_campaign(doc, path);
-}
+CampaignConfig load_campaign(const std::string& path) { return parse_campaign(read_json_file(path), path); }
 
 bool is_plain_name(const std::string& name) {
   if (name.empty() || name.size() > 100 || name[0] == '.') return false;
@@ -60,11 +50,11 @@ void read_contact(ObjectReader& r, CampaignConfig& c) {
 
 void read_container(ObjectReader& r, CampaignConfig& c) {
   ContainerSpec s;
-  s.radius = r.number("radius", 10.0, "a number >= 2 (in d; inserting needs radius - d > d)",
-                      [&](double v) { return v >= 2.0 * c.diameter; });
+  s.radius = r.number("radius", 10.0, "a number in [2, 10000] (in d; inserting needs radius - d > d)",
+                      [&](double v) { return v >= 2.0 * c.diameter && v <= 1.0e4 * c.diameter; });
   s.rough = r.choice("base", "flat", {"flat", "rough"}) == "rough";
-  s.rough_height = r.number("rough_height", 2.0, "a number >= the particle diameter",
-                            [&](double v) { return v >= c.diameter; });
+  s.rough_height = r.number("rough_height", 2.0, "a number in [1, 100] particle diameters",
+                            [&](double v) { return v >= c.diameter && v <= 100.0 * c.diameter; });
   if (!s.rough && r.has("rough_height")) r.fail("rough_height", "no rough_height with base \"flat\"", "a value");
   r.finish();
   c.container = s;
@@ -132,8 +122,8 @@ CampaignConfig parse_campaign(const json& doc, const std::string& file) {
 
   if (top.has("checkpoint")) {
     auto r = top.object("checkpoint");
-    c.checkpoint_every = r.integer("every_steps", 100000, 0);
-    c.checkpoint_keep = r.integer("keep", 2, 1);
+    c.checkpoint_every = r.integer("every_steps", 100000, 0, kMaxSteps);
+    c.checkpoint_keep = r.integer("keep", 2, 1, 1000);
     r.finish();
     top.record_object("checkpoint", r);
   } else {
@@ -143,7 +133,7 @@ CampaignConfig parse_campaign(const json& doc, const std::string& file) {
   if (top.has("output")) {
     auto r = top.object("output");
     c.output_dir = r.string("dir", "runs/" + c.name);
-    c.log_every = r.integer("log_every_steps", 10000, 1);
+    c.log_every = r.integer("log_every_steps", 10000, 1, kMaxSteps);
     r.finish();
     top.record_object("output", r);
   } else {

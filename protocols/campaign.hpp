@@ -47,6 +47,11 @@ struct CampaignConfig {
 CampaignConfig load_campaign(const std::string& path);
 CampaignConfig parse_campaign(const json& doc, const std::string& file);
 
+// The most steps any count of steps or time may ask for (1e12: decades of CPU).
+inline constexpr int64_t kMaxSteps = 1000000000000LL;
+// The most particles a phase may add (1e8: about 40 GB of state).
+inline constexpr int64_t kMaxParticles = 100000000LL;
+
 // A name that is one plain path component: 1-100 of [A-Za-z0-9._-], not starting with a dot.
 bool is_plain_name(const std::string& name);
 

@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
+#include <iterator>
+#include <set>
 
 #include "core/errors.hpp"
 
@@ -89,21 +92,26 @@ double ObjectReader::non_negative(const std::string& key, std::optional<double> 
   return number(key, fallback, "a number >= 0", [](double v) { return v >= 0.0; });
 }
 
-int64_t ObjectReader::integer(const std::string& key, std::optional<int64_t> fallback, int64_t min_value) {
+int64_t ObjectReader::integer(const std::string& key, std::optional<int64_t> fallback, int64_t min_value,
+                              int64_t max_value) {
   known_.push_back(key);
   used_.insert(key);
-  const std::string expected = "an integer >= " + std::to_string(min_value);
+  const std::string expected = max_value == std::numeric_limits<int64_t>::max()
+                                   ? "an integer >= " + std::to_string(min_value)
+                                   : "an integer in [" + std::to_string(min_value) + ", " + std::to_string(max_value) + "]";
   int64_t v;
   if (!value_.contains(key)) {
     if (!fallback) fail(key, expected, "nothing (the key is required)");
     v = *fallback;
   } else {
     const json& j = value_.at(key);
+    if (j.is_number_unsigned() && j.get<uint64_t>() > static_cast<uint64_t>(std::numeric_limits<int64_t>::max()))
+      fail(key, expected, describe(j));
     if (j.is_number_integer()) v = j.get<int64_t>();
     else if (j.is_number_float() && std::floor(j.get<double>()) == j.get<double>() && std::fabs(j.get<double>()) < 9e15)
       v = static_cast<int64_t>(j.get<double>());
     else fail(key, expected, describe(j));
-    if (v < min_value) fail(key, expected, describe(j));
+    if (v < min_value || v > max_value) fail(key, expected, describe(j));
   }
   filled_[key] = v;
   return v;
@@ -165,6 +173,64 @@ void ObjectReader::finish(const std::vector<std::string>& extra_known) const {
                      (hint.empty() ? "" : " (did you mean \"" + hint + "\"?)") +
                      "; expected one of the keys documented in docs/CAMPAIGNS.md");
   }
+}
+
+}  // namespace granpack
+
+namespace granpack {
+
+json parse_json_text(const std::string& text, const std::string& file) {
+  if (text.size() > kMaxJsonBytes)
+    throw InputError(file + ": " + std::to_string(text.size()) + " bytes; a campaign or sweep file holds at most " +
+                     std::to_string(kMaxJsonBytes) + " bytes");
+  // The callback sees every key and every nesting step before the value is built, so a
+  // hostile file is refused without the memory or stack it asks for.
+  std::vector<std::set<std::string>> keys;  // the keys seen in each open object
+  std::string problem;
+  auto check = [&](int depth, json::parse_event_t event, json& parsed) {
+    if (!problem.empty()) return false;
+    switch (event) {
+      case json::parse_event_t::object_start:
+      case json::parse_event_t::array_start:
+        if (depth >= kMaxJsonDepth) problem = "nested deeper than " + std::to_string(kMaxJsonDepth) + " levels";
+        if (event == json::parse_event_t::object_start) keys.emplace_back();
+        else keys.emplace_back(std::set<std::string>{"\x01array"});
+        break;
+      case json::parse_event_t::object_end:
+      case json::parse_event_t::array_end:
+        if (!keys.empty()) keys.pop_back();
+        break;
+      case json::parse_event_t::key:
+        if (!keys.empty() && !keys.back().insert(parsed.get<std::string>()).second)
+          problem = "the key \"" + parsed.get<std::string>() + "\" appears twice in one object";
+        break;
+      default:
+        break;
+    }
+    return problem.empty();
+  };
+  json doc;
+  try {
+    doc = json::parse(text, check);
+  } catch (const json::exception& e) {
+    if (!problem.empty()) throw InputError(file + ": " + problem);
+    throw InputError(file + ": not valid JSON: " + e.what());
+  }
+  if (!problem.empty()) throw InputError(file + ": " + problem);
+  return doc;
+}
+
+json read_json_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path + ": cannot open");
+  in.seekg(0, std::ios::end);
+  const auto size = in.tellg();
+  if (size > static_cast<std::streamoff>(kMaxJsonBytes))
+    throw InputError(path + ": " + std::to_string(static_cast<long long>(size)) +
+                     " bytes; a campaign or sweep file holds at most " + std::to_string(kMaxJsonBytes) + " bytes");
+  in.seekg(0);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  return parse_json_text(text, path);
 }
 
 }  // namespace granpack

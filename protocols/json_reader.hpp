@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include <functional>
+#include <limits>
 #include <optional>
 #include <set>
 #include <string>
@@ -33,7 +34,8 @@ class ObjectReader {
                 const std::function<bool(double)>& ok = nullptr);
   double positive(const std::string& key, std::optional<double> fallback);
   double non_negative(const std::string& key, std::optional<double> fallback);
-  int64_t integer(const std::string& key, std::optional<int64_t> fallback, int64_t min_value);
+  int64_t integer(const std::string& key, std::optional<int64_t> fallback, int64_t min_value,
+                  int64_t max_value = std::numeric_limits<int64_t>::max());
   std::string string(const std::string& key, std::optional<std::string> fallback);
   std::string choice(const std::string& key, std::optional<std::string> fallback,
                      const std::vector<std::string>& allowed);
@@ -60,6 +62,18 @@ class ObjectReader {
   json filled_ = json::object();
 };
 
-std::string describe(const json& v);  // e.g. 'the string "abc"', 'the number -3'
+std::string describe(const json& v);
+
+// Limits on what a JSON input file may be (docs/FORMATS.md, "Limits").
+inline constexpr size_t kMaxJsonBytes = 64u << 20;  // 64 MiB: a campaign or sweep is a few KiB
+inline constexpr int kMaxJsonDepth = 64;             // nesting of objects and arrays
+
+// Parses a campaign or sweep file's text: refuses (InputError naming the file) what is
+// larger than kMaxJsonBytes, nested deeper than kMaxJsonDepth, holds an object with the
+// same key twice, or is not JSON (numbers beyond double's range included).
+json parse_json_text(const std::string& text, const std::string& file);
+
+// Reads and parses a file with parse_json_text.
+json read_json_file(const std::string& path);  // e.g. 'the string "abc"', 'the number -3'
 
 }  // namespace granpack

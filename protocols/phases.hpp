@@ -2,6 +2,8 @@
 // Factories of the phase types, one per file; phase_registry.cpp maps the campaign's
 // "type" names to them explicitly.
 #include <memory>
+#include <optional>
+#include <string>
 
 #include "protocols/campaign.hpp"
 #include "protocols/phase.hpp"
@@ -19,6 +21,14 @@ std::shared_ptr<Phase> make_measure_phase(ObjectReader& in, const CampaignConfig
 
 // The registry: type name -> factory, in the order documented.
 const std::vector<std::pair<std::string, PhaseFactory>>& phase_registry();
+
+// Shared readers for the keys every phase type bounds the same way (docs/CAMPAIGNS.md):
+// a duration in tau, > 0 and at most kMaxSteps time steps;
+double read_duration(ObjectReader& in, const std::string& key, std::optional<double> fallback, const CampaignConfig& c);
+// a particle count in [1, kMaxParticles];
+int64_t read_count(ObjectReader& in, const std::string& key);
+// a Stokes drag b >= 0 that the explicit integrator resolves (b dt / m < 1).
+double read_drag(ObjectReader& in, const std::string& key, double fallback, const CampaignConfig& c);
 
 // Height of a pack of n spheres of diameter d in a cylinder of radius R at packing
 // fraction phi (used to check pour heights).

@@ -121,13 +121,15 @@ std::shared_ptr<Phase> make_pour_phase(ObjectReader& in, const CampaignConfig& c
   PourPhase::Params p;
   if (!c.container) in.fail_here("a pour needs a container (the campaign has no \"container\")");
   p.rising = in.choice("mode", std::nullopt, {"fixed", "rising"}) == "rising";
-  p.count = in.integer("count", std::nullopt, 1);
-  p.height = in.positive("height", std::nullopt);
+  p.count = read_count(in, "count");
+  p.height = in.number("height", std::nullopt, "a number in (0, 1e6]", [](double v) { return v > 0.0 && v <= 1e6; });
   p.fill_fraction = in.number("fill_fraction", 0.13, "a number in (0, 0.64) (random close packing is 0.64)",
                               [](double v) { return v > 0.0 && v < 0.64; });
   p.thickness = in.number("thickness", 1.0, "a number >= the particle diameter", [&](double v) { return v >= c.diameter; });
-  p.interval = in.positive("interval", std::sqrt(2.0));
-  p.rise_velocity = in.non_negative("rise_velocity", 0.15);
+  p.interval = in.number("interval", std::sqrt(2.0), "a time in tau of at least one time step and at most 1e6",
+                         [&](double v) { return v >= c.timestep && v <= 1e6; });
+  p.rise_velocity = in.number("rise_velocity", 0.15, "a number in [0, 1000] (d/tau)",
+                              [](double v) { return v >= 0.0 && v <= 1000.0; });
   if (!p.rising && in.has("rise_velocity"))
     in.fail("rise_velocity", "no rise_velocity for mode \"fixed\" (it applies to mode \"rising\")", "a value");
   p.diameter = c.diameter;

@@ -86,11 +86,11 @@ class RunPhase : public Phase {
 
 std::shared_ptr<Phase> make_relax_phase(ObjectReader& in, const CampaignConfig& c) {
   const double ke = in.positive("ke_per_particle", 1.0e-8);
-  const double max_time = in.positive("max_time", 500.0);
+  const double max_time = read_duration(in, "max_time", 500.0, c);
   // By default a relax keeps the drag of the phase before it: an S2 pack settles "in the
   // presence of a viscous damping term" until it is quiescent (SPEC.md section 4).
   const double inherited = c.phases.empty() ? 0.0 : c.phases.back()->drag();
-  const double drag = in.non_negative("drag", inherited);
+  const double drag = read_drag(in, "drag", inherited, c);
   in.finish({"type"});
   return std::make_shared<RelaxPhase>(ke, max_time, drag);
 }
@@ -99,15 +99,15 @@ std::shared_ptr<Phase> make_run_phase(ObjectReader& in, const CampaignConfig& c)
   int64_t steps;
   if (in.has("steps") && in.has("time")) in.fail("time", "either \"steps\" or \"time\", not both", "both");
   if (in.has("time")) {
-    const double t = in.positive("time", std::nullopt);
+    const double t = read_duration(in, "time", std::nullopt, c);
     steps = std::llround(t / c.timestep);
     in.record("steps", steps);
   } else if (in.has("steps")) {
-    steps = in.integer("steps", std::nullopt, 0);
+    steps = in.integer("steps", std::nullopt, 0, kMaxSteps);
   } else {
     in.fail("steps", "\"steps\" (an integer) or \"time\" (in tau)", "neither");
   }
-  const double drag = in.non_negative("drag", 0.0);
+  const double drag = read_drag(in, "drag", 0.0, c);
   in.finish({"type"});
   return std::make_shared<RunPhase>(steps, drag);
 }

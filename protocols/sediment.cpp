@@ -87,14 +87,15 @@ class SedimentPhase : public Phase {
 std::shared_ptr<Phase> make_sediment_phase(ObjectReader& in, const CampaignConfig& c) {
   if (!c.container) in.fail_here("a sedimentation needs a container (the campaign has no \"container\")");
   SedimentPhase::Params p;
-  p.count = in.integer("count", std::nullopt, 1);
+  p.count = read_count(in, "count");
   p.fill_fraction = in.number("fill_fraction", 0.13, "a number in (0, 0.3] (a dilute cloud)",
                               [](double v) { return v > 0.0 && v <= 0.3; });
   const double base = c.container->rough ? c.container->rough_height : 0.0;
-  p.bottom = in.number("bottom", 10.0, "a number above the base (> " + std::to_string(base + c.diameter) + ")",
-                       [&](double v) { return v > base + c.diameter; });
-  p.drag = in.non_negative("drag", 0.0);
-  p.spread = in.non_negative("velocity_spread", 10.0);
+  p.bottom = in.number("bottom", 10.0, "a number above the base (> " + std::to_string(base + c.diameter) + ") and <= 1e6",
+                       [&](double v) { return v > base + c.diameter && v <= 1e6; });
+  p.drag = read_drag(in, "drag", 0.0, c);
+  p.spread = in.number("velocity_spread", 10.0, "a number in [0, 1e4] (d/tau)",
+                       [](double v) { return v >= 0.0 && v <= 1e4; });
   p.diameter = c.diameter;
   p.mass = c.particle_mass();
   p.radius = c.container->radius - c.diameter;
@@ -105,7 +106,7 @@ std::shared_ptr<Phase> make_sediment_phase(ObjectReader& in, const CampaignConfi
   const double top = p.bottom + expected_pack_height(p.count, p.diameter, p.radius, p.fill_fraction);
   const double vterm = p.drag > 0.0 ? p.mass * c.gravity / p.drag : INFINITY;
   const double fall = std::max(std::sqrt(2.0 * top / std::max(c.gravity, 1e-12)), top / vterm);
-  p.time = in.positive("time", std::ceil(fall + 10.0));
+  p.time = read_duration(in, "time", std::ceil(fall + 10.0), c);
   in.finish({"type"});
   return std::make_shared<SedimentPhase>(p);
 }

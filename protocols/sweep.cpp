@@ -90,16 +90,6 @@ std::string without_seed_suffix(const std::string& name) {
 
 }  // namespace
 
-json read_json_file(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw InputError(path + ": cannot open");
-  try {
-    return json::parse(in);
-  } catch (const json::parse_error& e) {
-    throw InputError(path + ": not valid JSON: " + e.what());
-  }
-}
-
 bool is_sweep_document(const json& doc) { return doc.is_object() && (doc.contains("axes") || doc.contains("sweep")); }
 
 void set_by_path(json& doc, const std::string& path, const json& value) {

@@ -5,6 +5,8 @@
 // whose results the batch summary averages.
 #include <nlohmann/json.hpp>
 
+#include "protocols/json_reader.hpp"
+
 #include <string>
 #include <vector>
 
@@ -44,8 +46,5 @@ Sweep load_sweep(const std::string& path, const std::string& out_override = "");
 // The same, from a parsed sweep document; base_dir resolves a "base" given as a file name.
 Sweep parse_sweep(const json& doc, const std::string& file, const std::string& base_dir,
                   const std::string& out_override = "");
-
-// Reads a JSON file with the project's error conventions (InputError naming the file).
-json read_json_file(const std::string& path);
 
 }  // namespace granpack

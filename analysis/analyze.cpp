@@ -274,8 +274,16 @@ PackShape pack_shape(const std::vector<Snapshot>& snaps, const Scene& sc, const 
     }
     return c ? sum / c : 0.0;
   };
-  // First estimate of the bulk: the middle half of the occupied height.
-  const double guess = mean_between(sc.base + 0.25 * (zmax - sc.base), sc.base + 0.75 * (zmax - sc.base));
+  // First estimate of the bulk: the middle half of the height below which 90 % of the
+  // centres lie (a few spheres thrown high, or still bouncing, do not stretch it).
+  std::vector<double> zs;
+  for (const auto& s : snaps)
+    for (size_t k = 0; k < s.particles.size(); ++k)
+      if (!s.particles.is_frozen(k)) zs.push_back(s.particles.position[k].z);
+  const auto at90 = zs.begin() + static_cast<std::ptrdiff_t>(0.9 * static_cast<double>(zs.size() - 1));
+  std::nth_element(zs.begin(), at90, zs.end());
+  const double z90 = std::max(*at90, sc.base + 1.0);
+  const double guess = mean_between(sc.base + 0.25 * (z90 - sc.base), sc.base + 0.75 * (z90 - sc.base));
   out.height = zmax;
   for (size_t b = nslab; b-- > 0;)
     if (phi_z[b] >= 0.5 * guess) {

@@ -153,7 +153,7 @@ void write_table(const fs::path& path, const std::string& header, const std::vec
 
 std::string gp_quote(const std::string& s) {
   std::string out;
-  for (char c : s) out += c == '\'' ? std::string("''") : c == '_' ? std::string("\\\\_") : std::string(1, c);
+  for (char c : s) out += c == '\'' ? std::string("''") : c == '_' ? std::string("\\_") : std::string(1, c);
   return "'" + out + "'";
 }
 

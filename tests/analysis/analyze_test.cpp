@@ -217,6 +217,16 @@ TEST(Analyze, BaseRegionEndsWhereTheUptickEnds) {
   EXPECT_LE(base_region_height(sp, base, height, rho_g), 1.0);
 }
 
+TEST(Analyze, AStraySphereHighAboveDoesNotMoveThePackHeight) {
+  auto s = cubic_lattice(8.0, 7.0, 30);
+  Options o;
+  o.plots = false;
+  const double before = analyze({s}, o)["height"].get<double>();
+  s.particles.append({999999, {0.0, 0.0, 200.0}, {}, {}, 1.0, kMass, false});
+  EXPECT_NEAR(analyze({s}, o)["height"].get<double>(), before, 1e-9);
+  EXPECT_NEAR(before, 30.0, 0.5);
+}
+
 TEST(Analyze, RefusesWhatCannotBeMeasured) {
   Options o;
   o.plots = false;

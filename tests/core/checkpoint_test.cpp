@@ -59,21 +59,25 @@ TEST(Checkpoint, ResumedStateContinuesBitIdentically) {
   EXPECT_EQ(std::memcmp(got.angular_velocity.data(), expect.angular_velocity.data(), got.size() * sizeof(Vec3)), 0);
 }
 
+// Steps the simulation `every` steps at a time and submits a checkpoint after each, `count`
+// times, into a store of `keep`; the store is drained and must report no error.
+void write_checkpoints(Simulation& sim, const std::string& dir, int keep, int count, int every) {
+  CheckpointStore store(dir, keep);
+  for (int k = 0; k < count; ++k) {
+    sim.step(every);
+    auto c = std::make_shared<Checkpoint>();
+    c->state = sim.capture();
+    c->meta.step = sim.step_count();
+    store.submit(c);
+  }
+  store.drain();
+  EXPECT_TRUE(store.take_errors().empty());
+}
+
 TEST(CheckpointStore, KeepsTheNewestAndFallsBackPastDamage) {
   const std::string dir = temp_dir("store");
   Simulation sim(scene(), settled());
-  {
-    CheckpointStore store(dir, 2);
-    for (int k = 0; k < 3; ++k) {
-      sim.step(10);
-      auto c = std::make_shared<Checkpoint>();
-      c->state = sim.capture();
-      c->meta.step = sim.step_count();
-      store.submit(c);
-    }
-    store.drain();
-    EXPECT_TRUE(store.take_errors().empty());
-  }
+  write_checkpoints(sim, dir, 2, 3, 10);
   EXPECT_FALSE(fs::exists(dir + "/ckpt-000000000010.h5"));  // only `keep` retained
   EXPECT_TRUE(fs::exists(dir + "/ckpt-000000000020.h5"));
   EXPECT_TRUE(fs::exists(dir + "/ckpt-000000000030.h5"));
@@ -110,18 +114,7 @@ TEST(CheckpointStore, AnEditedManifestReachesNoFileOutsideTheFolder) {
   std::ofstream(dir + "/manifest.json") << R"({"format": "granpack-checkpoint-manifest", "checkpoints": [)"
                                         << R"({"file": "../victim.txt", "step": 1},)"
                                         << R"({"file": ")" << victim << R"(", "step": 2}]})";
-  {
-    CheckpointStore store(dir, 1);
-    for (int k = 0; k < 2; ++k) {
-      sim.step(5);
-      auto c = std::make_shared<Checkpoint>();
-      c->state = sim.capture();
-      c->meta.step = sim.step_count();
-      store.submit(c);
-    }
-    store.drain();
-    EXPECT_TRUE(store.take_errors().empty());
-  }
+  write_checkpoints(sim, dir, 1, 2, 5);
   EXPECT_TRUE(fs::exists(victim)) << "pruning removed a file outside the checkpoint folder";
   // The same hostile entries on the reading side are ignored with a note, never opened.
   std::ofstream(dir + "/manifest.json") << R"({"checkpoints": [{"file": "../victim.txt", "step": 99}]})";

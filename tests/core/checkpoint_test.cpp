@@ -37,6 +37,17 @@ std::string temp_dir(const std::string& name) {
   return dir.string();
 }
 
+// The simulation's state, written to DIR/c.h5 of a fresh scratch folder; returns the path.
+std::string write_state(const Simulation& sim, const std::string& dir_name, Checkpoint* written = nullptr) {
+  Checkpoint c;
+  c.state = sim.capture();
+  c.meta.step = sim.step_count();
+  const std::string path = temp_dir(dir_name) + "/c.h5";
+  write_checkpoint_file(path, c);
+  if (written) *written = std::move(c);
+  return path;
+}
+
 TEST(Checkpoint, ResumedStateContinuesBitIdentically) {
   Simulation straight(scene(), settled());
   straight.step(200);
@@ -44,12 +55,7 @@ TEST(Checkpoint, ResumedStateContinuesBitIdentically) {
 
   Simulation first(scene(), settled());
   first.step(120);
-  Checkpoint c;
-  c.state = first.capture();
-  c.meta.step = first.step_count();
-  const std::string path = temp_dir("bit") + "/c.h5";
-  write_checkpoint_file(path, c);
-  Checkpoint back = read_checkpoint_file(path);
+  Checkpoint back = read_checkpoint_file(write_state(first, "bit"));
   Simulation second(scene(), ParticleStore{});
   second.restore(std::move(back.state));
   second.step(80);
@@ -131,10 +137,7 @@ TEST(Checkpoint, DataChangedInsideTheFileIsCaughtWithoutAManifest) {
   Simulation sim(scene(), settled());
   sim.step(10);
   Checkpoint c;
-  c.state = sim.capture();
-  c.meta.step = sim.step_count();
-  const std::string path = temp_dir("digest") + "/c.h5";
-  write_checkpoint_file(path, c);
+  const std::string path = write_state(sim, "digest", &c);
   EXPECT_NO_THROW(read_checkpoint_file(path));
   // Rewrite one velocity through HDF5 itself: the file stays well-formed, only its data changed.
   {

@@ -801,6 +801,8 @@ json analyze(const std::vector<Snapshot>& snaps, const Options& opt) {
   r["snapshots"] = snaps.size();
   r["particles"] = static_cast<double>(pack.mobile) / nsnap;
   r["container_radius"] = sc.R;
+  r["mu"] = sc.mu;
+  r["mu_wall"] = sc.mu_wall;
   r["base_height"] = sc.base;
   r["height"] = pack.height;
   r["height_over_R"] = (pack.height - sc.base) / sc.R;

@@ -15,6 +15,7 @@ namespace fs = std::filesystem;
 
 const std::vector<std::pair<std::string, std::string>>& study_quantities() {
   static const std::vector<std::pair<std::string, std::string>> q = {
+      {"mu_wall", "/mu_wall"},
       {"phi_core", "/phi_core"},
       {"phi_section", "/phi_section"},
       {"coordination_core", "/coordination_core"},
@@ -225,9 +226,8 @@ void write_study_summary(const json& summary, const std::vector<CaseResult>& cas
         const auto& v = g[q][f];
         return v.is_number() ? v.get<double>() : 0.0;
       };
-      const double mu_wall = g["axes"].contains("contact.mu_wall") && g["axes"]["contact.mu_wall"].is_number()
-                                 ? g["axes"]["contact.mu_wall"].get<double>()
-                                 : -1.0;
+      // Every group's wall friction, swept or not, from its reports.
+      const double mu_wall = g["mu_wall"]["mean"].is_number() ? g["mu_wall"]["mean"].get<double>() : -1.0;
       out << k++ << " " << val("phi_core", "mean") << " " << val("phi_core", "std") << " "
           << val("vanel_clement_kappa", "mean") << " " << val("vanel_clement_kappa", "std") << " " << mu_wall << " "
           << g["group"].get<std::string>() << "\n";

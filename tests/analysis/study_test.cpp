@@ -42,8 +42,8 @@ TEST(Study, SeedMeansAndDeviationsPerGroup) {
   std::string header, row;
   std::getline(csv, header);
   std::getline(csv, row);
-  EXPECT_EQ(header.rfind("group,seeds,contact.mu_wall,phi_core_mean,phi_core_std", 0), 0u) << header;
-  EXPECT_EQ(row.rfind("a,3,0.5,0.62", 0), 0u) << row;
+  EXPECT_EQ(header.rfind("group,seeds,contact.mu_wall,mu_wall_mean,mu_wall_std,phi_core_mean,phi_core_std", 0), 0u) << header;
+  EXPECT_EQ(row.rfind("a,3,0.5,,,0.62", 0), 0u) << row;  // the synthetic reports hold no mu_wall
 }
 
 }  // namespace

@@ -56,6 +56,7 @@ void read_container(ObjectReader& r, CampaignConfig& c) {
   s.rough_height = r.number("rough_height", 2.0, "a number in [1, 100] particle diameters",
                             [&](double v) { return v >= c.diameter && v <= 100.0 * c.diameter; });
   if (!s.rough && r.has("rough_height")) r.fail("rough_height", "no rough_height with base \"flat\"", "a value");
+  if (!s.rough) r.forget("rough_height");
   r.finish();
   c.container = s;
 }

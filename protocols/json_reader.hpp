@@ -46,6 +46,9 @@ class ObjectReader {
   void record(const std::string& key, json v) { filled_[key] = std::move(v); }
   void record_object(const std::string& key, const ObjectReader& child) { filled_[key] = child.filled(); }
   void mark_used(const std::string& key) { used_.insert(key); }
+  // Leave a key that was read with its default out of the written campaign: it does not
+  // apply (rough_height on a flat base), and writing it would make the campaign invalid.
+  void forget(const std::string& key) { filled_.erase(key); }
 
   // Rejects keys that were not read, naming the closest known key.
   void finish(const std::vector<std::string>& extra_known = {}) const;

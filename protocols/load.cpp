@@ -89,6 +89,8 @@ std::shared_ptr<Phase> make_load_phase(ObjectReader& in, const CampaignConfig& c
   if (resolved.is_relative()) resolved = std::filesystem::path(c.file).parent_path() / resolved;
   if (!std::filesystem::exists(resolved))
     in.fail("file", "an existing LAMMPS data file or granpack snapshot", "\"" + file + "\" (no such file: " + resolved.string() + ")");
+  // The written campaign (campaign.json in the output folder) must find the file too.
+  in.record("file", std::filesystem::absolute(resolved).lexically_normal().string());
   in.finish({"type"});
   return std::make_shared<LoadPhase>(resolved.string(), file);
 }

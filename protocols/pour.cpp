@@ -132,6 +132,7 @@ std::shared_ptr<Phase> make_pour_phase(ObjectReader& in, const CampaignConfig& c
                               [](double v) { return v >= 0.0 && v <= 1000.0; });
   if (!p.rising && in.has("rise_velocity"))
     in.fail("rise_velocity", "no rise_velocity for mode \"fixed\" (it applies to mode \"rising\")", "a value");
+  if (!p.rising) in.forget("rise_velocity");
   p.diameter = c.diameter;
   p.mass = c.particle_mass();
   p.radius = c.container->radius - c.diameter;

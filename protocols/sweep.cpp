@@ -88,6 +88,16 @@ std::string without_seed_suffix(const std::string& name) {
   return name.substr(0, at);
 }
 
+// The cases are written to another folder (DIR/cases): files a campaign names relative
+// to itself (a load phase's file) become absolute.
+void absolute_load_files(json& campaign, const fs::path& folder) {
+  if (!campaign.contains("phases") || !campaign["phases"].is_array()) return;
+  for (auto& ph : campaign["phases"])
+    if (ph.is_object() && ph.value("type", "") == "load" && ph.contains("file") && ph["file"].is_string() &&
+        fs::path(ph["file"].get<std::string>()).is_relative())
+      ph["file"] = fs::absolute(folder / ph["file"].get<std::string>()).lexically_normal().string();
+}
+
 }  // namespace
 
 bool is_sweep_document(const json& doc) { return doc.is_object() && (doc.contains("axes") || doc.contains("sweep")); }
@@ -138,6 +148,7 @@ Sweep parse_sweep(const json& doc, const std::string& file, const std::string& b
     top.fail("base", "a campaign file name or a campaign object", describe(b));
   }
   if (!base.is_object()) top.fail("base", "a campaign (a JSON object)", describe(base));
+  absolute_load_files(base, b.is_string() ? (fs::path(base_dir) / b.get<std::string>()).parent_path() : fs::path(base_dir));
   const std::string base_name = base.contains("name") && base["name"].is_string() ? base["name"].get<std::string>()
                                                                                  : s.name;
 
@@ -241,6 +252,7 @@ Sweep folder_sweep(const std::string& dir, const std::string& out_override) {
     SweepCase c;
     c.campaign = std::move(doc);
     const CampaignConfig parsed = parse_campaign(c.campaign, f.string());
+    absolute_load_files(c.campaign, f.parent_path());
     c.name = parsed.name;
     json key = c.campaign;
     for (const char* k : {"seed", "name", "output"}) key.erase(k);
@@ -271,6 +283,7 @@ Sweep load_sweep(const std::string& path, const std::string& out_override) {
     s.name = c.name;
     s.out_dir = out_override.empty() ? "runs/" + s.name + "-batch" : out_override;
     SweepCase one{c.name, c.name, json::object(), doc};
+    absolute_load_files(one.campaign, fs::path(path).parent_path());
     one.campaign["output"]["dir"] = (fs::path(s.out_dir) / c.name).string();
     s.cases.push_back(std::move(one));
     return s;

@@ -62,6 +62,22 @@ TEST(Campaign, ShippedCampaignsAreValid) {
   EXPECT_GE(n, 60u);
 }
 
+TEST(Campaign, TheWrittenCampaignIsItselfAValidCampaignThatWritesTheSame) {
+  // Every shipped campaign and study base, flat and rough, fixed and rising: the campaign
+  // as run (campaign.json, every default filled in) parses again and fills to itself.
+  size_t n = 0;
+  for (const char* dir : {"/campaigns", "/campaigns/study", "/campaigns/study-reduced/bases"})
+    for (const auto& e : std::filesystem::directory_iterator(std::string(GRANPACK_SOURCE_DIR) + dir)) {
+      if (e.path().extension() != ".json") continue;
+      const CampaignConfig first = load_campaign(e.path().string());
+      CampaignConfig again;
+      ASSERT_NO_THROW(again = parse_campaign(first.filled, "campaign.json")) << e.path() << "\n" << first.filled.dump(1);
+      EXPECT_EQ(again.filled, first.filled) << e.path();
+      ++n;
+    }
+  EXPECT_GE(n, 65u);
+}
+
 TEST(DidYouMean, SuggestsCloseKeysOnly) {
   EXPECT_EQ(did_you_mean("mu_wal", {"mu", "mu_wall", "kn"}), "mu_wall");
   EXPECT_EQ(did_you_mean("banana", {"mu", "mu_wall", "kn"}), "");

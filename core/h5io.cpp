@@ -122,6 +122,17 @@ std::vector<T> File::read(const std::string& name, size_t cols) const {
     fail(path_, "dataset " + name + " has the wrong shape (expected " +
                     (cols == 1 ? std::string("(N)") : "(N," + std::to_string(cols) + ")") + ")");
   }
+  // A dataset cannot hold more data than its file: a damaged or hostile header that
+  // declares more is refused before anything is allocated. (granpack writes no filters.)
+  hsize_t file_bytes = 0;
+  H5Fget_filesize(id_, &file_bytes);
+  const double declared = static_cast<double>(dims[0]) * static_cast<double>(cols) * sizeof(T);
+  if (declared > static_cast<double>(file_bytes)) {
+    H5Dclose(ds);
+    fail(path_, "dataset " + name + " declares " + std::to_string(static_cast<unsigned long long>(dims[0])) +
+                    " rows, more than the file's " + std::to_string(static_cast<unsigned long long>(file_bytes)) +
+                    " bytes can hold (damaged file?)");
+  }
   std::vector<T> out(static_cast<size_t>(dims[0]) * cols);
   herr_t st = H5Dread(ds, native_type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data());
   H5Dclose(ds);

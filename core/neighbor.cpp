@@ -58,10 +58,21 @@ CellGrid make_grid(const ParticleStore& p, double cell) {
   }
   g.lo = lo;
   g.cell = cell;
-  auto count = [&](double span) { return std::max(1, static_cast<int>(span / cell)); };
+  // Cells of the bounding box, but never more than a few per particle: a sphere thrown
+  // far away (or a hostile input) must not ask for memory. A dimension cut short lumps
+  // what lies beyond into its last layer of cells (coord() clamps), which keeps every
+  // pair within the cut in the same or adjacent cells: the search stays exact.
+  const double max_cells = std::max(8.0 * static_cast<double>(p.size()), 65536.0);
+  auto count = [&](double span) {
+    return static_cast<int>(std::clamp(span / cell, 1.0, std::min(max_cells, 1.0e9)));
+  };
   g.nx = count(hi.x - lo.x);
   g.ny = count(hi.y - lo.y);
   g.nz = count(hi.z - lo.z);
+  while (static_cast<double>(g.nx) * g.ny * g.nz > max_cells) {
+    int& longest = g.nz >= g.nx && g.nz >= g.ny ? g.nz : (g.ny >= g.nx ? g.ny : g.nx);
+    longest = std::max(1, longest / 2);
+  }
   return g;
 }
 

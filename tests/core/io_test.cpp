@@ -6,7 +6,10 @@
 #include <filesystem>
 #include <fstream>
 
+#include <hdf5.h>
+
 #include "core/errors.hpp"
+#include "core/h5io.hpp"
 #include "core/lammps_data.hpp"
 #include "core/snapshot.hpp"
 #include "test_scenes.hpp"
@@ -68,6 +71,29 @@ TEST(Snapshot, RoundTripKeepsEveryField) {
   EXPECT_EQ(b.step, 10);
   EXPECT_EQ(b.container_radius, 4.0);
   EXPECT_EQ(b.campaign, "{\"name\":\"t\"}");
+}
+
+TEST(Snapshot, DeclaredSizesBeyondTheFileAreRefusedBeforeAllocating) {
+  // A small file whose /particles/id declares 1e9 rows (storage never written): reading
+  // it must not try to allocate 8 GB.
+  const std::string path = temp_path("huge-declared.h5");
+  hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  hid_t lcpl = H5Pcreate(H5P_LINK_CREATE);
+  H5Pset_create_intermediate_group(lcpl, 1);
+  hsize_t dims[1] = {1000000000};
+  hid_t space = H5Screate_simple(1, dims, nullptr);
+  hid_t ds = H5Dcreate2(f, "/particles/id", H5T_NATIVE_INT64, space, lcpl, H5P_DEFAULT, H5P_DEFAULT);
+  H5Dclose(ds);
+  H5Sclose(space);
+  H5Pclose(lcpl);
+  H5Fclose(f);
+  ASSERT_LT(fs::file_size(path), 100000u);
+  try {
+    h5::File::open_read(path).read<int64_t>("/particles/id");
+    ADD_FAILURE() << "read a dataset that cannot exist";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("declares 1000000000 rows"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Snapshot, DamagedFileIsAnInputError) {

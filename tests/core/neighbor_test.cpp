@@ -49,6 +49,20 @@ TEST_P(NeighborVsBruteForce, SamePairs) {
 INSTANTIATE_TEST_SUITE_P(Scenes, NeighborVsBruteForce,
                          ::testing::Combine(::testing::Bool(), ::testing::Bool()));
 
+TEST(Neighbor, FarOutliersCostNoMemoryAndLoseNoPair) {
+  // Spheres 1e9 d and -1e9 d away from a random box: the grid stays a few cells per
+  // particle (it would have asked for ~1e18 cells) and the pairs are still exact,
+  // including a close pair among the far ones.
+  ParticleStore p = random_store(1500, 12.0, 4, false, false);
+  p.append({1, {0.0, 0.0, 1.0e9}, {}, {}, 1.0, 1.0, false});
+  p.append({2, {0.5, 0.0, 1.0e9}, {}, {}, 1.0, 1.0, false});
+  p.append({3, {-1.0e9, 3.0, -1.0e9}, {}, {}, 1.0, 1.0, false});
+  NeighborFinder f(0.3);
+  PairList l;
+  f.rebuild(p, l, true);
+  EXPECT_EQ(listed(p, l), brute_force_pairs(p, 0.3));
+}
+
 TEST(Neighbor, PairsAreIndexedByParticleInPartnerIdOrder) {
   ParticleStore p = random_store(800, 8.0, 9, false, false);
   NeighborFinder f(0.2);

@@ -828,6 +828,7 @@ json analyze(const std::vector<Snapshot>& snaps, const Options& opt) {
   r["core_particles"] = coord.particles;
   r["stress_zz"] = {{"z", sp.z}, {"sigma", sp.sigma}};
   r["force_balance"] = {{"weight", balance.weight}, {"base", balance.base}, {"wall", balance.wall},
+                        {"wall_fraction", balance.weight > 0 ? balance.wall / balance.weight : 0.0},
                         {"residual", balance.residual()}};
   r["fits"] = fits_report;
   const json contacts = contact_statistics(snaps, sc, pack.height, regions);

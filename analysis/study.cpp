@@ -35,6 +35,7 @@ const std::vector<std::pair<std::string, std::string>>& study_quantities() {
       {"coulomb_fraction_side_wall", "/zeta/saturated/side_wall/fraction_near_one"},
       {"coulomb_fraction_bulk", "/zeta/saturated/bulk/fraction_near_one"},
       {"wall_decay_length", "/wall_decay_length"},
+      {"wall_weight_fraction", "/force_balance/wall_fraction"},
       {"force_balance_residual", "/force_balance/residual"},
   };
   return q;

@@ -34,7 +34,6 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(GSL REQUIRED IMPORTED_TARGET gsl)
 find_path(RANDOM123_INCLUDE_DIR Random123/philox.h REQUIRED)
 find_path(CLI11_INCLUDE_DIR CLI/CLI.hpp REQUIRED)
-find_package(fmt REQUIRED)
 
 # The source revision recorded in every output (summary.json, HDF5 files, --version).
 find_package(Git QUIET)

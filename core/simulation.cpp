@@ -679,16 +679,6 @@ std::vector<ContactRecord> Simulation::contacts() const {
   return out;
 }
 
-void sort_contacts(std::vector<ContactRecord>& c) {
-  std::sort(c.begin(), c.end(), [](const ContactRecord& x, const ContactRecord& y) {
-    if (x.i != y.i) return x.i < y.i;
-    // walls (negative j) after the particle partners
-    const bool xw = x.j < 0, yw = y.j < 0;
-    if (xw != yw) return yw;
-    return xw ? x.j > y.j : x.j < y.j;
-  });
-}
-
 double largest_safe_timestep(const ContactParams& c, double lightest_mass) {
   const double meff = 0.5 * lightest_mass;
   const double undamped = M_PI * std::sqrt(meff / c.kn);

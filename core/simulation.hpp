@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "core/contact_record.hpp"
 #include "core/container.hpp"
 #include "core/contact_law.hpp"
 #include "core/domain.hpp"
@@ -27,17 +28,6 @@ struct SceneConfig {
   double max_overlap = 0.2;    // an overlap beyond this (over d) stops the run
 };
 
-// One contact as written to a snapshot (j = -1 side wall, -2 base).
-struct ContactRecord {
-  int64_t i, j;
-  Vec3 force_normal, force_tangential, point, shear;
-};
-
-// Snapshot order: by i, then particle partners by id, then side wall, then base.
-void sort_contacts(std::vector<ContactRecord>& c);
-
-constexpr int64_t kSideWallId = -1;
-constexpr int64_t kBaseId = -2;
 
 // Energy bookkeeping since the particles were loaded or the campaign began: the work of
 // all forces integrated by the trapezoidal rule over the steps, with gravity's and

@@ -9,6 +9,7 @@
 #include "core/errors.hpp"
 #include "core/fsync.hpp"
 #include "core/h5io.hpp"
+#include "core/simulation.hpp"
 #include "granpack/version.hpp"
 
 namespace granpack {
@@ -187,6 +188,16 @@ Snapshot read_snapshot(const std::string& path) {
   if (f.has_attr("mu_wall")) s.mu_wall = f.attr_double("mu_wall");
   if (f.has_attr("phase")) s.phase = f.attr_string("phase");
   return s;
+}
+
+void sort_contacts(std::vector<ContactRecord>& c) {
+  std::sort(c.begin(), c.end(), [](const ContactRecord& x, const ContactRecord& y) {
+    if (x.i != y.i) return x.i < y.i;
+    // walls (negative j) after the particle partners
+    const bool xw = x.j < 0, yw = y.j < 0;
+    if (xw != yw) return yw;
+    return xw ? x.j > y.j : x.j < y.j;
+  });
 }
 
 }  // namespace granpack

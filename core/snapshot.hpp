@@ -4,10 +4,12 @@
 #include <string>
 #include <vector>
 
+#include "core/contact_record.hpp"
 #include "core/particles.hpp"
-#include "core/simulation.hpp"
 
 namespace granpack {
+
+class Simulation;
 
 constexpr int64_t kSnapshotFormatVersion = 1;
 

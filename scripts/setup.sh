@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 
 PACKAGES=(build-essential cmake ninja-build pkg-config
           libtbb-dev libhdf5-dev hdf5-tools libopenmpi-dev openmpi-bin
-          nlohmann-json3-dev libgtest-dev libcli11-dev libfmt-dev librandom123-dev libgsl-dev zlib1g-dev
+          nlohmann-json3-dev libgtest-dev libcli11-dev librandom123-dev libgsl-dev zlib1g-dev
           gnuplot-nox)
 
 if [[ "${GRANPACK_NO_INSTALL:-0}" != 1 ]]; then

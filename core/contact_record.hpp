@@ -1,0 +1,23 @@
+#pragma once
+// One contact as a snapshot stores it, and the ids that stand for the walls: what the
+// analysis needs of contacts without the integrator, the step graph or MPI.
+#include <cstdint>
+#include <vector>
+
+#include "core/vec3.hpp"
+
+namespace granpack {
+
+// j = kSideWallId for the side wall, kBaseId for the flat base, else a particle id.
+struct ContactRecord {
+  int64_t i, j;
+  Vec3 force_normal, force_tangential, point, shear;
+};
+
+constexpr int64_t kSideWallId = -1;
+constexpr int64_t kBaseId = -2;
+
+// Snapshot order: by i, then particle partners by id, then side wall, then base.
+void sort_contacts(std::vector<ContactRecord>& c);
+
+}  // namespace granpack

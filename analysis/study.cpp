@@ -30,6 +30,7 @@ const std::vector<std::pair<std::string, std::string>>& study_quantities() {
       {"vanel_clement_a", "/fits/vanel_clement/a"},
       {"vanel_clement_l", "/fits/vanel_clement/l"},
       {"vanel_clement_kappa", "/fits/vanel_clement/kappa"},
+      {"vanel_clement_kappa_mu_eff", "/fits/vanel_clement/kappa_mu_eff"},
       {"saturation_depth_over_R", "/fits/saturation_depth_over_R"},
       {"sigma_saturation", "/fits/sigma_saturation"},
       {"coulomb_fraction_side_wall", "/zeta/saturated/side_wall/fraction_near_one"},

@@ -224,9 +224,10 @@ void write_study_summary(const json& summary, const std::vector<CaseResult>& cas
     out << "# index phi_core_mean phi_core_std kappa_vc_mean kappa_vc_std mu_wall group\n";
     size_t k = 0;
     for (const auto& g : summary["groups"]) {
+      // A quantity no seed measured (an untrusted fit) is NaN: gnuplot leaves it out.
       auto val = [&](const char* q, const char* f) {
         const auto& v = g[q][f];
-        return v.is_number() ? v.get<double>() : 0.0;
+        return v.is_number() ? v.get<double>() : (std::string(f) == "std" ? 0.0 : NAN);
       };
       // Every group's wall friction, swept or not, from its reports.
       const double mu_wall = g["mu_wall"]["mean"].is_number() ? g["mu_wall"]["mean"].get<double>() : -1.0;
@@ -235,13 +236,14 @@ void write_study_summary(const json& summary, const std::vector<CaseResult>& cas
           << g["group"].get<std::string>() << "\n";
     }
   }
-  std::string gp = "set terminal pngcairo size 1000,650 font 'Sans,12'\nset grid\n";
+  std::string gp = "set terminal pngcairo size 1000,650 font 'Sans,12'\nset grid\nset datafile missing 'nan'\n";
   gp += "set output 'phi_core.png'\nset title 'Core packing fraction by case (mean and seed spread)'\n"
         "set ylabel '{/Symbol f}_{core}'\nset xtics rotate by -30 noenhanced\nunset key\nset offsets 0.5,0.5,0,0\n"
         "plot 'groups.dat' u 1:2:3:xtic(7) w yerrorbars pt 7 ps 1.2 lw 2\n";
   gp += "set output 'kappa_mu_wall.png'\nset title '{/Symbol k} = R/(2 {/Symbol m}_w l) of the Vanel-Clement fit'\n"
         "set xlabel '{/Symbol m}_w'\nset ylabel '{/Symbol k}'\nset xtics norotate\nset xtics auto\nset offsets 0.1,0.1,0,0\n"
-        "plot 'groups.dat' u ($6 >= 0 ? $6 : 1/0):4:5 w yerrorbars pt 7 ps 1.2 lw 2\n"
+        "plot 'groups.dat' u ($6 >= 0 ? $6 : 1/0):4:5 w yerrorbars pt 7 ps 1.2 lw 2, "
+        "'' u ($6 >= 0 ? $6 : 1/0):4:7 w labels left offset 1,0 font ',9' noenhanced\n"
         "set offsets 0,0,0,0\n";
   std::string stress_plot, pf_plot, zeta_plot;
   for (size_t k = 0; k < groups.size(); ++k) {

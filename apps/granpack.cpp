@@ -72,13 +72,16 @@ CampaignConfig campaign_with_overrides(const std::string& file, const std::vecto
   return parse_campaign(doc, file + " (with --set)");
 }
 
-int cmd_run(const std::string& file, std::string out, int threads, bool resume, const std::vector<std::string>& sets) {
+int cmd_run(const std::string& file, std::string out, int threads, bool resume, const std::vector<std::string>& sets,
+            double progress_seconds) {
   const CampaignConfig c = campaign_with_overrides(file, sets);
   Domain domain(MPI_COMM_WORLD);
   RunOptions o;
   o.out_dir = out.empty() ? c.output_dir : out;
   o.resume = resume;
   o.progress_line = isatty(STDERR_FILENO) != 0 && domain.rank() == 0;
+  // Redirected (a log, a batch job): a plain line every minute instead of the live one.
+  if (isatty(STDERR_FILENO) == 0) o.progress_every_seconds = progress_seconds;
   o.domain = &domain;
   const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   o.threads = threads > 0 ? threads : std::max(1, cores / domain.size());
@@ -209,6 +212,10 @@ int run_main(int argc, char** argv) {
   run->add_option("--out", out, "output directory (default: the campaign's output.dir)");
   run->add_option("--threads", threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
   run->add_flag("--resume", resume, "continue from the newest valid checkpoint in the output directory");
+  double progress_seconds = 60.0;
+  run->add_option("--progress-every", progress_seconds,
+                  "seconds between plain progress lines when stderr is not a terminal (0: none; default 60)")
+      ->check(CLI::Range(0.0, 1e6));
   std::vector<std::string> sets;
   run->add_option("--set", sets, "override one campaign key: KEY=VALUE, KEY a dotted path (contact.mu_wall=2.0)")
       ->take_all();
@@ -242,7 +249,7 @@ int run_main(int argc, char** argv) {
     return rc == 0 ? 0 : 2;
   }
   try {
-    if (*run) return cmd_run(campaign, out, threads, resume, sets);
+    if (*run) return cmd_run(campaign, out, threads, resume, sets, progress_seconds);
     if (*validate) return cmd_validate(campaign);
     if (*batch) return cmd_batch(sweep, out, jobs, threads, only, summary_only, reanalyze, slurm);
     if (*analyze) return cmd_analyze(snapshots, out);

@@ -187,6 +187,10 @@ class Runner {
       if (o_.progress_line && Clock::now() - last_progress > std::chrono::milliseconds(500)) {
         progress_line(ph, ctx, start_step);
         last_progress = Clock::now();
+      } else if (!o_.progress_line && o_.progress_every_seconds > 0 && root_ &&
+                 std::chrono::duration<double>(Clock::now() - last_progress).count() >= o_.progress_every_seconds) {
+        plain_progress_line(ph, ctx, start_step);
+        last_progress = Clock::now();
       }
     }
     PhaseResult result;
@@ -351,6 +355,20 @@ class Runner {
     s << "  " << static_cast<long>(rate) << " steps/s";
     if (f > 0.0 && f < 1.0) s << "  ~" << static_cast<long>((1.0 - f) / f * (steps_done / rate)) << " s left";
     s << "   ";
+    std::fprintf(stderr, "%s", s.str().c_str());
+    std::fflush(stderr);
+  }
+  // For a log or a batch job: one line at a time, rank 0 only, from what this rank knows
+  // (under MPI the phase's own figures would need the other ranks, so they are left out).
+  void plain_progress_line(const Phase& ph, const PhaseContext& ctx, int64_t start_step) {
+    const double wall = wall_seconds();
+    const double steps_done = static_cast<double>(sim_.step_count() - start_step);
+    const double rate = steps_done / std::max(1e-9, wall - phase_wall_start());
+    std::ostringstream s;
+    s << "granpack: [" << phase_index_ + 1 << "/" << c_.phases.size() << " " << ph.label() << "] step "
+      << sim_.step_count() << ", t = " << sim_.time() << " tau";
+    if (!sim_.parallel()) s << ", " << ph.progress(ctx);
+    s << ", " << static_cast<long>(rate) << " steps/s, " << static_cast<long>(wall) << " s so far\n";
     std::fprintf(stderr, "%s", s.str().c_str());
     std::fflush(stderr);
   }

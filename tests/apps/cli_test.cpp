@@ -123,6 +123,18 @@ TEST(Cli, VersionAndSetOverridesRecordedInTheOutputs) {
   EXPECT_NE(form.output.find("expected KEY=VALUE"), std::string::npos) << form.output;
 }
 
+TEST(Cli, RedirectedOutputGetsPlainProgressLines) {
+  const std::string out = temp("progress");
+  fs::remove_all(out);
+  const auto c = write("progress.json", R"({"name":"progress","container":{"radius":3.0},"phases":[
+    {"type":"pour","mode":"fixed","count":20,"height":10.0,"fill_fraction":0.3},{"type":"run","steps":40000}],
+    "checkpoint":{"every_steps":0}})");
+  const auto r = test::run_granpack({"run", c, "--out", out, "--threads", "1", "--progress-every", "0.05"});
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("granpack: [2/2 run] step "), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find('\r'), std::string::npos) << "no terminal line in a log";
+}
+
 TEST(Cli, RelaxTimeLimitExitsFourAfterWritingItsOutputs) {
   const std::string out = temp("relax4");
   fs::remove_all(out);

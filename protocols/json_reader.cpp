@@ -211,7 +211,8 @@ json parse_json_text(const std::string& text, const std::string& file) {
   };
   json doc;
   try {
-    doc = json::parse(text, check);
+    // Comments (// and /* */) are allowed: campaign files are edited by hand.
+    doc = json::parse(text, check, true, true);
   } catch (const json::exception& e) {
     if (!problem.empty()) throw InputError(file + ": " + problem);
     throw InputError(file + ": not valid JSON: " + e.what());

@@ -71,7 +71,7 @@ std::shared_ptr<Phase> make_measure_phase(ObjectReader& in, const CampaignConfig
   analysis::Options opt;
   // Unset: the base region is chosen from the stress profile; the key overrides it.
   if (in.has("bottom_exclusion")) opt.bottom_exclusion = in.non_negative("bottom_exclusion", std::nullopt);
-  opt.plots = in.string("plots", "png") != "none";
+  opt.plots = in.choice("plots", "png", {"png", "none"}) == "png";
   in.finish({"type"});
   return std::make_shared<MeasurePhase>(name, opt);
 }

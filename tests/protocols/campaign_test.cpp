@@ -78,6 +78,18 @@ TEST(Campaign, TheWrittenCampaignIsItselfAValidCampaignThatWritesTheSame) {
   EXPECT_GE(n, 65u);
 }
 
+TEST(Campaign, CommentsAreAllowed) {
+  const json doc = parse_json_text(R"({
+    // a pour into a narrow silo
+    "name": "commented", /* the seed of every draw */ "seed": 2,
+    "container": {"radius": 3.0},
+    "phases": [{"type": "measure", "name": "final"}]  // nothing else
+  })", "commented.json");
+  const CampaignConfig c = parse_campaign(doc, "commented.json");
+  EXPECT_EQ(c.name, "commented");
+  EXPECT_EQ(c.seed, 2u);
+}
+
 TEST(DidYouMean, SuggestsCloseKeysOnly) {
   EXPECT_EQ(did_you_mean("mu_wal", {"mu", "mu_wall", "kn"}), "mu_wall");
   EXPECT_EQ(did_you_mean("banana", {"mu", "mu_wall", "kn"}), "");

@@ -3,6 +3,7 @@
 
 #include "campaign_helpers.hpp"
 #include "core/errors.hpp"
+#include "protocols/sweep.hpp"
 
 namespace granpack {
 namespace {
@@ -51,31 +52,35 @@ TEST(Campaign, PhasesKeepTheirOrder) {
   EXPECT_EQ(c.filled["phases"][1]["max_time"], 500.0);
 }
 
+// Every campaign the project ships: the small ones, the bases of the reduced study, and
+// each case of the study's sweeps (full-size and reduced).
+// (document, the file it stands for: relative paths inside resolve against its folder)
+std::vector<std::pair<json, std::string>> shipped_campaigns() {
+  std::vector<std::pair<json, std::string>> out;
+  const std::string root = GRANPACK_SOURCE_DIR;
+  for (const char* dir : {"/campaigns", "/campaigns/study-reduced/bases"})
+    for (const auto& e : std::filesystem::directory_iterator(root + dir))
+      if (e.path().extension() == ".json") out.emplace_back(read_json_file(e.path().string()), e.path().string());
+  for (const char* dir : {"/campaigns/study", "/campaigns/study-reduced"})
+    for (const auto& c : load_sweep(root + dir).cases) out.emplace_back(c.campaign, c.name + ".json");
+  return out;
+}
+
 TEST(Campaign, ShippedCampaignsAreValid) {
-  size_t n = 0;
-  for (const char* dir : {"/campaigns", "/campaigns/study"})
-    for (const auto& e : std::filesystem::directory_iterator(std::string(GRANPACK_SOURCE_DIR) + dir)) {
-      if (e.path().extension() != ".json") continue;
-      EXPECT_NO_THROW(load_campaign(e.path().string())) << e.path();
-      ++n;
-    }
-  EXPECT_GE(n, 60u);
+  const auto all = shipped_campaigns();
+  for (const auto& [doc, file] : all) EXPECT_NO_THROW(parse_campaign(doc, file)) << file;
+  EXPECT_GE(all.size(), 100u);  // 7 small, 4 bases, 63 full-size and 30 reduced cases
 }
 
 TEST(Campaign, TheWrittenCampaignIsItselfAValidCampaignThatWritesTheSame) {
   // Every shipped campaign and study base, flat and rough, fixed and rising: the campaign
   // as run (campaign.json, every default filled in) parses again and fills to itself.
-  size_t n = 0;
-  for (const char* dir : {"/campaigns", "/campaigns/study", "/campaigns/study-reduced/bases"})
-    for (const auto& e : std::filesystem::directory_iterator(std::string(GRANPACK_SOURCE_DIR) + dir)) {
-      if (e.path().extension() != ".json") continue;
-      const CampaignConfig first = load_campaign(e.path().string());
-      CampaignConfig again;
-      ASSERT_NO_THROW(again = parse_campaign(first.filled, "campaign.json")) << e.path() << "\n" << first.filled.dump(1);
-      EXPECT_EQ(again.filled, first.filled) << e.path();
-      ++n;
-    }
-  EXPECT_GE(n, 65u);
+  for (const auto& [doc, file] : shipped_campaigns()) {
+    const CampaignConfig first = parse_campaign(doc, file);
+    CampaignConfig again;
+    ASSERT_NO_THROW(again = parse_campaign(first.filled, "campaign.json")) << first.filled.dump(1);
+    EXPECT_EQ(again.filled, first.filled) << first.name;
+  }
 }
 
 TEST(Campaign, CommentsAreAllowed) {

@@ -106,7 +106,7 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
     } else {
       gp += "plot 'stress.dat' u 1:2 w lp pt 7 ps 0.8 t 'simulation'\n";
     }
-    gp += "set output 'phi_radial.png'\nset xlabel 'r  [d]'\nset ylabel 'phi(r)'\nunset key\n"
+    gp += "set output 'phi_radial.png'\nset xlabel 'r  [d]'\nset ylabel '{/Symbol f}(r)'\nunset key\n"
           "plot 'phi_radial.dat' u 1:2 w l lw 2\n";
     gp += "set output 'force_distributions.png'\nset logscale y\nset xlabel 'f = F / <F>'\nset ylabel 'P(f)'\n"
           "set key right top\nset yrange [1e-4:*]\n"
@@ -115,12 +115,12 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
           "'pfn_base.dat' u 1:($2>0?$2:1/0) w lp pt 9 ps 0.6 t 'f_n base', "
           "'pft_bulk.dat' u 1:($2>0?$2:1/0) w l dt 2 t 'f_t bulk', "
           "'pft_side_wall.dat' u 1:($2>0?$2:1/0) w l dt 2 t 'f_t side wall'\n";
-    gp += "unset logscale y\nset yrange [0:1.05]\nset output 'zeta.png'\nset xlabel 'zeta = F_t / (mu F_n)'\n"
-          "set ylabel 'P(zeta) / max'\nset key left top\n"
+    gp += "unset logscale y\nset yrange [0:1.05]\nset output 'zeta.png'\nset xrange [0:1.02]\nset xlabel '{/Symbol z} = F_t / ({/Symbol m} F_n)'\n"
+          "set ylabel 'P({/Symbol z}) / max'\nset key right top\n"
           "plot 'zeta_saturated_bulk.dat' w l lw 2 t 'bulk, depth-independent', "
           "'zeta_saturated_side_wall.dat' w l lw 2 t 'side wall, depth-independent', "
-          "'zeta_hydrostatic_bulk.dat' w l dt 2 lw 2 t 'bulk, top', "
-          "'zeta_hydrostatic_side_wall.dat' w l dt 2 lw 2 t 'side wall, top'\n";
+          "'zeta_hydrostatic_bulk.dat' w l dt 2 lw 2 t 'bulk, hydrostatic (above a)', "
+          "'zeta_hydrostatic_side_wall.dat' w l dt 2 lw 2 t 'side wall, hydrostatic (above a)'\n";
     r["plots"] = run_gnuplot(dir, gp) ? json::array({"stress.png", "phi_radial.png", "force_distributions.png", "zeta.png"})
                                       : json("failed: see gnuplot.log");
   }

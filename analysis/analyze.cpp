@@ -508,11 +508,32 @@ std::string distrust(const StressFits& f, bool converged, const Estimate& l, dou
   return "";
 }
 
+// One fit's entry: its parameters (the first is the length l) with their errors, kappa
+// from l (with mu_w and with min(mu, mu_w)), chi2, `trusted`; when `why` says the fit is
+// not to be trusted, the parameters are null, with the reason and the raw numbers.
+json fit_entry(const std::vector<std::pair<std::string, Estimate>>& params, double chi2, const std::string& why,
+               const Scene& sc) {
+  const bool trusted = why.empty();
+  auto shown = [&](double v) { return trusted ? number_or_null(v) : json(nullptr); };
+  const Estimate& l = params.front().second;
+  auto kappa = [&](double mu) { return mu > 0 && l.value > 0 ? sc.R / (2.0 * mu * l.value) : kNaN; };
+  json j, estimate;
+  for (const auto& [name, e] : params) {
+    j[name] = shown(e.value);
+    j[name + "_error"] = shown(e.error);
+    estimate[name] = e.value;
+  }
+  j["kappa"] = shown(kappa(sc.mu_wall));
+  j["kappa_error"] = shown(kappa(sc.mu_wall) * l.error / l.value);
+  j["kappa_mu_eff"] = shown(kappa(std::min(sc.mu, sc.mu_wall)));
+  j["chi2"] = chi2;
+  j["trusted"] = trusted;
+  if (!trusted) j["reason"] = why, j["estimate"] = estimate;
+  return j;
+}
+
 json fits_json(const StressFits& f, const Scene& sc) {
   json fits;
-  const double mu_eff = std::min(sc.mu, sc.mu_wall);
-  auto kappa = [&](double l, double mu) { return mu > 0 && l > 0 ? sc.R / (2.0 * mu * l) : kNaN; };
-  auto kappa_error = [&](const Estimate& l, double mu) { return kappa(l.value, mu) * l.error / l.value; };
   fits["base_region_height"] = f.base_region;
   fits["base_region_from"] = f.base_region_from_data ? "profile" : "bottom_exclusion";
   fits["bottom_exclusion"] = f.base_region;
@@ -538,48 +559,18 @@ json fits_json(const StressFits& f, const Scene& sc) {
   {
     // Its length is the asymptote itself: only a depth-independent bottom measures it.
     const Estimate l{f.janssen.l, f.sat.error / f.rho_g};
-    const std::string why = f.saturated ? distrust(f, true, l) : f.note;
-    json j = {{"l", why.empty() ? json(l.value) : json(nullptr)},
-              {"l_error", why.empty() ? number_or_null(l.error) : json(nullptr)},
-              {"kappa", why.empty() ? number_or_null(kappa(l.value, sc.mu_wall)) : json(nullptr)},
-              {"kappa_error", why.empty() ? number_or_null(kappa_error(l, sc.mu_wall)) : json(nullptr)},
-              {"kappa_mu_eff", why.empty() ? number_or_null(kappa(l.value, mu_eff)) : json(nullptr)},
-              {"chi2", f.janssen.chi2},
-              {"trusted", why.empty()}};
-    if (!why.empty()) j["reason"] = why, j["estimate"] = {{"l", l.value}};
-    fits["janssen"] = j;
+    fits["janssen"] = fit_entry({{"l", l}}, f.janssen.chi2, f.saturated ? distrust(f, true, l) : f.note, sc);
   }
   {
     // lbar is the asymptote: as for Janssen, only a depth-independent bottom sets it.
     const auto& m = f.modified;
-    const std::string why = f.saturated ? distrust(f, m.converged, m.l) : f.note;
-    json j = {{"l", why.empty() ? json(m.l.value) : json(nullptr)},
-              {"l_error", why.empty() ? number_or_null(m.l.error) : json(nullptr)},
-              {"lbar", why.empty() ? json(m.lbar) : json(nullptr)},
-              {"lbar_error", why.empty() ? number_or_null(f.sat.error / f.rho_g) : json(nullptr)},
-              {"kappa", why.empty() ? number_or_null(kappa(m.l.value, sc.mu_wall)) : json(nullptr)},
-              {"kappa_error", why.empty() ? number_or_null(kappa_error(m.l, sc.mu_wall)) : json(nullptr)},
-              {"kappa_mu_eff", why.empty() ? number_or_null(kappa(m.l.value, mu_eff)) : json(nullptr)},
-              {"chi2", m.chi2},
-              {"trusted", why.empty()}};
-    if (!why.empty()) j["reason"] = why, j["estimate"] = {{"l", m.l.value}, {"lbar", m.lbar}};
-    fits["modified_janssen"] = j;
+    fits["modified_janssen"] = fit_entry({{"l", m.l}, {"lbar", {m.lbar, f.sat.error / f.rho_g}}}, m.chi2,
+                                         f.saturated ? distrust(f, m.converged, m.l) : f.note, sc);
   }
   {
     const auto& v = f.vanel;
-    const std::string why = distrust(f, v.converged, v.l, v.a.value);
-    json j = {{"l", why.empty() ? json(v.l.value) : json(nullptr)},
-              {"l_error", why.empty() ? number_or_null(v.l.error) : json(nullptr)},
-              {"a", why.empty() ? json(v.a.value) : json(nullptr)},
-              {"a_error", why.empty() ? number_or_null(v.a.error) : json(nullptr)},
-              {"a_at_bound", v.a_at_bound},
-              {"kappa", why.empty() ? number_or_null(kappa(v.l.value, sc.mu_wall)) : json(nullptr)},
-              {"kappa_error", why.empty() ? number_or_null(kappa_error(v.l, sc.mu_wall)) : json(nullptr)},
-              {"kappa_mu_eff", why.empty() ? number_or_null(kappa(v.l.value, mu_eff)) : json(nullptr)},
-              {"chi2", v.chi2},
-              {"trusted", why.empty()}};
-    if (!why.empty()) j["reason"] = why, j["estimate"] = {{"l", v.l.value}, {"a", v.a.value}};
-    fits["vanel_clement"] = j;
+    fits["vanel_clement"] = fit_entry({{"l", v.l}, {"a", v.a}}, v.chi2, distrust(f, v.converged, v.l, v.a.value), sc);
+    fits["vanel_clement"]["a_at_bound"] = v.a_at_bound;
   }
   // Where the stress saturates: the depth at which the fitted curve reaches 95 % of its
   // asymptote (the depth-independent region, where P(zeta) is measured, from 90 %). The

@@ -160,15 +160,13 @@ class BatchRun {
     if (code) e["exit_code"] = *code;
     if (status == "running") e["attempts"] = e["attempts"].get<int>() + 1;
     e["wall_seconds"] = e["wall_seconds"].get<double>() + seconds;
-    // Several batches for one folder (job-array tasks) each own their cases' entries.
-    if (!o_.only_case || is_selected(k)) {
-      json doc = {{"sweep", s_.name}, {"file", s_.file}, {"jobs", o_.jobs}, {"threads", o_.threads}, {"cases", status_}};
-      if (o_.only_case) {
-        write_file_atomically((dir_ / "logs" / (s_.cases[k].name + ".status.json")).string(), e.dump(2) + "\n");
-        return;
-      }
-      write_file_atomically((dir_ / "batch.json").string(), doc.dump(2) + "\n");
+    // A job-array task (--case) owns its case's entry only: many of them share the folder.
+    if (o_.only_case) {
+      write_file_atomically((dir_ / "logs" / (s_.cases[k].name + ".status.json")).string(), e.dump(2) + "\n");
+      return;
     }
+    const json doc = {{"sweep", s_.name}, {"file", s_.file}, {"jobs", o_.jobs}, {"threads", o_.threads}, {"cases", status_}};
+    write_file_atomically((dir_ / "batch.json").string(), doc.dump(2) + "\n");
   }
 
   pid_t spawn(size_t k) {

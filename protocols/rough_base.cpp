@@ -41,7 +41,6 @@ std::vector<ParticleStore::NewParticle> settle_rough_layer(const CampaignConfig&
   // quickly; the frozen layer's roughness is its geometry, friction acts on top of it.
   scene.contact.mu = scene.contact.mu_wall = 0.0;
   Simulation sim(scene, std::move(loose));
-  sim.set_drag(kSettleDrag);
   const auto chunk = std::max<int64_t>(1, static_cast<int64_t>(std::lround(0.5 / scene.dt)));
   while (sim.time() < kMaxSettleTime) {
     sim.step(chunk);

@@ -5,6 +5,7 @@
 // failed the run's guards long before). Used where a sum steers the run (the relax
 // threshold), so that the trajectory cannot depend on how the sum was split.
 #include <cmath>
+#include <cstdint>
 
 namespace granpack {
 
@@ -12,7 +13,11 @@ class ExactSum {
  public:
   void add(double x) {
     const double scaled = std::nearbyint(std::fmax(std::fmin(x, kLimit), -kLimit) * kScale);
-    acc_ += static_cast<__int128>(scaled);
+    // Terms below 2^63 once scaled (below 0.5 before: a particle's kinetic energy in any
+    // settled or slow scene) convert in one instruction; the rest through the 128-bit
+    // conversion of the runtime library. Both give the same integer.
+    if (std::fabs(scaled) < kInt64Range) acc_ += static_cast<int64_t>(scaled);
+    else acc_ += static_cast<__int128>(scaled);
   }
   ExactSum& operator+=(const ExactSum& o) {
     acc_ += o.acc_;
@@ -23,6 +28,7 @@ class ExactSum {
  private:
   static constexpr double kScale = 18446744073709551616.0;  // 2^64
   static constexpr double kLimit = 4.6e18;                   // below 2^62
+  static constexpr double kInt64Range = 9223372036854775808.0;  // 2^63
   __int128 acc_ = 0;
 };
 

@@ -72,6 +72,22 @@ TEST(Determinism, StorageOrderDoesNotChangeTheTrajectory) {
   EXPECT_EQ(a.kinetic_energy(), b.kinetic_energy());
 }
 
+TEST(ExactSum, TermsEitherSideOfTheOneInstructionRangeSumExactly) {
+  // Scaled terms below 2^63 take the 64-bit conversion, larger ones the 128-bit one; the
+  // integers must be the same, so the sum equals the one taken wholly in 128 bits.
+  const double terms[] = {0.49999999999999994, 0.5, 0.5000000000000001, 1e-300, 3.75, -0.25, 1e6, -2.5e12, 1e-9};
+  ExactSum sum;
+  __int128 wide = 0;
+  for (double x : terms) {
+    sum.add(x);
+    wide += static_cast<__int128>(std::nearbyint(x * 18446744073709551616.0));
+  }
+  EXPECT_EQ(sum.value(), static_cast<double>(wide) / 18446744073709551616.0);
+  ExactSum reversed;
+  for (int k = 8; k >= 0; --k) reversed.add(terms[k]);
+  EXPECT_EQ(sum.value(), reversed.value());
+}
+
 TEST(ExactSum, AnyGroupingGivesTheSameBits) {
   std::vector<double> v;
   for (int k = 0; k < 1000; ++k) v.push_back(std::pow(1.37, k % 60) * 1e-9 * (k % 7 + 1));

@@ -6,6 +6,7 @@
 //   granpack batch SWEEP.json|DIR [--out DIR] [--jobs K] [--threads T] [--case C]
 //                  [--summary-only] [--reanalyze] [--emit-slurm FILE]
 //   granpack info FILE.h5
+//   granpack convert IN OUT
 #include <tbb/global_control.h>
 #include <tbb/task_arena.h>
 #include <unistd.h>
@@ -21,6 +22,7 @@
 #include "core/domain.hpp"
 #include "core/errors.hpp"
 #include "core/h5io.hpp"
+#include "core/lammps_data.hpp"
 #include "core/snapshot.hpp"
 #include "core/fsync.hpp"
 #include "granpack/version.hpp"
@@ -134,6 +136,44 @@ int cmd_analyze(const std::vector<std::string>& files, std::string out) {
   return 0;
 }
 
+// The kind of a file named on the command line, by its extension.
+enum class FileKind { snapshot, lammps_data, lammps_dump, unknown };
+FileKind kind_of(const std::string& path) {
+  const std::string ext = fs::path(path).extension().string();
+  if (ext == ".h5" || ext == ".hdf5") return FileKind::snapshot;
+  if (ext == ".data" || ext == ".lmp") return FileKind::lammps_data;
+  if (ext == ".dump" || ext == ".lammpstrj") return FileKind::lammps_dump;
+  return FileKind::unknown;
+}
+
+// convert: between snapshots and LAMMPS data or dump files, by extension.
+int cmd_convert(const std::string& in, const std::string& out) {
+  const FileKind from = kind_of(in), to = kind_of(out);
+  const char* known = "(.h5 snapshot, .data LAMMPS data file, .dump or .lammpstrj LAMMPS dump)";
+  if (from == FileKind::unknown) throw InputError(in + ": unknown file kind " + known);
+  if (to == FileKind::unknown) throw InputError(out + ": unknown file kind " + known);
+  if (from == to) throw InputError(in + " and " + out + " are of the same kind: nothing to convert");
+  Snapshot s;
+  if (from == FileKind::snapshot) {
+    s = read_snapshot(in);
+  } else {
+    LammpsData d = from == FileKind::lammps_data ? read_lammps_data(in) : read_lammps_dump(in);
+    s.particles = std::move(d.particles);
+    s.step = d.timestep;
+    s.phase = "convert";
+  }
+  if (to == FileKind::snapshot) {
+    write_snapshot(out, s);
+  } else {
+    const LammpsBox box = box_around(s.particles, s.container_radius);
+    if (to == FileKind::lammps_data) write_lammps_data(out, s.particles, box, static_cast<long>(s.step));
+    else write_lammps_dump(out, s.particles, box, static_cast<long>(s.step));
+  }
+  std::printf("%s: %zu particles from %s%s\n", out.c_str(), s.particles.size(), in.c_str(),
+              from == FileKind::snapshot && to != FileKind::snapshot ? " (contacts are not carried)" : "");
+  return 0;
+}
+
 int cmd_info(const std::string& file) {
   auto f = h5::File::open_read(file);
   if (f.has_attr("format") && f.attr_string("format") == "granpack-checkpoint") {
@@ -238,6 +278,10 @@ int run_main(int argc, char** argv) {
   batch->add_flag("--summary-only", summary_only, "write the summary and figures of the completed cases; run nothing");
   batch->add_flag("--reanalyze", reanalyze, "analyze every completed case's snapshot again before the summary");
   batch->add_option("--emit-slurm", slurm, "write a Slurm job-array script for the sweep instead of running it");
+  std::string convert_in, convert_out;
+  auto* convert = app.add_subcommand("convert", "between snapshots and LAMMPS data or dump files (by extension)");
+  convert->add_option("in", convert_in, "file to read (.h5, .data, .dump or .lammpstrj)")->required();
+  convert->add_option("out", convert_out, "file to write (.h5, .data, .dump or .lammpstrj)")->required();
   std::string file;
   auto* info = app.add_subcommand("info", "what a checkpoint or snapshot holds");
   info->add_option("file", file, "HDF5 file")->required();
@@ -254,6 +298,7 @@ int run_main(int argc, char** argv) {
     if (*batch) return cmd_batch(sweep, out, jobs, threads, only, summary_only, reanalyze, slurm);
     if (*analyze) return cmd_analyze(snapshots, out);
     if (*info) return cmd_info(file);
+    if (*convert) return cmd_convert(convert_in, convert_out);
   } catch (const InputError& e) {
     if (MpiSession::root()) std::fprintf(stderr, "granpack: error: %s\n", e.what());
     return 2;

@@ -182,6 +182,19 @@ void File::set_attr(const std::string& name, const std::string& v) {
 }
 
 bool File::has_attr(const std::string& name) const { return H5Aexists(id_, name.c_str()) > 0; }
+void File::describe(const std::string& dataset, const std::string& units, const std::string& description) {
+  hid_t d = H5Dopen2(id_, dataset.c_str(), H5P_DEFAULT);
+  if (d < 0) fail(path_, "has no dataset " + dataset + " to describe");
+  for (const auto& [name, text] : {std::pair{"units", units}, std::pair{"description", description}}) {
+    hid_t type = H5Tcopy(H5T_C_S1);
+    H5Tset_size(type, text.size() + 1);
+    H5Tset_strpad(type, H5T_STR_NULLTERM);
+    write_attr(path_ + ":" + dataset, d, name, type, text.c_str());
+    H5Tclose(type);
+  }
+  H5Dclose(d);
+}
+
 
 namespace {
 hid_t open_attr(const std::string& path, hid_t file, const std::string& name) {

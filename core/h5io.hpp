@@ -36,6 +36,9 @@ class File {
   double attr_double(const std::string& name) const;
   std::string attr_string(const std::string& name) const;
   bool has_attr(const std::string& name) const;
+  // The `units` and `description` attributes of a written dataset (for h5py, h5dump and
+  // ParaView users; outside the content digest).
+  void describe(const std::string& dataset, const std::string& units, const std::string& description);
 
   // A CRC-32 over every dataset and attribute this handle has written or read (names,
   // shapes and bytes, in name order): a writer stores it, a reader that read the same

@@ -1,5 +1,7 @@
 #include "core/snapshot.hpp"
 
+#include <functional>
+
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
@@ -93,7 +95,27 @@ void write_particle_state(h5::File& f, const ParticleStore& p) {
   f.write("/particles/mass", p.mass);
 }
 
-void write_snapshot(const std::string& path, const Snapshot& s) {
+namespace {
+// Units of SPEC.md: lengths in sphere diameters d, masses in m, times in tau = sqrt(d/g),
+// forces in m g.
+void describe_snapshot_datasets(h5::File& f) {
+  f.describe("/particles/id", "1", "particle id (ascending)");
+  f.describe("/particles/position", "d", "centre position x, y, z");
+  f.describe("/particles/velocity", "d/tau", "translational velocity");
+  f.describe("/particles/angular_velocity", "1/tau", "angular velocity");
+  f.describe("/particles/diameter", "d", "diameter");
+  f.describe("/particles/mass", "m", "mass");
+  f.describe("/particles/frozen", "1", "1 for an immobilized particle (rough base), else 0");
+  f.describe("/contacts/i", "1", "id of the particle the forces act on");
+  f.describe("/contacts/j", "1", "id of the partner; -1 the side wall, -2 the base");
+  f.describe("/contacts/force_normal", "m g", "normal force on i");
+  f.describe("/contacts/force_tangential", "m g", "tangential (friction) force on i");
+  f.describe("/contacts/point", "d", "contact point");
+  f.describe("/contacts/shear", "d", "tangential elastic displacement s (history of the contact)");
+}
+}  // namespace
+
+void write_snapshot(const std::string& path, const Snapshot& s, const std::function<void(h5::File&)>& extra) {
   const std::string tmp = path + ".tmp";
   {
     auto f = h5::File::create(tmp);
@@ -133,6 +155,8 @@ void write_snapshot(const std::string& path, const Snapshot& s) {
     f.set_attr("phase", s.phase);
     f.set_attr("particles", static_cast<int64_t>(p.size()));
     f.set_attr("contacts", static_cast<int64_t>(m));
+    describe_snapshot_datasets(f);
+    if (extra) extra(f);
     f.flush();
   }
   fsync_path(tmp);

@@ -1,6 +1,7 @@
 #pragma once
 // Snapshots (INTERFACE.md): the particles in ascending id and every contact with its
 // forces, in an HDF5 file readable by h5py and h5dump.
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -27,8 +28,13 @@ struct Snapshot {
 
 Snapshot take_snapshot(const Simulation& sim, const std::string& campaign_json, const std::string& phase);
 
+namespace h5 {
+class File;
+}
 // Written to a temporary name, flushed, then renamed: a reader never sees a partial file.
-void write_snapshot(const std::string& path, const Snapshot& s);
+// `extra` adds datasets of its own before the file is closed (trajectory frames).
+void write_snapshot(const std::string& path, const Snapshot& s,
+                    const std::function<void(h5::File&)>& extra = {});
 Snapshot read_snapshot(const std::string& path);
 // An XDMF file beside the snapshot (same name, .xdmf) so ParaView opens it directly.
 void write_xdmf(const std::string& h5_path, const Snapshot& s);

@@ -135,11 +135,12 @@ CampaignConfig parse_campaign(const json& doc, const std::string& file) {
     auto r = top.object("output");
     c.output_dir = r.string("dir", "runs/" + c.name);
     c.log_every = r.integer("log_every_steps", 10000, 1, kMaxSteps);
+    c.trajectory_every = r.integer("trajectory_every_steps", 0, 0, kMaxSteps);
     r.finish();
     top.record_object("output", r);
   } else {
     c.output_dir = "runs/" + c.name;
-    top.record("output", {{"dir", c.output_dir}, {"log_every_steps", c.log_every}});
+    top.record("output", {{"dir", c.output_dir}, {"log_every_steps", c.log_every}, {"trajectory_every_steps", 0}});
   }
 
   top.mark_used("phases");

@@ -37,6 +37,7 @@ struct CampaignConfig {
   int64_t checkpoint_keep = 2;
   std::string output_dir;
   int64_t log_every = 10000;
+  int64_t trajectory_every = 0;  // output.trajectory_every_steps; 0: no trajectory
   std::vector<std::shared_ptr<Phase>> phases;
   json filled;  // the campaign as run, every default filled in
 

@@ -18,10 +18,12 @@
 #include "core/errors.hpp"
 #include "core/fsync.hpp"
 #include "core/random.hpp"
+#include "core/snapshot.hpp"
 #include "granpack/version.hpp"
 #include "protocols/insertion.hpp"
 #include "protocols/rough_base.hpp"
 #include "protocols/phase.hpp"
+#include "protocols/trajectory.hpp"
 
 namespace granpack {
 
@@ -41,7 +43,8 @@ class Runner {
   Runner(const CampaignConfig& c, const RunOptions& o)
       : c_(c), o_(o), sim_(c.scene(), ParticleStore{}, o.domain),
         root_(!o.domain || o.domain->rank() == 0),
-        store_((fs::path(o.out_dir) / "checkpoints").string(), static_cast<int>(c.checkpoint_keep)) {
+        store_((fs::path(o.out_dir) / "checkpoints").string(), static_cast<int>(c.checkpoint_keep)),
+        trajectory_(o.out_dir, c.trajectory_every) {
     if (sim_.parallel()) o_.progress_line = false;  // its figures would need collectives at random times
   }
 
@@ -73,7 +76,10 @@ class Runner {
         timed_out_ = runner.at("relax_timed_out");
         restored_entry_ = runner.at("current");
         resumed_mid_phase = true;
-        on_root([&] { trim_log(sim_.step_count()); });
+        on_root([&] {
+          trim_log(sim_.step_count());
+          trajectory_.resume_at(sim_.step_count());
+        });
         note("resumed from the checkpoint at step " + std::to_string(sim_.step_count()) + " (phase " +
              std::to_string(first_phase) + ", " + c_.phases[first_phase]->label() + ")");
       } else {
@@ -83,6 +89,7 @@ class Runner {
     if (!resumed_mid_phase) {
       std::error_code ec;
       if (root_) fs::remove(fs::path(o_.out_dir) / "log.jsonl", ec);  // rank 0 alone owns the files
+      on_root([&] { trajectory_.start_fresh(); });
       if (c_.container && c_.container->rough) {
         sim_.insert(settle_rough_layer(c_));
         note("rough base: " + std::to_string(sim_.global_particle_count()) + " frozen particles up to z = " +
@@ -135,6 +142,16 @@ class Runner {
     else f();
   }
 
+  // Every rank takes part in gathering the frame; rank 0 writes it once the checkpoint
+  // writer is idle (one thread on HDF5 at a time).
+  void write_trajectory_frame() {
+    const Snapshot snap = take_snapshot(sim_, c_.filled.dump(), "trajectory");
+    on_root([&] {
+      store_.drain();
+      trajectory_.write(snap);
+    });
+  }
+
   double wall_seconds() const {
     return wall_before_ + std::chrono::duration<double>(Clock::now() - start_).count();
   }
@@ -184,6 +201,7 @@ class Runner {
         entry["particle_steps"] = particle_steps_phase_;
         checkpoint(ph, entry);
       }
+      if (trajectory_.due(step)) write_trajectory_frame();
       if (o_.progress_line && Clock::now() - last_progress > std::chrono::milliseconds(500)) {
         progress_line(ph, ctx, start_step);
         last_progress = Clock::now();
@@ -450,6 +468,7 @@ class Runner {
   bool root_ = true;
   int64_t particles_now_ = 0;
   CheckpointStore store_;
+  TrajectoryWriter trajectory_;
   std::ofstream log_;
   Clock::time_point start_;
   double wall_before_ = 0;

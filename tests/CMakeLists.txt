@@ -31,5 +31,5 @@ granpack_test(analysis_tests
   SOURCES analysis/geometry_test.cpp analysis/fits_test.cpp analysis/analyze_test.cpp analysis/study_test.cpp
   LIBS granpack::analysis)
 granpack_test(apps_tests
-  SOURCES apps/cli_test.cpp apps/resume_test.cpp apps/mpi_test.cpp apps/batch_test.cpp
+  SOURCES apps/cli_test.cpp apps/resume_test.cpp apps/mpi_test.cpp apps/batch_test.cpp apps/trajectory_test.cpp
   LIBS granpack::protocols)

@@ -48,6 +48,17 @@ TEST(LammpsData, BadFilesGiveOneClearMessage) {
   expect_error("title\n\n1 atoms\n\nAtoms # sphere\n\n1 1 -1 1.9 0 0 0\n", "non-positive diameter");
   expect_error("title\n\n1 atoms\n\nAtoms # sphere\n\n1 1 1 1.9 0 zero 0\n", "expected 'id type diameter");
   expect_error("title\n\nAtoms # sphere\n\n1 1 1 1.9 0 0 0\n", "no 'N atoms' line");
+  // Ids the wall markers would collide with, counts that are not whole, repeated data.
+  expect_error("title\n\n1 atoms\n\nAtoms # sphere\n\n-1 1 1 1.9 0 0 0\n", "atom ids are positive");
+  expect_error("title\n\n1 atoms\n\nAtoms # sphere\n\n0 1 1 1.9 0 0 0\n", "atom ids are positive");
+  expect_error("title\n\n1.5 atoms\n\nAtoms # sphere\n\n1 1 1 1.9 0 0 0\n", "a whole number");
+  expect_error("title\n\n1e3 atoms\n\nAtoms # sphere\n\n1 1 1 1.9 0 0 0\n", "a whole number");
+  expect_error("title\n\n1 atoms\n\nAtoms # sphere\n\n1 1 1 1.9 0 0 0\n\nAtoms # sphere\n\n2 1 1 1.9 0 0 0\n",
+               "appears twice");
+  expect_error("title\n\n1 atoms\n\nAtoms # sphere\n\n1 1 1 1.9 0 0 0\n\nVelocities\n\n1 0 0 0 0 0 0\n1 1 0 0 0 0 0\n",
+               "a second velocity line");
+  expect_error("title\n\n1 atoms\n\nAtoms # sphere\n\n1 1 1 1.9 nan 0 0\n", "non-finite position");
+  expect_error("title\n\n1 atoms\n\nAtoms # sphere\n\n1 1 inf 1.9 0 0 0\n", "non-finite diameter");
   EXPECT_THROW(read_lammps_data(temp_path("missing.data")), InputError);
 }
 

@@ -22,6 +22,14 @@ namespace granpack {
 namespace fs = std::filesystem;
 
 namespace {
+// Datasets named after the container's walls (Container::wall_name): the history of each
+// particle against a wall, the wall contacts' results and touching flags.
+std::string wall_history_name(size_t w) { return std::string("/particles/wall_shear_") + Container::wall_name(w); }
+std::string wall_result_name(size_t w) { return std::string("/walls/") + Container::wall_name(w); }
+std::string wall_touching_name(size_t w) { return wall_result_name(w) + "_touching"; }
+}  // namespace
+
+namespace {
 
 // 2: the file carries the CRC-32 of its own contents (attribute content_crc32).
 constexpr int64_t kCheckpointVersion = 2;
@@ -85,19 +93,17 @@ void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
     f.write("/particles/force", flatten(p.force), 3);
     f.write("/particles/torque", flatten(p.torque), 3);
     if (p.has_frozen()) f.write("/particles/frozen", p.frozen);
-    if (p.has_wall_history()) {
-      f.write("/particles/wall_shear_side", flatten(p.wall_shear_side), 3);
-      f.write("/particles/wall_shear_base", flatten(p.wall_shear_base), 3);
-    }
+    if (p.has_wall_history())
+      for (size_t w = 0; w < kWallCount; ++w) f.write(wall_history_name(w), flatten(p.wall_shear[w]), 3);
     f.write("/pairs/i", s.pairs.i);
     f.write("/pairs/j", s.pairs.j);
     f.write("/pairs/touching", s.pairs.touching);
     f.write("/pairs/result", flatten_forces(s.pairs.result), 9);
     if (!s.pairs.shear.empty()) f.write("/pairs/shear", flatten(s.pairs.shear), 3);
-    f.write("/walls/side", flatten_forces(s.walls.side), 9);
-    f.write("/walls/base", flatten_forces(s.walls.base), 9);
-    f.write("/walls/side_touching", s.walls.side_touching);
-    f.write("/walls/base_touching", s.walls.base_touching);
+    for (size_t w = 0; w < kWallCount; ++w) {
+      f.write(wall_result_name(w), flatten_forces(s.walls.result[w]), 9);
+      f.write(wall_touching_name(w), s.walls.touching[w]);
+    }
     f.write("/neighbor/positions_at_build", flatten(s.positions_at_build), 3);
     f.set_attr("format", std::string("granpack-checkpoint"));
     f.set_attr("version", std::string(kVersionString));
@@ -149,10 +155,9 @@ Checkpoint read_checkpoint_file(const std::string& path) {
     p.enable_frozen();
     p.frozen = f.read<uint8_t>("/particles/frozen");
   }
-  if (f.exists("/particles/wall_shear_side")) {
+  if (f.exists(wall_history_name(0))) {
     p.enable_wall_history();
-    p.wall_shear_side = unflatten(f.read<double>("/particles/wall_shear_side", 3));
-    p.wall_shear_base = unflatten(f.read<double>("/particles/wall_shear_base", 3));
+    for (size_t w = 0; w < kWallCount; ++w) p.wall_shear[w] = unflatten(f.read<double>(wall_history_name(w), 3));
   }
   const size_t n = p.id.size();
   for (size_t len : {p.position.size(), p.velocity.size(), p.angular_velocity.size(), p.diameter.size(),
@@ -170,10 +175,10 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   for (size_t k = 0; k < m; ++k)
     if (s.pairs.i[k] >= n || s.pairs.j[k] >= n) throw InputError(path + ": pair index out of range");
   build_pair_entries(p, s.pairs);
-  s.walls.side = unflatten_forces(f.read<double>("/walls/side", 9));
-  s.walls.base = unflatten_forces(f.read<double>("/walls/base", 9));
-  s.walls.side_touching = f.read<uint8_t>("/walls/side_touching");
-  s.walls.base_touching = f.read<uint8_t>("/walls/base_touching");
+  for (size_t w = 0; w < kWallCount; ++w) {
+    s.walls.result[w] = unflatten_forces(f.read<double>(wall_result_name(w), 9));
+    s.walls.touching[w] = f.read<uint8_t>(wall_touching_name(w));
+  }
   s.positions_at_build = unflatten(f.read<double>("/neighbor/positions_at_build", 3));
   // Every per-particle array must cover every particle before anything indexes it.
   auto per_particle = [&](size_t len, const char* what) {
@@ -182,14 +187,11 @@ Checkpoint read_checkpoint_file(const std::string& path) {
                        " particles");
   };
   if (p.has_frozen()) per_particle(p.frozen.size(), "/particles/frozen");
-  if (p.has_wall_history()) {
-    per_particle(p.wall_shear_side.size(), "/particles/wall_shear_side");
-    per_particle(p.wall_shear_base.size(), "/particles/wall_shear_base");
+  for (size_t w = 0; w < kWallCount; ++w) {
+    if (p.has_wall_history()) per_particle(p.wall_shear[w].size(), wall_history_name(w).c_str());
+    if (!s.walls.result[w].empty()) per_particle(s.walls.result[w].size(), wall_result_name(w).c_str());
+    if (!s.walls.touching[w].empty()) per_particle(s.walls.touching[w].size(), wall_touching_name(w).c_str());
   }
-  for (const auto& [len, what] : {std::pair{s.walls.side.size(), "/walls/side"}, {s.walls.base.size(), "/walls/base"},
-                                  {s.walls.side_touching.size(), "/walls/side_touching"},
-                                  {s.walls.base_touching.size(), "/walls/base_touching"}})
-    if (len != 0) per_particle(len, what);
   if (!s.positions_at_build.empty()) per_particle(s.positions_at_build.size(), "/neighbor/positions_at_build");
   const auto e = f.read<double>("/energy/ledger");
   if (e.size() != 10) throw InputError(path + ": /energy/ledger has the wrong length");

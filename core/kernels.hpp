@@ -9,27 +9,29 @@
 #include <tbb/parallel_reduce.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <optional>
 #include <span>
 
 #include "core/contact_law.hpp"
+#include "core/container.hpp"
 #include "core/exact_sum.hpp"
 #include "core/neighbor.hpp"
 #include "core/particles.hpp"
 
 namespace granpack {
 
-// Per-particle results of the wall contacts (side wall and base).
+// Per-particle results of the wall contacts, one slot per wall of the container (its
+// order: Container::for_each_wall).
 struct WallContacts {
-  std::vector<ContactForce> side, base;
-  std::vector<uint8_t> side_touching, base_touching;
+  std::array<std::vector<ContactForce>, kWallCount> result;
+  std::array<std::vector<uint8_t>, kWallCount> touching;
   void resize(size_t n) {
-    side.assign(n, ContactForce{});
-    base.assign(n, ContactForce{});
-    side_touching.assign(n, 0);
-    base_touching.assign(n, 0);
+    for (auto& r : result) r.assign(n, ContactForce{});
+    for (auto& t : touching) t.assign(n, 0);
   }
+  size_t size() const { return result[0].size(); }
 };
 
 constexpr size_t kGrain = 1024;
@@ -113,9 +115,9 @@ inline void open_wall_contact(ContactForce& result, uint8_t& touching, std::vect
   }
 }
 
-// Side wall (cylinder of radius R) and base plane z = 0 against every mobile particle.
+// Every wall of the container against every mobile particle, the same law for each.
 template <class Law, bool kFriction, bool kFrozen>
-double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double R, double dt,
+double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, const Container& box, double dt,
                       bool update_shear, size_t n_owned) {
   return tbb::parallel_reduce(
       tbb::blocked_range<size_t>(0, n_owned, kGrain), 0.0,
@@ -128,35 +130,22 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, double 
           const double rad = 0.5 * p.diameter[k];
           ContactInput in{Vec3{}, 0.0, rad, p.diameter[k], p.velocity[k], rad * p.angular_velocity[k],
                           p.mass[k]};
-          // Side wall: contact point on the cylinder, normal pointing inward. Most particles
-          // are far from it: decide on rho^2 first, and clear results only on the transition.
-          const double rho2 = x.x * x.x + x.y * x.y;
-          const double inner = R - rad;
-          if (inner <= 0.0 || rho2 > inner * inner) {
-            const double rho = std::sqrt(rho2);
-            const double gap = R - rho;
-            in.del = Vec3{-gap / rho * x.x, -gap / rho * x.y, 0.0};
-            in.rsq = norm2(in.del);
+          box.for_each_wall([&](const auto& wall, size_t i) {
+            // Results are cleared on the transition only (particles far from a wall cost
+            // a read), the history always (it goes with the contact).
+            if (!wall.touches(x, rad)) {
+              open_wall_contact<kFriction>(w.result[i][k], w.touching[i][k], p.wall_shear[i], k);
+              return;
+            }
+            const WallTouch t = wall.touch(x);
+            in.del = t.del;
+            in.rsq = t.rsq;
             Vec3 unused;
-            Vec3& shear = kFriction ? p.wall_shear_side[k] : unused;
-            w.side[k] = law.evaluate(in, shear, dt, update_shear);
-            w.side_touching[k] = 1;
-            worst = max_of(worst, (rad - gap) / p.diameter[k]);
-          } else {
-            open_wall_contact<kFriction>(w.side[k], w.side_touching[k], p.wall_shear_side, k);
-          }
-          // Base plane z = 0, normal +z.
-          if (x.z < rad) {
-            in.del = Vec3{0.0, 0.0, x.z};
-            in.rsq = x.z * x.z;
-            Vec3 unused;
-            Vec3& shear = kFriction ? p.wall_shear_base[k] : unused;
-            w.base[k] = law.evaluate(in, shear, dt, update_shear);
-            w.base_touching[k] = 1;
-            worst = max_of(worst, (rad - x.z) / p.diameter[k]);
-          } else {
-            open_wall_contact<kFriction>(w.base[k], w.base_touching[k], p.wall_shear_base, k);
-          }
+            Vec3& shear = kFriction ? p.wall_shear[i][k] : unused;
+            w.result[i][k] = law.evaluate(in, shear, dt, update_shear);
+            w.touching[i][k] = 1;
+            worst = max_of(worst, (rad - t.gap) / p.diameter[k]);
+          });
         }
         return worst;
       },
@@ -178,11 +167,9 @@ void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, 
       f += pl.partial_force[k];
       if constexpr (kFriction) t += pl.partial_torque[k];
       if constexpr (kWalls) {
-        f += w.side[k].force;
-        f += w.base[k].force;
-        if constexpr (kFriction) {
-          t += w.side[k].n_cross_ft;
-          t += w.base[k].n_cross_ft;
+        for (size_t i = 0; i < kWallCount; ++i) {
+          f += w.result[i][k].force;
+          if constexpr (kFriction) t += w.result[i][k].n_cross_ft;
         }
       }
       p.force[k] = f;
@@ -260,7 +247,7 @@ inline void add_power(const ParticleStore& p, size_t k, double g, double b, Step
 // sqrt(limit2) from where it was at the last rebuild: the next rebuild decision, known
 // one step early so that ranks can agree on it with the step's other totals.
 template <bool kFrozen>
-StepTotals integrate_second_half(ParticleStore& p, double dt, double container_radius, double g, double b,
+StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* box, double g, double b,
                                  size_t n_owned, const std::vector<Vec3>* x_at_build = nullptr,
                                  double limit2 = 0.0) {
   const Vec3* x_build = x_at_build && x_at_build->size() == p.size() ? x_at_build->data() : nullptr;
@@ -282,8 +269,7 @@ StepTotals integrate_second_half(ParticleStore& p, double dt, double container_r
           const double sum = x.x + x.y + x.z + p.velocity[k].x + p.velocity[k].y + p.velocity[k].z +
                              p.angular_velocity[k].x + p.angular_velocity[k].y + p.angular_velocity[k].z;
           t.ok = t.ok && std::isfinite(sum);
-          if (container_radius > 0.0)
-            t.ok = t.ok && x.x * x.x + x.y * x.y < (container_radius + rad) * (container_radius + rad) && x.z > -rad;
+          if (box) t.ok = t.ok && box->holds(x, rad);
           add_power(p, k, g, b, t);
           t.kinetic.add(kinetic_energy_of(p, k));
           ++t.mobile;

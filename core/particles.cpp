@@ -12,8 +12,7 @@ void ParticleStore::enable_frozen() {
 
 void ParticleStore::enable_wall_history() {
   if (!wall_history_enabled_) {
-    wall_shear_side.assign(size(), Vec3{});
-    wall_shear_base.assign(size(), Vec3{});
+    for (auto& h : wall_shear) h.assign(size(), Vec3{});
   }
   wall_history_enabled_ = true;
 }
@@ -30,8 +29,7 @@ void ParticleStore::append(const NewParticle& p) {
   torque.push_back(Vec3{});
   if (has_frozen()) frozen.push_back(p.frozen ? 1 : 0);
   if (has_wall_history()) {
-    wall_shear_side.push_back(Vec3{});
-    wall_shear_base.push_back(Vec3{});
+    for (auto& h : wall_shear) h.push_back(Vec3{});
   }
 }
 

@@ -3,11 +3,13 @@
 // frozen flags, the wall tangential history) exist only in scenes that use them.
 // Each field carries how it travels between ranks and checkpoints (FieldTraits), and
 // generic code (reordering, copying) iterates the field table instead of naming fields.
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>
 
+#include "core/container.hpp"
 #include "core/vec3.hpp"
 
 namespace granpack {
@@ -37,9 +39,9 @@ struct ParticleStore {
   std::vector<Vec3> torque;
   // Present only with frozen particles (rough base).
   std::vector<uint8_t> frozen;
-  // Present only with wall friction: tangential history against the side wall and base.
-  std::vector<Vec3> wall_shear_side;
-  std::vector<Vec3> wall_shear_base;
+  // Present only with wall friction: tangential history against each wall of the
+  // container, in its order (Container::for_each_wall: side wall, base).
+  std::array<std::vector<Vec3>, kWallCount> wall_shear;
 
   size_t size() const { return id.size(); }
   bool has_frozen() const { return frozen_enabled_; }
@@ -98,8 +100,10 @@ struct ParticleStore {
     fn("torque", kReduced, s.torque);
     if (s.has_frozen()) fn("frozen", kIdentity, s.frozen);
     if (s.has_wall_history()) {
-      fn("wall_shear_side", kHistory, s.wall_shear_side);
-      fn("wall_shear_base", kHistory, s.wall_shear_base);
+      // Named after the walls: checkpoints keep the names of format 2.
+      fn("wall_shear_side", kHistory, s.wall_shear[0]);
+      fn("wall_shear_base", kHistory, s.wall_shear[1]);
+      static_assert(kWallCount == 2, "a field per wall");
     }
   }
 

@@ -105,8 +105,9 @@ void Simulation::refresh_decomposition() {
       for (uint32_t e = pairs_.i_offsets[k]; e < pairs_.i_offsets[k + 1]; ++e) cost[k] += pair_cost(e);
       for (uint32_t e = pairs_.j_offsets[k]; e < pairs_.j_offsets[k + 1]; ++e) cost[k] += pair_cost(pairs_.j_entries[e]);
     }
-  if (walls_.side.size() == particles_.size())
-    for (size_t k = 0; k < n_owned_; ++k) cost[k] += kWallContactCost * (walls_.side_touching[k] + walls_.base_touching[k]);
+  if (walls_.size() == particles_.size())
+    for (const auto& touching : walls_.touching)
+      for (size_t k = 0; k < n_owned_; ++k) cost[k] += kWallContactCost * touching[k];
   drop_ghosts();
   domain_->balance(particles_, cost);
   domain_->migrate(particles_, history);
@@ -186,8 +187,8 @@ void Simulation::restore_contact_history(const std::vector<ContactRecord>& recor
   for (const auto& r : records) {
     auto it = index.find(r.i);
     if (it == index.end()) continue;
-    if (r.j == kSideWallId && particles_.has_wall_history()) particles_.wall_shear_side[it->second] = r.shear;
-    else if (r.j == kBaseId && particles_.has_wall_history()) particles_.wall_shear_base[it->second] = r.shear;
+    const size_t wall = Container::wall_index(r.j);
+    if (wall < kWallCount && particles_.has_wall_history()) particles_.wall_shear[wall][it->second] = r.shear;
     else if (r.j >= 0) pair_shear[{std::min(r.i, r.j), std::max(r.i, r.j)}] = r.shear;
   }
   for (size_t k = 0; k < pairs_.size(); ++k) {
@@ -209,8 +210,8 @@ namespace {
 
 // One particle's wall contacts and one touching pair, as gathered from the ranks.
 struct WallRow {
-  ContactForce side, base;
-  uint8_t side_touching = 0, base_touching = 0;
+  std::array<ContactForce, kWallCount> result;
+  std::array<uint8_t, kWallCount> touching{};
 };
 struct PairRow {
   int64_t i, j;
@@ -225,11 +226,12 @@ SimulationState Simulation::capture_parallel() const {
   const auto& p = particles_;
   std::vector<std::byte> records;
   std::vector<WallRow> wall_rows;
-  const bool w = walls_.side.size() == p.size();
+  const bool w = walls_.size() == p.size();
   for (size_t k = 0; k < n_owned_; ++k) {
     p.pack_record(k, kAllFields, records);
-    wall_rows.push_back(w ? WallRow{walls_.side[k], walls_.base[k], walls_.side_touching[k], walls_.base_touching[k]}
-                          : WallRow{});
+    WallRow row;
+    for (size_t i = 0; w && i < kWallCount; ++i) row.result[i] = walls_.result[i][k], row.touching[i] = walls_.touching[i][k];
+    wall_rows.push_back(row);
   }
   const auto all_records = domain_->gather_to_root(records);
   const auto all_walls = domain_->gather_to_root(wall_rows);
@@ -259,10 +261,7 @@ SimulationState Simulation::capture_parallel() const {
   std::unordered_map<int64_t, uint32_t> index;
   for (size_t k = 0; k < q.size(); ++k) {
     const WallRow& r = all_walls[order[k]];
-    s.walls.side[k] = r.side;
-    s.walls.base[k] = r.base;
-    s.walls.side_touching[k] = r.side_touching;
-    s.walls.base_touching[k] = r.base_touching;
+    for (size_t i = 0; i < kWallCount; ++i) s.walls.result[i][k] = r.result[i], s.walls.touching[i][k] = r.touching[i];
     index.emplace(q.id[k], static_cast<uint32_t>(k));
   }
   // Touching pairs by (i, partner id): a valid pair list whose history the next rebuild carries.
@@ -303,7 +302,7 @@ void Simulation::restore(SimulationState s) {
   pairs_ = std::move(s.pairs);
   walls_ = std::move(s.walls);
   neighbors_.set_positions_at_build(std::move(s.positions_at_build));
-  if (walls_.side.size() != particles_.size()) walls_.resize(particles_.size());
+  if (walls_.size() != particles_.size()) walls_.resize(particles_.size());
   if (parallel()) neighbors_.invalidate();  // distribute the particles at the first step
   forget_step_agreement();
   step_ = s.step;
@@ -338,11 +337,11 @@ PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, const bool
 }
 
 template <class Law, bool kFriction>
-std::function<double()> wall_stage(ParticleStore& p, WallContacts& w, Law law, double R, double dt,
+std::function<double()> wall_stage(ParticleStore& p, WallContacts& w, Law law, Container box, double dt,
                                    const bool& update, bool frozen, const size_t& n) {
   if (frozen)
-    return [&p, &w, law, R, dt, &update, &n] { return evaluate_walls<Law, kFriction, true>(p, w, law, R, dt, update, n); };
-  return [&p, &w, law, R, dt, &update, &n] { return evaluate_walls<Law, kFriction, false>(p, w, law, R, dt, update, n); };
+    return [&p, &w, law, box, dt, &update, &n] { return evaluate_walls<Law, kFriction, true>(p, w, law, box, dt, update, n); };
+  return [&p, &w, law, box, dt, &update, &n] { return evaluate_walls<Law, kFriction, false>(p, w, law, box, dt, update, n); };
 }
 
 template <class Factor>
@@ -353,13 +352,13 @@ void make_contact_stages(const ContactParams& c, bool friction, ParticleStore& p
     using Law = SpringDashpot<Factor, true>;
     pairs = pair_stage<Law, true>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu), dt, update, frozen);
     if (box)
-      walls = wall_stage<Law, true>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu_wall), box->radius, dt,
+      walls = wall_stage<Law, true>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu_wall), *box, dt,
                                     update, frozen, n_owned);
   } else {
     using Law = SpringDashpot<Factor, false>;
     pairs = pair_stage<Law, false>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), dt, update, frozen);
     if (box)
-      walls = wall_stage<Law, false>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), box->radius, dt, update,
+      walls = wall_stage<Law, false>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), *box, dt, update,
                                      frozen, n_owned);
   }
 }
@@ -391,7 +390,7 @@ void Simulation::add_force_stages(StepGraph& g) {
              domain_->begin_ghost_update(particles_);  // finished by ghost_exchange
              ghost_update_pending_ = true;
            }
-           if (walls_.side.size() != particles_.size()) walls_.resize(particles_.size());
+           if (walls_.size() != particles_.size()) walls_.resize(particles_.size());
          }});
   // Walls after the pairs (optional need) rather than beside them: two loops sharing the
   // cores lose the cache affinity of the static partition (16.1 against 13.3 M
@@ -466,15 +465,15 @@ void Simulation::build_graph() {
   force_graph_ = std::make_unique<StepGraph>();
   const bool frozen = particles_.has_frozen();
   const double dt = config_.dt;
-  const double R = config_.container ? config_.container->radius : 0.0;
+  const Container* box = config_.container ? &*config_.container : nullptr;
 
   if (frozen) graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] { integrate_first_half<true>(particles_, dt, n_owned_); }});
   else graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] { integrate_first_half<false>(particles_, dt, n_owned_); }});
   add_force_stages(*graph_);
   if (frozen)
-    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { totals_ = integrate_second_half<true>(particles_, dt, R, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2()); }});
+    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, box] { totals_ = integrate_second_half<true>(particles_, dt, box, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2()); }});
   else
-    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, R] { totals_ = integrate_second_half<false>(particles_, dt, R, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2()); }});
+    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, box] { totals_ = integrate_second_half<false>(particles_, dt, box, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2()); }});
   graph_->compile();
 
   add_force_stages(*force_graph_);
@@ -547,18 +546,14 @@ double Simulation::elastic_energy() const {
     const double overlap = radsum - norm(p.position[a] - p.position[b]);
     if (overlap > 0) e += spring(overlap, radsum, friction_ ? &pairs_.shear[k] : nullptr);
   }
-  if (config_.container && walls_.side.size() == p.size()) {
-    const double R = config_.container->radius;
-    for (size_t k = 0; k < n_owned_; ++k) {
-      const double rad = 0.5 * p.diameter[k];
-      const Vec3 x = p.position[k];
-      if (walls_.side_touching[k]) {
-        const double overlap = rad - (R - std::hypot(x.x, x.y));
-        if (overlap > 0) e += spring(overlap, p.diameter[k], friction_ ? &p.wall_shear_side[k] : nullptr);
+  if (config_.container && walls_.size() == p.size()) {
+    config_.container->for_each_wall([&](const auto& wall, size_t i) {
+      for (size_t k = 0; k < n_owned_; ++k) {
+        if (!walls_.touching[i][k]) continue;
+        const double overlap = 0.5 * p.diameter[k] - wall.gap(p.position[k]);
+        if (overlap > 0) e += spring(overlap, p.diameter[k], friction_ ? &p.wall_shear[i][k] : nullptr);
       }
-      if (walls_.base_touching[k] && rad - x.z > 0)
-        e += spring(rad - x.z, p.diameter[k], friction_ ? &p.wall_shear_base[k] : nullptr);
-    }
+    });
   }
   return parallel() ? domain_->sum(e) : e;
 }
@@ -597,7 +592,6 @@ void Simulation::check_sound(bool finite_and_inside) const {
   std::ostringstream msg;
   msg << "numerical instability at step " << step_ << " (t = " << time() << "): ";
   const auto& p = particles_;
-  const double R = config_.container ? config_.container->radius : 0.0;
   for (size_t k = 0; k < p.size(); ++k) {
     const Vec3& x = p.position[k];
     const Vec3& v = p.velocity[k];
@@ -606,7 +600,7 @@ void Simulation::check_sound(bool finite_and_inside) const {
       msg << "particle " << p.id[k] << " has a non-finite position or velocity";
       throw InstabilityError(msg.str());
     }
-    if (R > 0.0 && (std::hypot(x.x, x.y) >= R + rad || x.z <= -rad)) {
+    if (config_.container && !config_.container->holds(x, rad)) {
       msg << "particle " << p.id[k] << " left the container at (" << x.x << ", " << x.y << ", " << x.z << ")";
       throw InstabilityError(msg.str());
     }
@@ -660,20 +654,15 @@ std::vector<ContactRecord> Simulation::contacts() const {
     const auto& c = pairs_.result[k];
     out.push_back({p.id[a], p.id[b], c.fn, c.ft(), point, friction_ ? pairs_.shear[k] : Vec3{}});
   }
-  if (config_.container && walls_.side.size() == p.size()) {
-    const double R = config_.container->radius;
-    for (size_t k = 0; k < n_owned_; ++k) {
-      const Vec3 x = p.position[k];
-      if (walls_.side_touching[k]) {
-        const double rho = std::hypot(x.x, x.y);
-        const Vec3 point{x.x * R / rho, x.y * R / rho, x.z};
-        out.push_back({p.id[k], kSideWallId, walls_.side[k].fn, walls_.side[k].ft(), point,
-                       friction_ ? p.wall_shear_side[k] : Vec3{}});
+  if (config_.container && walls_.size() == p.size()) {
+    config_.container->for_each_wall([&](const auto& wall, size_t i) {
+      for (size_t k = 0; k < n_owned_; ++k) {
+        if (!walls_.touching[i][k]) continue;
+        const ContactForce& c = walls_.result[i][k];
+        out.push_back({p.id[k], wall.kId, c.fn, c.ft(), wall.point(p.position[k]),
+                       friction_ ? p.wall_shear[i][k] : Vec3{}});
       }
-      if (walls_.base_touching[k])
-        out.push_back({p.id[k], kBaseId, walls_.base[k].fn, walls_.base[k].ft(), Vec3{x.x, x.y, 0.0},
-                       friction_ ? p.wall_shear_base[k] : Vec3{}});
-    }
+    });
   }
   sort_contacts(out);
   return out;

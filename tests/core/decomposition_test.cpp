@@ -67,7 +67,7 @@ ParticleStore two_particles(bool frozen, bool walls) {
   p.append({3, {-1, -2, -3}, {-4, -5, -6}, {-7, -8, -9}, 1.1, 0.6, frozen});
   p.force[1] = {10, 11, 12};
   p.torque[1] = {13, 14, 15};
-  if (walls) p.wall_shear_side[1] = {0.1, 0.2, 0.3}, p.wall_shear_base[1] = {0.4, 0.5, 0.6};
+  if (walls) p.wall_shear[0][1] = {0.1, 0.2, 0.3}, p.wall_shear[1][1] = {0.4, 0.5, 0.6};
   return p;
 }
 
@@ -94,7 +94,7 @@ TEST(ParticleRecords, EveryFieldOfTheChosenRolesRoundTrips) {
       EXPECT_EQ(q.mass[0], 0.6);
       EXPECT_EQ(q.torque[0], p.torque[1]);
       EXPECT_EQ(q.is_frozen(0), frozen);
-      if (walls) EXPECT_EQ(q.wall_shear_base[0], p.wall_shear_base[1]);
+      if (walls) EXPECT_EQ(q.wall_shear[1][0], p.wall_shear[1][1]);
     }
 }
 
@@ -108,7 +108,7 @@ TEST(ParticleRecords, GhostRecordsLeaveTheRestZeroAndUpdatesTouchOnlyMotion) {
   const std::byte* c = rec.data();
   q.append_record(c, kGhostFields);
   EXPECT_EQ(q.force[0], Vec3{});           // reduced: not sent
-  EXPECT_EQ(q.wall_shear_side[0], Vec3{});  // history: migrants only
+  EXPECT_EQ(q.wall_shear[0][0], Vec3{});  // history: migrants only
   EXPECT_TRUE(q.is_frozen(0));
   // A motion update from particle 0 changes x, v, w and nothing else.
   rec.clear();
@@ -156,7 +156,7 @@ TEST(RebuildPrediction, EqualsTheCheckAfterTheNextDrift) {
       const double shrink = 1.0 + (static_cast<double>(trial % 7) - 3.0) * 1e-16;
       x_build.push_back(x - Vec3{0.5 * skin * shrink, 0.0, 0.0});
     }
-    const StepTotals t = integrate_second_half<false>(p, dt, 0.0, 0.0, 0.0, p.size(), &x_build, limit2);
+    const StepTotals t = integrate_second_half<false>(p, dt, nullptr, 0.0, 0.0, p.size(), &x_build, limit2);
     integrate_first_half<false>(p, dt, p.size());
     bool moved = false;
     for (size_t k = 0; k < p.size(); ++k) moved = moved || norm2(p.position[k] - x_build[k]) > limit2;

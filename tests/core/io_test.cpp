@@ -57,8 +57,9 @@ TEST(LammpsData, BadFilesGiveOneClearMessage) {
                "appears twice");
   expect_error("title\n\n1 atoms\n\nAtoms # sphere\n\n1 1 1 1.9 0 0 0\n\nVelocities\n\n1 0 0 0 0 0 0\n1 1 0 0 0 0 0\n",
                "a second velocity line");
-  expect_error("title\n\n1 atoms\n\nAtoms # sphere\n\n1 1 1 1.9 nan 0 0\n", "non-finite position");
-  expect_error("title\n\n1 atoms\n\nAtoms # sphere\n\n1 1 inf 1.9 0 0 0\n", "non-finite diameter");
+  // Not numbers to the stream (nan, inf, beyond the double range): refused as such.
+  expect_error("title\n\n1 atoms\n\nAtoms # sphere\n\n1 1 1 1.9 nan 0 0\n", "expected 'id type diameter");
+  expect_error("title\n\n1 atoms\n\nAtoms # sphere\n\n1 1 1e999 1.9 0 0 0\n", "expected 'id type diameter");
   EXPECT_THROW(read_lammps_data(temp_path("missing.data")), InputError);
 }
 

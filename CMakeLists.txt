@@ -48,11 +48,32 @@ if(GIT_FOUND AND EXISTS "${PROJECT_SOURCE_DIR}/.git")
 endif()
 configure_file(cmake/version.hpp.in ${PROJECT_BINARY_DIR}/generated/granpack/version.hpp @ONLY)
 
+include(GNUInstallDirs)
 add_subdirectory(core)
 add_subdirectory(protocols)
 add_subdirectory(analysis)
 add_subdirectory(apps)
 add_subdirectory(bench)
+
+# `cmake --install build --prefix P` installs the executable, the libraries and their
+# headers, and a package config: find_package(granpack) in another project gives
+# granpack::core, granpack::analysis and granpack::protocols (tests/package/consumer).
+install(TARGETS granpack RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS granpack_core granpack_analysis granpack_protocols EXPORT granpackTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+foreach(dir core analysis protocols)
+  install(DIRECTORY ${dir}/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/granpack/${dir} FILES_MATCHING PATTERN "*.hpp")
+endforeach()
+install(FILES ${PROJECT_BINARY_DIR}/generated/granpack/version.hpp
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/granpack/granpack)
+set(GRANPACK_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/granpack)
+install(EXPORT granpackTargets NAMESPACE granpack:: DESTINATION ${GRANPACK_CMAKE_DIR})
+include(CMakePackageConfigHelpers)
+configure_package_config_file(cmake/granpackConfig.cmake.in ${PROJECT_BINARY_DIR}/granpackConfig.cmake
+                              INSTALL_DESTINATION ${GRANPACK_CMAKE_DIR})
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/granpackConfigVersion.cmake COMPATIBILITY SameMinorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/granpackConfig.cmake ${PROJECT_BINARY_DIR}/granpackConfigVersion.cmake
+        DESTINATION ${GRANPACK_CMAKE_DIR})
 
 if(GRANPACK_BUILD_TESTS)
   enable_testing()

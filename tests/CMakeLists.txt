@@ -33,3 +33,7 @@ granpack_test(analysis_tests
 granpack_test(apps_tests
   SOURCES apps/cli_test.cpp apps/resume_test.cpp apps/mpi_test.cpp apps/batch_test.cpp apps/trajectory_test.cpp
   LIBS granpack::protocols)
+
+# The installed package, used from another project through find_package(granpack).
+add_test(NAME Package.FindPackageFromAnotherProject
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package/consumer_test.sh ${PROJECT_BINARY_DIR})

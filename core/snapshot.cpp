@@ -99,19 +99,25 @@ namespace {
 // Units of SPEC.md: lengths in sphere diameters d, masses in m, times in tau = sqrt(d/g),
 // forces in m g.
 void describe_snapshot_datasets(h5::File& f) {
-  f.describe("/particles/id", "1", "particle id (ascending)");
-  f.describe("/particles/position", "d", "centre position x, y, z");
-  f.describe("/particles/velocity", "d/tau", "translational velocity");
-  f.describe("/particles/angular_velocity", "1/tau", "angular velocity");
-  f.describe("/particles/diameter", "d", "diameter");
-  f.describe("/particles/mass", "m", "mass");
-  f.describe("/particles/frozen", "1", "1 for an immobilized particle (rough base), else 0");
-  f.describe("/contacts/i", "1", "id of the particle the forces act on");
-  f.describe("/contacts/j", "1", "id of the partner; -1 the side wall, -2 the base");
-  f.describe("/contacts/force_normal", "m g", "normal force on i");
-  f.describe("/contacts/force_tangential", "m g", "tangential (friction) force on i");
-  f.describe("/contacts/point", "d", "contact point");
-  f.describe("/contacts/shear", "d", "tangential elastic displacement s (history of the contact)");
+  struct Meaning {
+    const char *dataset, *units, *description;
+  };
+  static constexpr Meaning kMeanings[] = {
+      {"/particles/id", "1", "particle id (ascending)"},
+      {"/particles/position", "d", "centre position x, y, z"},
+      {"/particles/velocity", "d/tau", "translational velocity"},
+      {"/particles/angular_velocity", "1/tau", "angular velocity"},
+      {"/particles/diameter", "d", "diameter"},
+      {"/particles/mass", "m", "mass"},
+      {"/particles/frozen", "1", "1 for an immobilized particle (rough base), else 0"},
+      {"/contacts/i", "1", "id of the particle the forces act on"},
+      {"/contacts/j", "1", "id of the partner; -1 the side wall, -2 the base"},
+      {"/contacts/force_normal", "m g", "normal force on i"},
+      {"/contacts/force_tangential", "m g", "tangential (friction) force on i"},
+      {"/contacts/point", "d", "contact point"},
+      {"/contacts/shear", "d", "tangential elastic displacement s (history of the contact)"},
+  };
+  for (const auto& m : kMeanings) f.describe(m.dataset, m.units, m.description);
 }
 }  // namespace
 

@@ -1,5 +1,7 @@
 #include "protocols/campaign.hpp"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cmath>
 #include <fstream>
@@ -59,6 +61,47 @@ void read_container(ObjectReader& r, CampaignConfig& c) {
   if (!s.rough) r.forget("rough_height");
   r.finish();
   c.container = s;
+}
+
+}  // namespace
+
+namespace {
+
+// Memory of a run per particle, measured (peak RSS of granpack run, 1,500 and 8,000
+// spheres: 3.7 KB per particle over a 22 MB base, with the snapshot, the checkpoint copy
+// and the analysis), rounded up.
+constexpr double kBytesPerParticle = 4096.0;
+constexpr double kBaseBytes = 64.0 * 1024 * 1024;
+
+double physical_memory_bytes() {
+  const long pages = sysconf(_SC_PHYS_PAGES), size = sysconf(_SC_PAGE_SIZE);
+  return pages > 0 && size > 0 ? static_cast<double>(pages) * static_cast<double>(size) : 0.0;
+}
+
+std::string gib(double bytes) {
+  std::ostringstream o;
+  o.precision(3);
+  o << bytes / (1024.0 * 1024 * 1024) << " GiB";
+  return o.str();
+}
+
+// The most particles the campaign holds at once (the rough layer, then every insertion;
+// a loaded file's count is not known here) against the machine's memory.
+void refuse_what_cannot_fit(const CampaignConfig& c, ObjectReader& top) {
+  double particles = 0.0;
+  if (c.container && c.container->rough) {
+    const double R = c.container->radius;
+    particles += 0.6 * M_PI * R * R * c.container->rough_height / (M_PI / 6.0 * c.diameter * c.diameter * c.diameter);
+  }
+  for (const auto& ph : c.phases) particles += static_cast<double>(ph->particles_added());
+  const double need = kBaseBytes + kBytesPerParticle * particles;
+  const double have = physical_memory_bytes();
+  if (have > 0.0 && need > have) {
+    std::ostringstream found;
+    found.precision(4);
+    found << "phases inserting up to " << particles << " particles: about " << gib(need) << " (4 KB per particle)";
+    top.fail("phases", "a campaign that fits this machine's " + gib(have) + " of memory", found.str());
+  }
 }
 
 }  // namespace
@@ -160,6 +203,7 @@ CampaignConfig parse_campaign(const json& doc, const std::string& file) {
     filled_phases.push_back(r.filled());
   }
   top.record("phases", filled_phases);
+  refuse_what_cannot_fit(c, top);
   top.finish();
 
   // Put the keys in the documented order.

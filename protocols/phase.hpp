@@ -44,6 +44,8 @@ class Phase {
   virtual void restore(const json&) {}
   // Estimated fraction done, for the time-left figure (negative: unknown).
   virtual double fraction_done(const PhaseContext&) const { return -1.0; }
+  // Particles the phase adds (insertions), for the campaign's memory estimate.
+  virtual int64_t particles_added() const { return 0; }
 };
 
 }  // namespace granpack

@@ -26,6 +26,7 @@ class PourPhase : public Phase {
   }
 
   std::string type() const override { return "pour"; }
+  int64_t particles_added() const override { return p_.count; }
   std::string label() const override { return p_.rising ? "pour(rising)" : "pour(fixed)"; }
 
   void begin(PhaseContext& ctx) override { start_step_ = ctx.sim.step_count(); }

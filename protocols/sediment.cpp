@@ -22,6 +22,7 @@ class SedimentPhase : public Phase {
   explicit SedimentPhase(Params p) : p_(p) {}
 
   std::string type() const override { return "sediment"; }
+  int64_t particles_added() const override { return p_.count; }
   std::string label() const override { return p_.drag > 0.0 ? "sediment(S2)" : "sediment(S1)"; }
   double drag() const override { return p_.drag; }
 

@@ -668,6 +668,31 @@ std::vector<ContactRecord> Simulation::contacts() const {
   return out;
 }
 
+RunObservables Simulation::observables() const {
+  const auto& p = particles_;
+  double max_v2 = 0.0, top = 0.0;
+  int64_t mobile = 0, contacts = 0;
+  for (size_t k = 0; k < n_owned_; ++k) {
+    if (p.is_frozen(k)) continue;
+    ++mobile;
+    const double v2 = norm2(p.velocity[k]);
+    max_v2 = std::max(max_v2, v2);
+    if (v2 < 0.01) top = std::max(top, p.position[k].z + 0.5 * p.diameter[k]);
+  }
+  // Each touching pair once (by the owner of i), counted for both its particles.
+  for (size_t k = 0; k < pairs_.size(); ++k) contacts += 2 * (pairs_.touching[k] && pairs_.i[k] < n_owned_);
+  if (walls_.size() == p.size())
+    for (const auto& touching : walls_.touching)
+      for (size_t k = 0; k < n_owned_; ++k) contacts += touching[k];
+  if (parallel()) {
+    max_v2 = domain_->max(max_v2);
+    top = domain_->max(top);
+    mobile = domain_->sum(mobile);
+    contacts = domain_->sum(contacts);
+  }
+  return {std::sqrt(max_v2), mobile > 0 ? static_cast<double>(contacts) / static_cast<double>(mobile) : 0.0, top};
+}
+
 double largest_safe_timestep(const ContactParams& c, double lightest_mass) {
   const double meff = 0.5 * lightest_mass;
   const double undamped = M_PI * std::sqrt(meff / c.kn);

@@ -43,6 +43,14 @@ struct EnergyLedger {
 
 // The energy balance of SPEC.md section 6: work of gravity and insertion (plus the energy
 // at the start) = kinetic + elastic + dissipated; the residual is the integration error.
+// What explains a log line's figures (a plateau of the kinetic energy, a slow phase):
+// over all ranks; collective under MPI.
+struct RunObservables {
+  double max_speed = 0.0;     // largest |v| of a mobile particle
+  double coordination = 0.0;  // mean contacts (particles and walls) per mobile particle
+  double pile_top = 0.0;      // highest sphere top among the particles at rest (|v| < 0.1)
+};
+
 struct EnergyBalance {
   double kinetic, elastic, gravity_work, inserted_kinetic, initial;
   double dissipated_contacts, dissipated_drag;
@@ -128,6 +136,7 @@ class Simulation {
   double elastic_energy() const;                        // springs of the current contacts
   EnergyBalance energy_balance() const;
   std::vector<ContactRecord> contacts() const;          // sorted by (i, j)
+  RunObservables observables() const;
 
   std::vector<std::string> stage_names() const { return graph_->order(); }
   // Seconds per stage of the step graph, accumulated over the graph's lifetime (it is

@@ -3,6 +3,7 @@
 // when it is done, finishes, and saves and restores its own progress for checkpoints.
 // It sees only what the PhaseContext hands it.
 #include <functional>
+#include <optional>
 #include <string>
 
 #include "core/simulation.hpp"
@@ -42,8 +43,15 @@ class Phase {
   // Its progress for a checkpoint, and the inverse.
   virtual json save() const { return json::object(); }
   virtual void restore(const json&) {}
-  // Estimated fraction done, for the time-left figure (negative: unknown).
-  virtual double fraction_done(const PhaseContext&) const { return -1.0; }
+  // Simulated time the phase still needs, for the time-left figure (the runner converts
+  // it with the phase's measured wall seconds per tau): known from the phase's own
+  // schedule, or a guess (`guess`) where it depends on how the pack behaves; none when
+  // not even a guess can be made.
+  struct TimeLeft {
+    double tau = 0.0;
+    bool guess = false;
+  };
+  virtual std::optional<TimeLeft> time_left(const PhaseContext&) const { return std::nullopt; }
   // Particles the phase adds (insertions), for the campaign's memory estimate.
   virtual int64_t particles_added() const { return 0; }
 };

@@ -90,8 +90,15 @@ class PourPhase : public Phase {
   std::string progress(const PhaseContext&) const override {
     return "inserted " + std::to_string(inserted_) + "/" + std::to_string(p_.count);
   }
-  double fraction_done(const PhaseContext&) const override {
-    return static_cast<double>(inserted_) / static_cast<double>(p_.count);
+  // The groups still to come, one interval each: the schedule, known (a crowded region
+  // that places fewer adds groups, hence the time is a guess once that has happened).
+  // The phase ends with the group that completes the count.
+  std::optional<TimeLeft> time_left(const PhaseContext& ctx) const override {
+    if (inserted_ >= p_.count || stalled_) return TimeLeft{0.0, false};
+    const double groups = std::ceil(static_cast<double>(p_.count - inserted_) / per_group_);
+    const double elapsed = static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt;
+    const double last = (static_cast<double>(group_) + groups - 1.0) * p_.interval;
+    return TimeLeft{std::max(0.0, last - elapsed), short_groups_ > 0};
   }
 
   json save() const override {

@@ -44,11 +44,23 @@ class RelaxPhase : public Phase {
     s << "ke/particle " << last_ke_ << " (target " << threshold_ << ")";
     return s.str();
   }
-  double fraction_done(const PhaseContext& ctx) const override {
-    // Kinetic energy falls roughly exponentially: progress on a log scale from 1.
-    if (last_ke_ <= 0.0) return 1.0;
-    const double f = std::log(std::max(last_ke_, threshold_) / 1.0) / std::log(threshold_);
-    return std::max(f, elapsed(ctx) / max_time_);
+  // A guess: the kinetic energy's measured decay rate over the last stretch (about one
+  // tau) carried down to the threshold, never beyond the time limit; the limit itself
+  // while no decay is seen.
+  std::optional<TimeLeft> time_left(const PhaseContext& ctx) const override {
+    const double t = elapsed(ctx), limit = std::max(0.0, max_time_ - t);
+    if (!(last_ke_ > threshold_) || !std::isfinite(sample_ke_) || !(sample_ke_ > last_ke_) || t <= sample_time_)
+      return TimeLeft{limit, true};
+    const double rate = std::log(sample_ke_ / last_ke_) / (t - sample_time_);
+    return TimeLeft{std::min(limit, std::log(last_ke_ / threshold_) / rate), true};
+  }
+  void before_step(PhaseContext& ctx) override {
+    // Two points one to two tau back: the older gives the decay rate up to now.
+    const double t = elapsed(ctx);
+    if (t - previous_time_ >= 1.0) {
+      sample_time_ = previous_time_, sample_ke_ = previous_ke_;
+      previous_time_ = t, previous_ke_ = last_ke_;
+    }
   }
   json save() const override { return {{"start_step", start_step_}}; }
   void restore(const json& j) override { start_step_ = j.at("start_step"); }
@@ -58,6 +70,8 @@ class RelaxPhase : public Phase {
   int64_t start_step_ = 0;
   double last_ke_ = INFINITY;
   bool timed_out_ = false;
+  // Decay-rate samples for the time-left guess (not part of the run's state).
+  double sample_time_ = 0.0, sample_ke_ = INFINITY, previous_time_ = 0.0, previous_ke_ = INFINITY;
 };
 
 class RunPhase : public Phase {
@@ -67,8 +81,8 @@ class RunPhase : public Phase {
   double drag() const override { return drag_; }
   void begin(PhaseContext& ctx) override { start_step_ = ctx.sim.step_count(); }
   bool done(PhaseContext& ctx) override { return ctx.sim.step_count() - start_step_ >= steps_; }
-  double fraction_done(const PhaseContext& ctx) const override {
-    return static_cast<double>(ctx.sim.step_count() - start_step_) / static_cast<double>(std::max<int64_t>(steps_, 1));
+  std::optional<TimeLeft> time_left(const PhaseContext& ctx) const override {
+    return TimeLeft{static_cast<double>(steps_ - (ctx.sim.step_count() - start_step_)) * ctx.sim.config().dt, false};
   }
   std::string progress(const PhaseContext& ctx) const override {
     return "step " + std::to_string(ctx.sim.step_count() - start_step_) + "/" + std::to_string(steps_);

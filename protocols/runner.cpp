@@ -322,11 +322,12 @@ class Runner {
     const double window = std::chrono::duration<double>(Clock::now() - window_start).count();
     const double ke = sim_.kinetic_energy_per_particle();
     const int64_t particles = sim_.global_particle_count();
+    const RunObservables seen = sim_.observables();
     if (o_.domain) window_particle_steps = o_.domain->sum(window_particle_steps);
-    on_root([&] { write_log_line(window > 0 ? window_particle_steps / window : 0.0, ke, particles); });
+    on_root([&] { write_log_line(window > 0 ? window_particle_steps / window : 0.0, ke, particles, seen); });
   }
 
-  void write_log_line(double particle_steps_per_second, double ke, int64_t particles) {
+  void write_log_line(double particle_steps_per_second, double ke, int64_t particles, const RunObservables& seen) {
     json line = {{"step", sim_.step_count()},
                  {"time", sim_.time()},
                  {"phase", phase_label_},
@@ -335,7 +336,10 @@ class Runner {
                  {"ke_per_particle", ke},
                  {"max_overlap", sim_.max_overlap()},
                  {"wall_seconds", wall_seconds()},
-                 {"particle_steps_per_second", particle_steps_per_second}};
+                 {"particle_steps_per_second", particle_steps_per_second},
+                 {"max_speed", seen.max_speed},
+                 {"coordination", seen.coordination},
+                 {"pile_top", seen.pile_top}};
     if (sim_.parallel()) {
       line["imbalance"] = sim_.domain()->imbalance();
       line["imbalance_particles"] = sim_.domain()->particle_imbalance();
@@ -364,14 +368,14 @@ class Runner {
 
   void progress_line(const Phase& ph, const PhaseContext& ctx, int64_t start_step) {
     const double wall = wall_seconds();
-    const double f = ph.fraction_done(ctx);
+    const std::string left = time_left_text(ph, ctx, start_step);
     std::ostringstream s;
     s << "\r[" << phase_index_ + 1 << "/" << c_.phases.size() << " " << ph.label() << "] step "
       << sim_.step_count() << "  " << ph.progress(ctx);
     const double steps_done = static_cast<double>(sim_.step_count() - start_step);
     const double rate = steps_done / std::max(1e-9, wall - phase_wall_start());
     s << "  " << static_cast<long>(rate) << " steps/s";
-    if (f > 0.0 && f < 1.0) s << "  ~" << static_cast<long>((1.0 - f) / f * (steps_done / rate)) << " s left";
+    if (!left.empty()) s << "  " << left;
     s << "   ";
     std::fprintf(stderr, "%s", s.str().c_str());
     std::fflush(stderr);
@@ -386,10 +390,27 @@ class Runner {
     s << "granpack: [" << phase_index_ + 1 << "/" << c_.phases.size() << " " << ph.label() << "] step "
       << sim_.step_count() << ", t = " << sim_.time() << " tau";
     if (!sim_.parallel()) s << ", " << ph.progress(ctx);
-    s << ", " << static_cast<long>(rate) << " steps/s, " << static_cast<long>(wall) << " s so far\n";
+    s << ", " << static_cast<long>(rate) << " steps/s, " << static_cast<long>(wall) << " s so far";
+    if (!sim_.parallel()) {
+      const std::string left = time_left_text(ph, ctx, start_step);
+      if (!left.empty()) s << ", " << left;
+    }
+    s << "\n";
     std::fprintf(stderr, "%s", s.str().c_str());
     std::fflush(stderr);
   }
+  // "~N s left" from the phase's simulated time left and this phase's wall seconds per
+  // simulated tau so far; "(a guess)" when the phase can only guess its time left.
+  std::string time_left_text(const Phase& ph, const PhaseContext& ctx, int64_t start_step) const {
+    const auto left = ph.time_left(ctx);
+    const double tau_done = static_cast<double>(sim_.step_count() - start_step) * c_.timestep;
+    const double wall_done = wall_seconds() - phase_wall_start();
+    if (!left || tau_done <= 0.0 || wall_done <= 0.0) return "";
+    std::ostringstream s;
+    s << "~" << static_cast<long>(left->tau * wall_done / tau_done) << " s left" << (left->guess ? " (a guess)" : "");
+    return s.str();
+  }
+
   double phase_wall_start() const {
     return current_entry_.is_object() && current_entry_.contains("wall_at_start") ? current_entry_["wall_at_start"].get<double>() : 0.0;
   }

@@ -69,8 +69,10 @@ class SedimentPhase : public Phase {
     s << "ke/particle " << ctx.sim.kinetic_energy_per_particle();
     return s.str();
   }
-  double fraction_done(const PhaseContext& ctx) const override {
-    return static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt / p_.time;
+  // The fall time the phase was given: known.
+  std::optional<TimeLeft> time_left(const PhaseContext& ctx) const override {
+    const double elapsed = static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt;
+    return TimeLeft{std::max(0.0, p_.time - elapsed), false};
   }
   json save() const override { return {{"start_step", start_step_}, {"placed", placed_}}; }
   void restore(const json& j) override {

@@ -31,6 +31,35 @@ TEST(Relax, StopsAtTheFirstStepBelowTheThreshold) {
   EXPECT_FALSE(d.last_result.relax_timed_out);
 }
 
+TEST(TimeLeft, PourFollowsItsScheduleAndRelaxGuessesFromTheDecay) {
+  test::Driver d(test::campaign_from(kSmallPour));
+  Phase& pour = *d.campaign.phases[0];
+  pour.begin(d.ctx);
+  const auto at_start = pour.time_left(d.ctx);
+  ASSERT_TRUE(at_start.has_value());
+  EXPECT_FALSE(at_start->guess);
+  // The pour's simulated time is its schedule: the last group's insertion time.
+  const int64_t steps = d.run_phase(0);
+  const double taken = static_cast<double>(steps) * d.campaign.timestep;
+  EXPECT_NEAR(at_start->tau, taken, 1e-3);
+  EXPECT_EQ(pour.time_left(d.ctx)->tau, 0.0);
+  // Relax: a guess, bounded by the time limit, falling as the pack comes to rest.
+  Phase& relax = *d.campaign.phases[1];
+  std::vector<double> guesses;
+  int64_t k = 0;
+  d.run_phase(1, 100000000, [&] {
+    if (++k % 20000 == 0) {
+      const auto t = relax.time_left(d.ctx);
+      ASSERT_TRUE(t.has_value());
+      EXPECT_TRUE(t->guess);
+      EXPECT_LE(t->tau, 100.0);
+      guesses.push_back(t->tau);
+    }
+  });
+  ASSERT_GE(guesses.size(), 3u);
+  EXPECT_LT(guesses.back(), guesses.front());
+}
+
 TEST(Relax, ReportsItsTimeLimit) {
   std::string c = kSmallPour;
   c.replace(c.find("\"max_time\":100.0"), 16, "\"max_time\":0.5");

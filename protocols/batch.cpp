@@ -1,4 +1,5 @@
 #include "protocols/batch.hpp"
+#include "protocols/campaign.hpp"
 
 #include <fcntl.h>
 #include <signal.h>
@@ -66,7 +67,7 @@ class BatchRun {
     std::deque<size_t> pending;
     for (size_t k = 0; k < s_.cases.size(); ++k) {
       if (o_.only_case && !is_selected(k)) continue;
-      if (case_completed((dir_ / s_.cases[k].name).string())) {
+      if (case_completed((dir_ / s_.cases[k].name).string(), &s_.cases[k].campaign)) {
         mark(k, "completed", std::nullopt, 0.0);
         continue;
       }
@@ -208,11 +209,23 @@ class BatchRun {
 
 }  // namespace
 
-bool case_completed(const std::string& case_dir) {
+bool case_completed(const std::string& case_dir, const json* campaign) {
   const json summary = read_json_or_null(fs::path(case_dir) / "summary.json");
   if (!summary.is_object()) return false;
   const std::string st = summary.value("status", "");
-  return st == "completed" || st == "relax_time_limit";
+  if (st != "completed" && st != "relax_time_limit") return false;
+  if (!campaign) return true;
+  const json ran = read_json_or_null(fs::path(case_dir) / "campaign.json");
+  if (!ran.is_object()) return false;
+  if (same_campaign(ran, *campaign)) return true;
+  // A campaign.json this version no longer reads (an older version filled keys it now
+  // refuses) but of this case's name: that case, as an older version ran it.
+  try {
+    (void)parse_campaign(ran, "campaign.json");
+    return false;  // read, and another campaign
+  } catch (const std::exception&) {
+    return ran.value("name", "") == campaign->value("name", "");
+  }
 }
 
 int run_batch(const Sweep& sweep, const BatchOptions& options) {
@@ -225,7 +238,7 @@ void summarize_batch(const Sweep& sweep, const BatchOptions& options) {
   std::vector<analysis::CaseResult> results;
   for (const auto& c : sweep.cases) {
     const fs::path case_dir = dir / c.name;
-    if (!case_completed(case_dir.string())) continue;
+    if (!case_completed(case_dir.string(), &c.campaign)) continue;
     const auto measure = last_measure(c.campaign);
     if (!measure) continue;
     const fs::path report_dir = case_dir / "report" / measure->name;

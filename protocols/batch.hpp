@@ -27,8 +27,10 @@ struct BatchOptions {
 };
 
 // True when DIR/CASE/summary.json says the case ran to its end (completed, or a relax
-// that hit its time limit after writing its outputs).
-bool case_completed(const std::string& case_dir);
+// that hit its time limit after writing its outputs) and, given the case's campaign, the
+// folder's campaign.json is that campaign (a folder reused for another campaign is not
+// taken for this one's result).
+bool case_completed(const std::string& case_dir, const json* campaign = nullptr);
 
 // Writes DIR/cases/*.json; runs what is not completed; writes the summary when every
 // case is done. Returns 0 when every case completed, 1 otherwise (the message names

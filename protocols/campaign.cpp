@@ -215,4 +215,24 @@ CampaignConfig parse_campaign(const json& doc, const std::string& file) {
   return c;
 }
 
+namespace {
+// What determines the run's trajectory: the filled campaign less its output settings and
+// the measure phases' analysis options (a change there calls for --reanalyze, not a rerun).
+json run_defining(const json& doc) {
+  json f = parse_campaign(doc, "campaign").filled;
+  f.erase("output");
+  for (auto& ph : f["phases"])
+    if (ph.value("type", "") == "measure") ph = json{{"type", "measure"}, {"name", ph.value("name", "")}};
+  return f;
+}
+}  // namespace
+
+bool same_campaign(const json& a, const json& b) {
+  try {
+    return run_defining(a) == run_defining(b);
+  } catch (const std::exception&) {
+    return false;
+  }
+}
+
 }  // namespace granpack

@@ -46,6 +46,12 @@ struct CampaignConfig {
 
 // Reads and checks a campaign file; throws InputError with file and JSON path.
 CampaignConfig load_campaign(const std::string& path);
+// True when two campaign documents describe the same run: equal once both are filled with
+// this version's defaults (a key added since one was written does not tell them apart),
+// output settings and the measure phases' analysis options aside. A document that does
+// not parse is no match.
+bool same_campaign(const json& a, const json& b);
+
 CampaignConfig parse_campaign(const json& doc, const std::string& file);
 
 // The most steps any count of steps or time may ask for (1e12: decades of CPU).

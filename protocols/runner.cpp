@@ -60,7 +60,9 @@ class Runner {
       on_root([&] { ck = store_.load_newest_valid([&](const std::string& m) { note(m); }); });
       const bool found = o_.domain ? o_.domain->broadcast(ck.has_value()) : ck.has_value();
       if (found) {
-        const bool foreign = root_ && ck->meta.campaign != c_.filled.dump();
+        // The same campaign, even when written by a version with fewer keys (filled alike).
+        const bool foreign = root_ && ck->meta.campaign != c_.filled.dump() &&
+                             !same_campaign(json::parse(ck->meta.campaign), c_.filled);
         if (o_.domain ? o_.domain->broadcast(foreign) : foreign)
           throw InputError(o_.out_dir + ": its checkpoints belong to a different campaign (or one with other "
                            "settings); resume with the campaign that wrote them");
@@ -101,6 +103,9 @@ class Runner {
       log_.open(fs::path(o_.out_dir) / "log.jsonl", std::ios::app);
       if (!log_) throw std::runtime_error(o_.out_dir + "/log.jsonl: cannot write");
     });
+    // A summary that says "running" from the start: a run killed before its first phase
+    // ends leaves that, never the summary of an earlier run in the same folder.
+    write_summary(false);
     particles_now_ = sim_.global_particle_count();
 
     start_ = Clock::now();

@@ -10,6 +10,8 @@
 #include <sstream>
 
 #include "core/snapshot.hpp"
+#include "protocols/batch.hpp"
+#include "protocols/campaign.hpp"
 #include "process.hpp"
 #include "test_paths.hpp"
 
@@ -106,6 +108,55 @@ TEST(Batch, KilledAndStartedAgainItEndsWithTheUninterruptedSnapshots) {
   int rows = 0;
   while (std::getline(csv, line)) ++rows;
   EXPECT_EQ(rows, 5);
+}
+
+TEST(Batch, AFolderReusedForAnotherCampaignIsNotTakenForThisCase) {
+  namespace fs = std::filesystem;
+  const fs::path dir = test::scratch("batch", "reused");
+  fs::create_directories(dir);
+  const json campaign = json::parse(R"({"name": "c", "container": {"radius": 3.0},
+      "phases": [{"type": "run", "steps": 10}]})");
+  std::ofstream(dir / "summary.json") << R"({"status": "completed"})";
+  // The same campaign as an older version wrote it (without a key added since, and
+  // another output folder): still this case.
+  auto older = parse_campaign(campaign, "c.json").filled;
+  older["output"].erase("trajectory_every_steps");
+  older["output"]["dir"] = "elsewhere";
+  std::ofstream(dir / "campaign.json") << older.dump(2);
+  EXPECT_TRUE(case_completed(dir.string(), &campaign));
+  // Another campaign's results: not this case's.
+  auto other = older;
+  other["container"]["radius"] = 4.0;
+  std::ofstream(dir / "campaign.json") << other.dump(2);
+  EXPECT_FALSE(case_completed(dir.string(), &campaign));
+  std::ofstream(dir / "campaign.json") << "{ not json";
+  EXPECT_FALSE(case_completed(dir.string(), &campaign));
+  // One this version no longer reads (a key it now refuses): the case's own when it bears
+  // the case's name, as an older version wrote it.
+  auto unreadable = older;
+  unreadable["retired_key"] = 1;
+  std::ofstream(dir / "campaign.json") << unreadable.dump(2);
+  EXPECT_TRUE(case_completed(dir.string(), &campaign));
+  unreadable["name"] = "another";
+  std::ofstream(dir / "campaign.json") << unreadable.dump(2);
+  EXPECT_FALSE(case_completed(dir.string(), &campaign));
+}
+
+TEST(Runner, ASummarySaysRunningUntilTheRunEnds) {
+  namespace fs = std::filesystem;
+  const fs::path out = test::scratch("batch", "running");
+  fs::remove_all(out);
+  fs::create_directories(out);
+  std::ofstream(out / "summary.json") << R"({"status": "completed"})";  // an earlier run's
+  const std::string campaign = test::scratch("batch", "long.json");
+  std::ofstream(campaign) << R"({"name": "long", "container": {"radius": 3.0},
+      "phases": [{"type": "pour", "mode": "fixed", "count": 60, "height": 8.0, "fill_fraction": 0.3},
+                 {"type": "run", "steps": 100000000}], "checkpoint": {"every_steps": 0}})";
+  const auto r = test::run_granpack({"run", campaign, "--out", out.string()}, 2000);  // killed
+  EXPECT_NE(r.status, 0);
+  std::ifstream in(out / "summary.json");
+  const auto summary = nlohmann::json::parse(in);
+  EXPECT_EQ(summary["status"], "running");
 }
 
 TEST(Batch, OneCaseForAJobArrayAndTheSlurmScript) {

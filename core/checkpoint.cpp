@@ -83,6 +83,30 @@ std::optional<int64_t> step_of_checkpoint_name(const std::string& name) {
 
 }  // namespace
 
+namespace {
+void describe_checkpoint_datasets(h5::File& f, const SimulationState& s) {
+  describe_particle_datasets(f);
+  describe_datasets(f, {
+      {"/particles/force", "m g", "total force of the last evaluation"},
+      {"/particles/torque", "m g d", "total torque of the last evaluation"},
+      {"/pairs/i", "1", "storage row of the pair's first particle"},
+      {"/pairs/j", "1", "storage row of the pair's second particle"},
+      {"/pairs/touching", "1", "1 when the pair touched at the last evaluation"},
+      {"/pairs/result", "m g", "force (3), n x F_t (3) and normal force (3) on i at the last evaluation"},
+      {"/neighbor/positions_at_build", "d", "positions at the last neighbour rebuild"},
+      {"/energy/ledger", "m g d", "energy bookkeeping (kinetic and elastic at the start, works, last powers)"},
+  });
+  if (s.particles.has_frozen()) describe_datasets(f, {{"/particles/frozen", "1", "1 for an immobilized particle"}});
+  if (!s.pairs.shear.empty()) describe_datasets(f, {{"/pairs/shear", "d", "tangential elastic displacement of the pair"}});
+  for (size_t w = 0; w < kWallCount; ++w) {
+    if (s.particles.has_wall_history())
+      f.describe(wall_history_name(w), "d", "tangential elastic displacement against the wall");
+    f.describe(wall_result_name(w), "m g", "force (3), n x F_t (3) and normal force (3) of the wall contact");
+    f.describe(wall_touching_name(w), "1", "1 when the particle touched the wall at the last evaluation");
+  }
+}
+}  // namespace
+
 void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
   const std::string tmp = path + ".tmp";
   try {
@@ -116,6 +140,7 @@ void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
     f.write("/energy/ledger", std::vector<double>{e.kinetic_start, e.elastic_start, e.work, e.work_gravity, e.work_drag,
                                                   e.inserted_kinetic, e.last_power, e.last_gravity, e.last_drag,
                                                   e.started ? 1.0 : 0.0});
+    describe_checkpoint_datasets(f, c.state);
     f.set_attr("phase_index", c.meta.phase_index);
     f.set_attr("phase_progress", c.meta.phase_progress);
     f.set_attr("runner_state", c.meta.runner_state);

@@ -95,20 +95,27 @@ void write_particle_state(h5::File& f, const ParticleStore& p) {
   f.write("/particles/mass", p.mass);
 }
 
-namespace {
+void describe_datasets(h5::File& f, std::initializer_list<DatasetMeaning> meanings) {
+  for (const auto& m : meanings) f.describe(m.dataset, m.units, m.description);
+}
+
 // Units of SPEC.md: lengths in sphere diameters d, masses in m, times in tau = sqrt(d/g),
 // forces in m g.
-void describe_snapshot_datasets(h5::File& f) {
-  struct Meaning {
-    const char *dataset, *units, *description;
-  };
-  static constexpr Meaning kMeanings[] = {
-      {"/particles/id", "1", "particle id (ascending)"},
+void describe_particle_datasets(h5::File& f) {
+  describe_datasets(f, {
+      {"/particles/id", "1", "particle id"},
       {"/particles/position", "d", "centre position x, y, z"},
       {"/particles/velocity", "d/tau", "translational velocity"},
       {"/particles/angular_velocity", "1/tau", "angular velocity"},
       {"/particles/diameter", "d", "diameter"},
       {"/particles/mass", "m", "mass"},
+  });
+}
+
+namespace {
+void describe_snapshot_datasets(h5::File& f) {
+  describe_particle_datasets(f);
+  describe_datasets(f, {
       {"/particles/frozen", "1", "1 for an immobilized particle (rough base), else 0"},
       {"/contacts/i", "1", "id of the particle the forces act on"},
       {"/contacts/j", "1", "id of the partner; -1 the side wall, -2 the base"},
@@ -116,8 +123,7 @@ void describe_snapshot_datasets(h5::File& f) {
       {"/contacts/force_tangential", "m g", "tangential (friction) force on i"},
       {"/contacts/point", "d", "contact point"},
       {"/contacts/shear", "d", "tangential elastic displacement s (history of the contact)"},
-  };
-  for (const auto& m : kMeanings) f.describe(m.dataset, m.units, m.description);
+  });
 }
 }  // namespace
 

@@ -2,6 +2,7 @@
 // Snapshots (INTERFACE.md): the particles in ascending id and every contact with its
 // forces, in an HDF5 file readable by h5py and h5dump.
 #include <functional>
+#include <initializer_list>
 #include <string>
 #include <vector>
 
@@ -51,6 +52,14 @@ class File;
 // Writes /particles/{id, position, velocity, angular_velocity, diameter, mass}, the
 // fields every particle file of granpack holds.
 void write_particle_state(h5::File& f, const ParticleStore& p);
+
+// The `units` and `description` attributes of written datasets (docs/FORMATS.md).
+struct DatasetMeaning {
+  const char *dataset, *units, *description;
+};
+void describe_datasets(h5::File& f, std::initializer_list<DatasetMeaning> meanings);
+// Those of write_particle_state's datasets.
+void describe_particle_datasets(h5::File& f);
 
 std::vector<double> flatten(const std::vector<Vec3>& v);
 std::vector<Vec3> unflatten(const std::vector<double>& v);

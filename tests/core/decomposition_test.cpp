@@ -94,7 +94,9 @@ TEST(ParticleRecords, EveryFieldOfTheChosenRolesRoundTrips) {
       EXPECT_EQ(q.mass[0], 0.6);
       EXPECT_EQ(q.torque[0], p.torque[1]);
       EXPECT_EQ(q.is_frozen(0), frozen);
-      if (walls) EXPECT_EQ(q.wall_shear[1][0], p.wall_shear[1][1]);
+      if (walls) {
+        EXPECT_EQ(q.wall_shear[1][0], p.wall_shear[1][1]);
+      }
     }
 }
 

@@ -63,7 +63,9 @@ TEST(PourFixed, InsertsMPerIntervalWithTheVelocityOfAFallFromZ) {
     const auto added = static_cast<double>(counts[g].second - prev);
     EXPECT_NEAR(added, M, 1.0) << "group " << g;
     prev = counts[g].second;
-    if (g > 0) EXPECT_NEAR(counts[g].first - counts[g - 1].first, interval_steps, 1.0);
+    if (g > 0) {
+      EXPECT_NEAR(counts[g].first - counts[g - 1].first, interval_steps, 1.0);
+    }
   }
 }
 

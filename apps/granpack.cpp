@@ -125,7 +125,9 @@ int cmd_batch(const std::string& file, const std::string& out, int jobs, int thr
 int cmd_analyze(const std::vector<std::string>& files, std::string out) {
   std::vector<Snapshot> snaps;
   for (const auto& f : files) snaps.push_back(read_snapshot(f));
-  if (out.empty()) out = (fs::path(files[0]).parent_path() / ("report-" + fs::path(files[0]).stem().string())).string();
+  // By default into the current folder, as a user of analysis tools expects (not beside
+  // the snapshot, which may be read-only or someone else's).
+  if (out.empty()) out = "report-" + fs::path(files[0]).stem().string();
   const auto report = analysis::analyze(snaps);
   analysis::write_report(report, snaps, out);
   std::printf("%s: %zu snapshot(s), %.0f particles, phi_core %.4f, phi_section %.4f, n_c(core) %.3f, force balance "
@@ -264,7 +266,7 @@ int run_main(int argc, char** argv) {
   std::vector<std::string> snapshots;
   auto* analyze = app.add_subcommand("analyze", "measurements of a stored snapshot (several are averaged)");
   analyze->add_option("snapshot", snapshots, "snapshot HDF5 file(s)")->required();
-  analyze->add_option("--out", out, "report directory");
+  analyze->add_option("--out", out, "report directory (default: report-NAME in the current folder)");
   std::string sweep, only, slurm;
   int jobs = 1;
   bool summary_only = false, reanalyze = false;

@@ -91,6 +91,15 @@ TEST(Cli, RunWritesTheInterfaceOutputsAndInfoReadsThem) {
   const auto an = test::run_granpack({"analyze", out + "/snapshots/final.h5", "--out", out + "/re"});
   EXPECT_EQ(an.status, 0) << an.output;
   EXPECT_TRUE(fs::exists(out + "/re/report.json"));
+  // Without --out: report-NAME in the current folder, not beside the snapshot.
+  const std::string here = temp("analyze-here");
+  fs::remove_all(here);
+  fs::create_directories(here);
+  const auto def = test::run_program("/bin/sh", {"-c", "cd '" + here + "' && exec '" + std::string(GRANPACK_EXE) +
+                                                           "' analyze '" + out + "/snapshots/final.h5'"});
+  EXPECT_EQ(def.status, 0) << def.output;
+  EXPECT_TRUE(fs::exists(here + "/report-final/report.json"));
+  EXPECT_FALSE(fs::exists(out + "/snapshots/report-final"));
 }
 
 TEST(Cli, VersionAndSetOverridesRecordedInTheOutputs) {

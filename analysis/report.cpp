@@ -114,7 +114,8 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
           "'pfn_side_wall.dat' u 1:($2>0?$2:1/0) w lp pt 5 ps 0.6 t 'f_n side wall', "
           "'pfn_base.dat' u 1:($2>0?$2:1/0) w lp pt 9 ps 0.6 t 'f_n base', "
           "'pft_bulk.dat' u 1:($2>0?$2:1/0) w l dt 2 t 'f_t bulk', "
-          "'pft_side_wall.dat' u 1:($2>0?$2:1/0) w l dt 2 t 'f_t side wall'\n";
+          "'pft_side_wall.dat' u 1:($2>0?$2:1/0) w l dt 2 t 'f_t side wall', "
+          "'pft_base.dat' u 1:($2>0?$2:1/0) w l dt 3 t 'f_t base'\n";
     gp += "unset logscale y\nset yrange [0:1.05]\nset output 'zeta.png'\nset xrange [0:1.02]\nset xlabel '{/Symbol z} = F_t / ({/Symbol m} F_n)'\n"
           "set ylabel 'P({/Symbol z}) / max'\nset key right top\n"
           "plot 'zeta_saturated_bulk.dat' w l lw 2 t 'bulk, depth-independent', "

@@ -17,8 +17,11 @@ namespace {
 
 bool have_gnuplot() { return std::system("command -v gnuplot > /dev/null 2>&1") == 0; }
 
-void write_columns(const fs::path& path, const std::vector<std::vector<double>>& cols) {
+// A data file behind a figure: one header line naming the columns (gnuplot skips it),
+// then the rows.
+void write_columns(const fs::path& path, const std::string& header, const std::vector<std::vector<double>>& cols) {
   std::ofstream out(path);
+  out << "# " << header << "\n";
   if (cols.empty()) return;
   for (size_t i = 0; i < cols[0].size(); ++i) {
     for (size_t c = 0; c < cols.size(); ++c) out << (c ? " " : "") << (i < cols[c].size() ? cols[c][i] : 0.0);
@@ -68,17 +71,22 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
       mjan.push_back(janssen(sat / rg, lm, rg, d));
       vc.push_back(vanel_clement(av, lv, rg, d));
     }
-    write_columns(dir / "stress.dat", {h, sig, hyd, jan, mjan, vc});
-    write_columns(dir / "phi_radial.dat", {vec(report["phi_radial"]["r"]), vec(report["phi_radial"]["phi"])});
+    write_columns(dir / "stress.dat",
+                  "h [d]  sigma_zz [m g/d^2]  rho_g_h  janssen  modified_janssen  vanel_clement (nan: no trusted fit)",
+                  {h, sig, hyd, jan, mjan, vc});
+    write_columns(dir / "phi_radial.dat", "r [d]  phi(r)", {vec(report["phi_radial"]["r"]), vec(report["phi_radial"]["phi"])});
     const auto& fd = report["force_distributions"];
     for (const char* pop : {"bulk", "side_wall", "base"}) {
-      write_columns(dir / (std::string("pfn_") + pop + ".dat"), {vec(fd[pop]["fn"]["x"]), vec(fd[pop]["fn"]["p"])});
-      write_columns(dir / (std::string("pft_") + pop + ".dat"), {vec(fd[pop]["ft"]["x"]), vec(fd[pop]["ft"]["p"])});
+      write_columns(dir / (std::string("pfn_") + pop + ".dat"), std::string("f_n/<f_n>  P  (") + pop + ")",
+                    {vec(fd[pop]["fn"]["x"]), vec(fd[pop]["fn"]["p"])});
+      write_columns(dir / (std::string("pft_") + pop + ".dat"), std::string("f_t/<f_t>  P  (") + pop + ")",
+                    {vec(fd[pop]["ft"]["x"]), vec(fd[pop]["ft"]["p"])});
     }
     const auto& zt = report["zeta"];
     for (const char* reg : {"saturated", "hydrostatic"})
       for (const char* pop : {"bulk", "side_wall"})
         write_columns(dir / (std::string("zeta_") + reg + "_" + pop + ".dat"),
+                      std::string("zeta = F_t/(mu F_n)  P/max  (") + reg + ", " + pop + "; empty: no contacts there)",
                       {vec(zt[reg][pop]["x"]), vec(zt[reg][pop]["p"])});
 
     std::string gp = "set terminal pngcairo size 900,650 font 'Sans,12'\nset grid\n";

@@ -125,8 +125,17 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
           "'pft_side_wall.dat' u 1:($2>0?$2:1/0) w l dt 2 t 'f_t side wall', "
           "'pft_base.dat' u 1:($2>0?$2:1/0) w l dt 3 t 'f_t base'\n";
     gp += "unset logscale y\nset yrange [0:1.05]\nset output 'zeta.png'\nset xrange [0:1.02]\nset xlabel '{/Symbol z} = F_t / ({/Symbol m} F_n)'\n"
-          "set ylabel 'P({/Symbol z}) / max'\nset key right top\n"
-          "plot 'zeta_saturated_bulk.dat' w l lw 2 t 'bulk, depth-independent', "
+          "set ylabel 'P({/Symbol z}) / max'\nset key right top\n";
+    // A pack with no hydrostatic or depth-independent region has no P(zeta) to draw: say
+    // so on the figure instead of leaving empty axes.
+    bool any_zeta = false;
+    for (const char* reg : {"saturated", "hydrostatic"})
+      for (const char* pop : {"bulk", "side_wall"}) any_zeta = any_zeta || !zt[reg][pop]["x"].empty();
+    if (!any_zeta)
+      gp += "set label 1 'no P({/Symbol z}): the pack has neither a hydrostatic' at graph 0.5, 0.55 center tc rgb 'red'\n"
+            "set label 2 'nor a depth-independent region (report.json: zeta.*.reason)' at graph 0.5, 0.48 center "
+            "tc rgb 'red'\n";
+    gp += "plot 'zeta_saturated_bulk.dat' w l lw 2 t 'bulk, depth-independent', "
           "'zeta_saturated_side_wall.dat' w l lw 2 t 'side wall, depth-independent', "
           "'zeta_hydrostatic_bulk.dat' w l dt 2 lw 2 t 'bulk, hydrostatic (above a)', "
           "'zeta_hydrostatic_side_wall.dat' w l dt 2 lw 2 t 'side wall, hydrostatic (above a)'\n";

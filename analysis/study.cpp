@@ -256,9 +256,11 @@ void write_study_summary(const json& summary, const std::vector<CaseResult>& cas
     write_table(fig / ("zeta_" + std::to_string(k) + ".dat"), "zeta P(zeta)/max side wall, saturated (seed mean) " + name,
                 {zx, zp});
     const std::string sep = k ? ", " : "";
-    stress_plot += sep + "'stress_" + std::to_string(k) + ".dat' w lp pt 7 ps 0.5 t " + gp_quote(name);
-    pf_plot += sep + "'pfn_" + std::to_string(k) + ".dat' u 1:($2>0?$2:1/0) w lp pt 7 ps 0.5 t " + gp_quote(name);
-    zeta_plot += sep + "'zeta_" + std::to_string(k) + ".dat' w l lw 2 t " + gp_quote(name);
+    // gnuplot cycles 8 colours: past them, squares and dashes keep every group apart.
+    const std::string style = " lc " + std::to_string(k % 8 + 1) + (k < 8 ? " pt 7 dt 1" : " pt 5 dt 2");
+    stress_plot += sep + "'stress_" + std::to_string(k) + ".dat' w lp" + style + " ps 0.5 t " + gp_quote(name);
+    pf_plot += sep + "'pfn_" + std::to_string(k) + ".dat' u 1:($2>0?$2:1/0) w lp" + style + " ps 0.5 t " + gp_quote(name);
+    zeta_plot += sep + "'zeta_" + std::to_string(k) + ".dat' w l" + style + " lw 2 t " + gp_quote(name);
   }
   if (!groups.empty()) {
     gp += "set key left top\nset output 'stress.png'\nset title 'Vertical stress (seed mean) against depth'\n"
@@ -266,7 +268,7 @@ void write_study_summary(const json& summary, const std::vector<CaseResult>& cas
     gp += "set key right top\nset output 'force_distribution.png'\nset title 'Normal contact forces in the bulk'\n"
           "set logscale y\nset yrange [1e-4:*]\nset xrange [0:6]\nset xlabel 'f_n = F_n/<F_n>'\nset ylabel 'P(f_n)'\n"
           "plot " + pf_plot + "\nunset logscale y\nset autoscale\n";
-    gp += "set key left top\nset output 'zeta.png'\nset title 'Mobilization of the side-wall contacts, depth-independent region'\n"
+    gp += "set key outside right top\nset output 'zeta.png'\nset title 'Mobilization of the side-wall contacts, depth-independent region'\n"
           "set xrange [0:1.02]\nset yrange [0:1.05]\nset xlabel '{/Symbol z} = F_t/({/Symbol m}_w F_n)'\n"
           "set ylabel 'P({/Symbol z}) / max'\nplot " + zeta_plot + "\n";
   }

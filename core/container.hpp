@@ -81,11 +81,22 @@ struct Container {
   }
   // Every wall holds the sphere (it has not left the container).
   bool holds(const Vec3& x, double rad) const { return side().holds(x, rad) && base().holds(x, rad); }
-  // The index of the wall a contact record's partner id names, or kWallCount.
+  // The index of the wall a contact record's partner id names, or kWallCount; and a
+  // wall's name (checkpoint datasets). Both read the one list above.
   static size_t wall_index(int64_t id) {
-    return id == CylinderSide::kId ? 0 : id == FlatBase::kId ? 1 : kWallCount;
+    size_t found = kWallCount;
+    Container{}.for_each_wall([&](const auto& wall, size_t w) {
+      if (wall.kId == id) found = w;
+    });
+    return found;
   }
-  static const char* wall_name(size_t w) { return w == 0 ? CylinderSide::kName : FlatBase::kName; }
+  static const char* wall_name(size_t index) {
+    const char* name = "";
+    Container{}.for_each_wall([&](const auto& wall, size_t w) {
+      if (w == index) name = wall.kName;
+    });
+    return name;
+  }
 };
 
 }  // namespace granpack

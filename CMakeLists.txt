@@ -12,6 +12,7 @@ endif()
 
 option(GRANPACK_NATIVE "Optimize for the build machine's processor (-march=native)" ON)
 option(GRANPACK_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(GRANPACK_FUZZ "Build the libFuzzer targets of tests/fuzz (clang; scripts/fuzz.sh)" OFF)
 
 # -O3 for Release; no -ffast-math: results must be bit-reproducible across thread counts.
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
@@ -23,6 +24,17 @@ if(GRANPACK_NATIVE)
     # -ffp-contract=off keeps FMA contraction from changing results between builds.
     add_compile_options(-march=native -ffp-contract=off)
   endif()
+endif()
+
+if(GRANPACK_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "GRANPACK_FUZZ needs clang (CXX=clang++): libFuzzer is part of it")
+  endif()
+  # Every library with the fuzzer's coverage and the sanitizers. No vptr check: oneTBB's
+  # flow graph destroys its tasks through a base the check cannot see (scripts/sanitize.sh).
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize=vptr
+                      -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
 endif()
 
 find_package(TBB REQUIRED)
@@ -74,6 +86,10 @@ configure_package_config_file(cmake/granpackConfig.cmake.in ${PROJECT_BINARY_DIR
 write_basic_package_version_file(${PROJECT_BINARY_DIR}/granpackConfigVersion.cmake COMPATIBILITY SameMinorVersion)
 install(FILES ${PROJECT_BINARY_DIR}/granpackConfig.cmake ${PROJECT_BINARY_DIR}/granpackConfigVersion.cmake
         DESTINATION ${GRANPACK_CMAKE_DIR})
+
+if(GRANPACK_FUZZ)
+  add_subdirectory(tests/fuzz)
+endif()
 
 if(GRANPACK_BUILD_TESTS)
   enable_testing()

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <numeric>
 #include <optional>
@@ -36,6 +37,10 @@ json case_of(const Snapshot& s) {
   return c;
 }
 
+// Beyond what a campaign can make (container.radius <= 1e4 d, pour heights <= 1e6 d).
+constexpr double kMaxAnalysisRadius = 1.0e4;
+constexpr double kMaxAnalysisHeight = 1.0e7;
+
 // Refuses what cannot be measured: non-finite positions or velocities, diameters or
 // masses that are not positive, snapshots of different cases pooled together.
 void check_snapshots(const std::vector<Snapshot>& snaps) {
@@ -52,6 +57,14 @@ void check_snapshots(const std::vector<Snapshot>& snaps) {
         throw InputError("analysis: snapshot " + std::to_string(n + 1) + ": particle id " + std::to_string(p.id[k]) +
                          " has diameter " + std::to_string(p.diameter[k]) + " and mass " + std::to_string(p.mass[k]) +
                          " (both must be > 0)");
+      // Inside the container (a run stops when a particle leaves it) and below any height a
+      // campaign can reach: the profiles are binned over the heights they find.
+      const double R = snaps[n].container_radius, d = p.diameter[k];
+      if (std::hypot(x.x, x.y) > R + d || x.z < -d || x.z > kMaxAnalysisHeight)
+        throw InputError("analysis: snapshot " + std::to_string(n + 1) + ": particle id " + std::to_string(p.id[k]) +
+                         " at (" + std::to_string(x.x) + ", " + std::to_string(x.y) + ", " + std::to_string(x.z) +
+                         ") lies outside the container (radius " + std::to_string(R) + ", base z = 0, heights up to " +
+                         std::to_string(kMaxAnalysisHeight) + ")");
     }
     if (n > 0 && !first.is_null() && case_of(snaps[n]) != first)
       throw InputError("analysis: snapshot " + std::to_string(n + 1) +
@@ -64,7 +77,10 @@ Scene scene_of(const std::vector<Snapshot>& snaps) {
   if (snaps.empty()) throw InputError("analysis: no snapshot given");
   Scene sc;
   sc.R = snaps[0].container_radius;
-  if (sc.R <= 0.0) throw InputError("analysis: the snapshot has no container (container_radius = 0)");
+  if (!(sc.R > 0.0)) throw InputError("analysis: the snapshot has no container (container_radius = 0)");
+  if (!(sc.R <= kMaxAnalysisRadius))
+    throw InputError("analysis: container_radius " + std::to_string(sc.R) + " is beyond any campaign's (at most " +
+                     std::to_string(kMaxAnalysisRadius) + ")");
   sc.g = snaps[0].gravity;
   sc.mu = snaps[0].mu;
   sc.mu_wall = snaps[0].mu_wall;
@@ -193,8 +209,9 @@ json histogram(const std::vector<double>& values, double width, double max_x, bo
   const size_t nb = static_cast<size_t>(std::ceil(max_x / width));
   std::vector<double> count(nb, 0.0);
   for (double v : values) {
-    const auto b = static_cast<size_t>(std::max(0.0, v) / width);
-    if (b < nb) count[b] += 1.0;  // values past max_x stay in the normalization only
+    const double bin = std::max(0.0, v) / width;
+    if (bin < static_cast<double>(nb)) count[static_cast<size_t>(bin)] += 1.0;  // values past max_x (or NaN)
+                                                                               // stay in the normalization only
   }
   std::vector<double> x(nb), p(nb);
   double norm = 0.0;
@@ -491,6 +508,13 @@ StressFits fit_stress(const StressProfile& sp, const Scene& sc, double height, d
   return f;
 }
 
+// "37 %"; any ratio, however large (a wild fit's error is 1e13 times its value).
+std::string percent_text(double ratio) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.0f %%", 100.0 * ratio);
+  return buf;
+}
+
 // Why a fitted length cannot be trusted, or "" when it can.
 // A length is trusted when the fit converged, its standard error is at most half of it,
 // and the fitted depths reach at least one decay length past the hydrostatic part (the
@@ -500,8 +524,7 @@ std::string distrust(const StressFits& f, bool converged, const Estimate& l, dou
   if (!converged) return "the least-squares fit did not converge";
   if (!std::isfinite(l.error)) return "the data do not determine l (singular covariance)";
   if (l.error > 0.5 * l.value)
-    return "l is poorly determined (standard error " + std::to_string(static_cast<int>(100 * l.error / l.value)) +
-           " % of it)";
+    return "l is poorly determined (standard error " + percent_text(l.error / l.value) + " of it)";
   if (f.depth_max - a < l.value)
     return "the fitted depths end " + std::to_string(f.depth_max - a) + " d past the hydrostatic part, less than l = " +
            std::to_string(l.value) + " d: the saturation is extrapolated, not measured";

@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -149,7 +150,7 @@ FileKind kind_of(const std::string& path) {
 }
 
 // convert: between snapshots and LAMMPS data or dump files, by extension.
-int cmd_convert(const std::string& in, const std::string& out) {
+int cmd_convert(const std::string& in, const std::string& out, double radius) {
   const FileKind from = kind_of(in), to = kind_of(out);
   const char* known = "(.h5 snapshot, .data LAMMPS data file, .dump or .lammpstrj LAMMPS dump)";
   if (from == FileKind::unknown) throw InputError(in + ": unknown file kind " + known);
@@ -163,6 +164,11 @@ int cmd_convert(const std::string& in, const std::string& out) {
     s.particles = std::move(d.particles);
     s.step = d.timestep;
     s.phase = "convert";
+  }
+  if (radius != 0.0) {
+    if (!(radius > 0.0) || !std::isfinite(radius))
+      throw InputError("convert --radius: expected a container radius > 0 (d), found " + std::to_string(radius));
+    s.container_radius = radius;  // a LAMMPS file holds no container: the analysis needs it
   }
   if (to == FileKind::snapshot) {
     write_snapshot(out, s);
@@ -284,6 +290,10 @@ int run_main(int argc, char** argv) {
   auto* convert = app.add_subcommand("convert", "between snapshots and LAMMPS data or dump files (by extension)");
   convert->add_option("in", convert_in, "file to read (.h5, .data, .dump or .lammpstrj)")->required();
   convert->add_option("out", convert_out, "file to write (.h5, .data, .dump or .lammpstrj)")->required();
+  double convert_radius = 0.0;
+  convert->add_option("--radius", convert_radius,
+                      "the container radius R (d) to record in a snapshot made from a LAMMPS file, so that "
+                      "`granpack analyze` can measure it");
   std::string file;
   auto* info = app.add_subcommand("info", "what a checkpoint or snapshot holds");
   info->add_option("file", file, "HDF5 file")->required();
@@ -300,12 +310,12 @@ int run_main(int argc, char** argv) {
     if (*batch) return cmd_batch(sweep, out, jobs, threads, only, summary_only, reanalyze, slurm);
     if (*analyze) return cmd_analyze(snapshots, out);
     if (*info) return cmd_info(file);
-    if (*convert) return cmd_convert(convert_in, convert_out);
+    if (*convert) return cmd_convert(convert_in, convert_out, convert_radius);
   } catch (const InputError& e) {
     if (MpiSession::root()) std::fprintf(stderr, "granpack: error: %s\n", e.what());
     return 2;
   } catch (const InstabilityError& e) {
-    if (MpiSession::root()) std::fprintf(stderr, "granpack: unstable: %s; the last good checkpoint is kept\n", e.what());
+    if (MpiSession::root()) std::fprintf(stderr, "granpack: unstable: %s\n", e.what());
     return 3;
   } catch (const RunError& e) {
     if (MpiSession::root()) std::fprintf(stderr, "granpack: error: %s\n", e.what());

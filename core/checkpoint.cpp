@@ -108,8 +108,7 @@ void describe_checkpoint_datasets(h5::File& f, const SimulationState& s) {
 }  // namespace
 
 void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
-  const std::string tmp = path + ".tmp";
-  try {
+  write_via_temporary(path, [&](const std::string& tmp) {
     auto f = h5::File::create(tmp);
     const auto& s = c.state;
     const auto& p = s.particles;
@@ -148,14 +147,7 @@ void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
     f.set_attr(kContentDigest, static_cast<int64_t>(f.content_digest(kContentDigest)));
     f.flush();
     f.close();
-    fsync_path(tmp);
-  } catch (...) {
-    std::error_code ec;
-    fs::remove(tmp, ec);  // never leave a partial file behind
-    throw;
-  }
-  fs::rename(tmp, path);
-  fsync_parent_dir(path);
+  });
 }
 
 Checkpoint read_checkpoint_file(const std::string& path) {
@@ -269,6 +261,8 @@ void CheckpointStore::submit(std::shared_ptr<const Checkpoint> c) {
     try {
       write_one(*c);
       ++written_;
+      std::lock_guard lock(mutex_);
+      newest_written_step_ = std::max(newest_written_step_.value_or(c->meta.step), c->meta.step);
     } catch (const std::exception& e) {
       std::lock_guard lock(mutex_);
       errors_.push_back("checkpoint at step " + std::to_string(c->meta.step) + " was not written: " + e.what());
@@ -282,6 +276,11 @@ void CheckpointStore::submit(std::shared_ptr<const Checkpoint> c) {
 void CheckpointStore::drain() {
   std::unique_lock lock(mutex_);
   cv_.wait(lock, [&] { return in_flight_ == 0; });
+}
+
+std::optional<int64_t> CheckpointStore::newest_written_step() {
+  std::lock_guard lock(mutex_);
+  return newest_written_step_;
 }
 
 std::vector<std::string> CheckpointStore::take_errors() {
@@ -343,7 +342,13 @@ void CheckpointStore::write_one(const Checkpoint& c) {
   }
   manifest["checkpoints"] = kept;
   manifest["format"] = "granpack-checkpoint-manifest";
-  write_file_atomically((fs::path(dir_) / "manifest.json").string(), manifest.dump(2) + "\n");
+  try {
+    write_file_atomically((fs::path(dir_) / "manifest.json").string(), manifest.dump(2) + "\n");
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(path, ec);  // a file the manifest does not name is never resumed from: give its space back
+    throw;
+  }
   for (const auto& f : drop) {
     std::error_code ec;
     fs::remove(fs::path(dir_) / f, ec);

@@ -51,6 +51,8 @@ class CheckpointStore {
   // Failures of the writer since the last call (messages), e.g. a full disk.
   std::vector<std::string> take_errors();
   int64_t written() const { return written_; }
+  // The step of the newest checkpoint this store wrote, if any.
+  std::optional<int64_t> newest_written_step();
 
   // The newest checkpoint that verifies; note() receives a message for each one skipped.
   std::optional<Checkpoint> load_newest_valid(const std::function<void(const std::string&)>& note) const;
@@ -69,6 +71,7 @@ class CheckpointStore {
   int in_flight_ = 0;
   std::vector<std::string> errors_;
   std::atomic<int64_t> written_{0};
+  std::optional<int64_t> newest_written_step_;
 };
 
 }  // namespace granpack

@@ -2,18 +2,27 @@
 
 #include <zlib.h>
 
+#include <cerrno>
 #include <cstring>
 #include <mutex>
 
 #include "core/errors.hpp"
+#include "core/fsync.hpp"
 
 namespace granpack::h5 {
 
 namespace {
 
 // The error stack printer is per thread in a thread-safe HDF5: silence it on each call;
-// failures are reported by the exceptions instead.
-void quiet_errors() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
+// failures are reported by the exceptions instead. Before the library's first call: no
+// teardown at exit. A file whose last write failed (a full disk) cannot be closed, and
+// HDF5's exit handler then crashes or loops on it; every file granpack keeps is closed
+// explicitly (File::close) before it is renamed into place, so the teardown adds nothing.
+void quiet_errors() {
+  static const bool no_teardown = [] { return H5dont_atexit() >= 0; }();
+  (void)no_teardown;
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+}
 
 template <class T>
 hid_t native_type();
@@ -28,16 +37,22 @@ hid_t native_type<uint32_t>() { return H5T_NATIVE_UINT32; }
 template <>
 hid_t native_type<int32_t>() { return H5T_NATIVE_INT32; }
 
+// Reading: the file is bad input. Writing: the run could not do its work (exit 1), and
+// the system's reason says why (a full disk, most often).
 [[noreturn]] void fail(const std::string& path, const std::string& what) {
   throw InputError(path + ": " + what);
+}
+[[noreturn]] void fail_write(const std::string& path, const std::string& what) {
+  throw RunError(with_system_reason(path + ": " + what));
 }
 
 }  // namespace
 
 File File::create(const std::string& path) {
   quiet_errors();
+  errno = 0;
   hid_t id = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-  if (id < 0) fail(path, "cannot create the HDF5 file");
+  if (id < 0) fail_write(path, "cannot create the HDF5 file");
   return File(id, path);
 }
 
@@ -48,20 +63,27 @@ File File::open_read(const std::string& path) {
   return File(id, path);
 }
 
-File::~File() { close(); }
+File::~File() {
+  if (id_ >= 0) H5Fclose(id_);  // after a failed write: let go of the file, quietly
+}
 
 void File::close() {
-  if (id_ >= 0) H5Fclose(id_);
+  if (id_ < 0) return;
+  errno = 0;
+  const herr_t st = H5Fclose(id_);
   id_ = -1;
+  if (st < 0) fail_write(path_, "cannot close (its last data could not be written)");
 }
 
 void File::flush() {
-  if (H5Fflush(id_, H5F_SCOPE_GLOBAL) < 0) fail(path_, "cannot flush");
+  errno = 0;
+  if (H5Fflush(id_, H5F_SCOPE_GLOBAL) < 0) fail_write(path_, "cannot flush");
 }
 
 template <class T>
 void File::write(const std::string& name, const std::vector<T>& data, size_t cols) {
   hsize_t dims[2] = {static_cast<hsize_t>(cols == 0 ? 0 : data.size() / cols), static_cast<hsize_t>(cols)};
+  errno = 0;
   hid_t space = H5Screate_simple(cols == 1 ? 1 : 2, dims, nullptr);
   hid_t lcpl = H5Pcreate(H5P_LINK_CREATE);
   H5Pset_create_intermediate_group(lcpl, 1);
@@ -70,7 +92,7 @@ void File::write(const std::string& name, const std::vector<T>& data, size_t col
   herr_t st = ds < 0 ? -1 : H5Dwrite(ds, native_type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data());
   if (ds >= 0) H5Dclose(ds);
   H5Sclose(space);
-  if (st < 0) fail(path_, "cannot write dataset " + name);
+  if (st < 0) fail_write(path_, "cannot write dataset " + name);
   record(name, data.data(), data.size() * sizeof(T), dims[0], dims[1]);
 }
 
@@ -154,13 +176,14 @@ template std::vector<int32_t> File::read<int32_t>(const std::string&, size_t) co
 
 namespace {
 void write_attr(const std::string& path, hid_t file, const std::string& name, hid_t type, const void* v) {
+  errno = 0;
   if (H5Aexists(file, name.c_str()) > 0) H5Adelete(file, name.c_str());
   hid_t space = H5Screate(H5S_SCALAR);
   hid_t a = H5Acreate2(file, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT);
   herr_t st = a < 0 ? -1 : H5Awrite(a, type, v);
   if (a >= 0) H5Aclose(a);
   H5Sclose(space);
-  if (st < 0) fail(path, "cannot write attribute " + name);
+  if (st < 0) fail_write(path, "cannot write attribute " + name);
 }
 }  // namespace
 

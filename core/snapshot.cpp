@@ -128,8 +128,7 @@ void describe_snapshot_datasets(h5::File& f) {
 }  // namespace
 
 void write_snapshot(const std::string& path, const Snapshot& s, const std::function<void(h5::File&)>& extra) {
-  const std::string tmp = path + ".tmp";
-  {
+  write_via_temporary(path, [&](const std::string& tmp) {
     auto f = h5::File::create(tmp);
     const auto& p = s.particles;
     write_particle_state(f, p);
@@ -170,10 +169,8 @@ void write_snapshot(const std::string& path, const Snapshot& s, const std::funct
     describe_snapshot_datasets(f);
     if (extra) extra(f);
     f.flush();
-  }
-  fsync_path(tmp);
-  std::filesystem::rename(tmp, path);
-  fsync_parent_dir(path);
+    f.close();
+  });
 }
 
 Snapshot read_snapshot(const std::string& path) {

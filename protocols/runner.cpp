@@ -3,6 +3,7 @@
 #include <sys/resource.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -78,6 +79,7 @@ class Runner {
         timed_out_ = runner.at("relax_timed_out");
         restored_entry_ = runner.at("current");
         resumed_mid_phase = true;
+        resumed_from_ = sim_.step_count();
         on_root([&] {
           trim_log(sim_.step_count());
           trajectory_.resume_at(sim_.step_count());
@@ -101,14 +103,14 @@ class Runner {
     on_root([&] {
       write_file_atomically((fs::path(o_.out_dir) / "campaign.json").string(), campaign_text);
       log_.open(fs::path(o_.out_dir) / "log.jsonl", std::ios::app);
-      if (!log_) throw std::runtime_error(o_.out_dir + "/log.jsonl: cannot write");
+      if (!log_) throw RunError(with_system_reason(o_.out_dir + "/log.jsonl: cannot write"));
     });
     // A summary that says "running" from the start: a run killed before its first phase
     // ends leaves that, never the summary of an earlier run in the same folder.
+    start_ = Clock::now();
     write_summary(false);
     particles_now_ = sim_.global_particle_count();
 
-    start_ = Clock::now();
     PhaseContext ctx{sim_, c_, o_.out_dir, [this](const std::string& m) { note(m); },
                      [this](ParticleStore p) { sim_.replace_particles(std::move(p)); }};
     try {
@@ -117,21 +119,26 @@ class Runner {
     } catch (const InstabilityError& e) {
       // Pending checkpoints hold earlier, sound states: let them land, then record why.
       store_.drain();
+      const std::string why = std::string(e.what()) + "; " + resume_point();
       status_ = "unstable";
-      notes_.push_back(e.what());
-      write_summary(false);
-      throw;
+      notes_.push_back(why);
+      write_summary_even_when_full();
+      throw InstabilityError(why);
     } catch (const RunError& e) {
-      // A file could not be written: say so in the summary if it still can be written.
+      // A file could not be written (a full disk, say): the summary says so even then.
       store_.drain();
+      const std::string why = std::string(e.what()) + "; " + resume_point();
       status_ = "failed";
-      notes_.push_back(e.what());
-      try {
-        write_summary(false);
-      } catch (const RunError&) {
-        // the disk refuses even that; the error itself is what the user sees
-      }
-      throw;
+      notes_.push_back(why);
+      write_summary_even_when_full();
+      throw RunError(why);
+    } catch (const std::bad_alloc&) {
+      store_.drain();
+      const std::string why = "out of memory; " + resume_point();
+      status_ = "failed";
+      notes_.push_back(why);
+      write_summary_even_when_full(false);
+      throw RunError(why);
     }
     store_.drain();
     report_checkpoint_errors();
@@ -315,11 +322,26 @@ class Runner {
     c->meta.runner_state = runner.dump();
     c->meta.campaign = c_.filled.dump();
     store_.submit(std::move(c));
-    report_checkpoint_errors();
+    stop_on_checkpoint_errors();
   }
 
+  // A checkpoint that could not be written ends the run: it would go on unable to resume.
+  void stop_on_checkpoint_errors() {
+    const auto errors = store_.take_errors();
+    if (!errors.empty()) throw RunError(errors.front());
+  }
+
+  // After the last phase a failed checkpoint costs nothing: the results are written.
   void report_checkpoint_errors() {
     for (const auto& e : store_.take_errors()) note(e);
+  }
+
+  // What a stopped run can be resumed from, as the user should be told.
+  std::string resume_point() {
+    std::optional<int64_t> step = store_.newest_written_step();
+    if (resumed_from_) step = std::max(step.value_or(*resumed_from_), *resumed_from_);
+    if (!step) return "no checkpoint was written: a new run starts from the beginning";
+    return "the checkpoint at step " + std::to_string(*step) + " in " + store_.dir() + " is kept: `--resume` continues from it";
   }
 
   // Collective under MPI (every rank calls it at the same steps); rank 0 writes.
@@ -349,9 +371,10 @@ class Runner {
       line["imbalance"] = sim_.domain()->imbalance();
       line["imbalance_particles"] = sim_.domain()->particle_imbalance();
     }
+    errno = 0;
     log_ << line.dump() << "\n";
     log_.flush();
-    if (!log_) throw std::runtime_error(o_.out_dir + "/log.jsonl: cannot write");
+    if (!log_) throw RunError(with_system_reason(o_.out_dir + "/log.jsonl: cannot write"));
   }
 
   // Drops log lines written after the checkpoint a resumed run continues from.
@@ -421,6 +444,13 @@ class Runner {
   }
 
   // Collective under MPI (every rank calls it at the same points); rank 0 writes.
+  // collective: false where this rank may be failing alone (out of memory).
+  void write_summary_even_when_full(bool collective = true) {
+    const json over_ranks = collective && sim_.parallel() ? stage_seconds_over_ranks() : json();
+    // Not through on_root: the run is stopping with this error already, whatever the disk says.
+    if (root_) write_small_file_even_when_full((fs::path(o_.out_dir) / "summary.json").string(), summary_text(false, over_ranks));
+  }
+
   void write_summary(bool final) {
     const json over_ranks = sim_.parallel() ? stage_seconds_over_ranks() : json();
     on_root([&] { write_summary_file(final, over_ranks); });
@@ -453,6 +483,10 @@ class Runner {
   }
 
   void write_summary_file(bool final, const json& stage_seconds_over_ranks) {
+    write_file_atomically((fs::path(o_.out_dir) / "summary.json").string(), summary_text(final, stage_seconds_over_ranks));
+  }
+
+  std::string summary_text(bool final, const json& stage_seconds_over_ranks) {
     double total_steps = 0, max_overlap = 0;
     for (const auto& p : summary_phases_) {
       total_steps += p["steps"].get<double>();
@@ -479,7 +513,7 @@ class Runner {
                 {"threads", o_.threads}}},
               {"notes", notes_}};
     if (!stage_seconds_over_ranks.is_null()) s["totals"]["stage_seconds_over_ranks"] = stage_seconds_over_ranks;
-    write_file_atomically((fs::path(o_.out_dir) / "summary.json").string(), s.dump(2) + "\n");
+    return s.dump(2) + "\n";
   }
 
   json stage_seconds_json() const {
@@ -497,6 +531,7 @@ class Runner {
   TrajectoryWriter trajectory_;
   std::ofstream log_;
   Clock::time_point start_;
+  std::optional<int64_t> resumed_from_;  // the step of the checkpoint this run resumed from
   double wall_before_ = 0;
   double particle_steps_before_ = 0, particle_steps_phase_ = 0;
   json summary_phases_ = json::array();

@@ -37,3 +37,17 @@ granpack_test(apps_tests
 # The installed package, used from another project through find_package(granpack).
 add_test(NAME Package.FindPackageFromAnotherProject
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package/consumer_test.sh ${PROJECT_BINARY_DIR})
+
+# A disk that fills up during a run (a small tmpfs): a clear failure, then a resume to the
+# same bits. With checkpoints (it fills in a checkpoint or its manifest) and without (in
+# the final snapshot, its XDMF, the report).
+add_test(NAME Reliability.DiskFullFailsCleanlyAndResumesToTheSameBits
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/apps/disk_full_test.sh $<TARGET_FILE:granpack>
+                 $<TARGET_FILE:granpack-compare-snapshots> ${PROJECT_SOURCE_DIR}/campaigns/kill-resume.json
+                 "24k 40k 60k 90k 150k")
+add_test(NAME Reliability.DiskFullWithoutCheckpointsFailsCleanly
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/apps/disk_full_test.sh $<TARGET_FILE:granpack>
+                 $<TARGET_FILE:granpack-compare-snapshots> ${CMAKE_CURRENT_SOURCE_DIR}/apps/data/no-checkpoints.json
+                 "16k 32k 48k 64k")
+set_tests_properties(Reliability.DiskFullFailsCleanlyAndResumesToTheSameBits
+                     Reliability.DiskFullWithoutCheckpointsFailsCleanly PROPERTIES TIMEOUT 300)

@@ -236,6 +236,16 @@ TEST(Analyze, RefusesWhatCannotBeMeasured) {
   bad = cubic_lattice(4.0, 3.0, 5);
   bad.particles.diameter[2] = 0.0;
   EXPECT_THROW(analyze({bad}, o), InputError);
+  // Outside the container, or beyond any height or radius a campaign can make: the
+  // profiles would be binned over it (found by tests/fuzz/fuzz_stored_state).
+  for (const Vec3 where : {Vec3{0.0, 0.0, -1e300}, Vec3{0.0, 0.0, 1e300}, Vec3{9.0, 0.0, 2.0}}) {
+    bad = cubic_lattice(4.0, 3.0, 5);
+    bad.particles.position[1] = where;
+    EXPECT_THROW(analyze({bad}, o), InputError) << where.x << " " << where.z;
+  }
+  bad = cubic_lattice(4.0, 3.0, 5);
+  bad.container_radius = 1e300;
+  EXPECT_THROW(analyze({bad}, o), InputError);
   // Snapshots of two different campaigns (not just two seeds) are not averaged.
   auto a = cubic_lattice(4.0, 3.0, 5), b = a;
   a.campaign = R"({"name":"x","seed":1,"contact":{"mu":0.5}})";

@@ -57,14 +57,25 @@ TEST(Batch, KilledAndStartedAgainItEndsWithTheUninterruptedSnapshots) {
   const std::string ref = test::scratch("batch", "reference"), cut = test::scratch("batch", "killed");
   fs::remove_all(ref);
   fs::remove_all(cut);
-  const auto t0 = std::chrono::steady_clock::now();
   const auto whole = test::run_granpack({"batch", sweep, "--out", ref, "--jobs", "2", "--threads", "1"});
   ASSERT_EQ(whole.status, 0) << whole.output;
-  const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 
-  // Killed part-way (some cases done, two running), then started again.
-  const auto killed = test::run_granpack({"batch", sweep, "--out", cut, "--jobs", "2", "--threads", "1"},
-                                         static_cast<int>(0.45 * ms));
+  // Killed part-way (some cases done, one caught after its first checkpoint and before its
+  // end), then started again.
+  auto some_cases_done_and_one_mid_run = [&] {
+    int done = 0;
+    bool mid_run = false;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(cut, ec)) {
+      if (!fs::exists(e.path() / "campaign.json")) continue;
+      if (fs::exists(e.path() / "snapshots" / "final.h5")) ++done;
+      else if (fs::exists(e.path() / "checkpoints" / "manifest.json")) mid_run = true;
+    }
+    return done >= 2 && mid_run;
+  };
+  const auto killed =
+      test::run_granpack_killed_when({"batch", sweep, "--out", cut, "--jobs", "2", "--threads", "1"},
+                                     some_cases_done_and_one_mid_run);
   ASSERT_EQ(killed.status, -SIGKILL) << killed.output;
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   EXPECT_EQ(orphans_writing_into(cut), 0) << "cases outlived their batch";

@@ -7,6 +7,7 @@
 
 #include <chrono>
 #include <fstream>
+#include <functional>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -20,13 +21,21 @@ struct Result {
 };
 
 // Runs exe with args (exe empty: the granpack executable).
-inline Result run_program(std::string exe, const std::vector<std::string>& args, int kill_after_ms = -1);
+inline Result run_program(std::string exe, const std::vector<std::string>& args, int kill_after_ms = -1,
+                          const std::function<bool()>& kill_when = {});
 
 inline Result run_granpack(const std::vector<std::string>& args, int kill_after_ms = -1) {
   return run_program("", args, kill_after_ms);
 }
 
-inline Result run_program(std::string exe, const std::vector<std::string>& args, int kill_after_ms) {
+// Killed (SIGKILL) as soon as kill_when() holds, polled every 2 ms: a moment chosen by
+// what the run has written, not by the clock of a machine that may be loaded.
+inline Result run_granpack_killed_when(const std::vector<std::string>& args, const std::function<bool()>& kill_when) {
+  return run_program("", args, -1, kill_when);
+}
+
+inline Result run_program(std::string exe, const std::vector<std::string>& args, int kill_after_ms,
+                          const std::function<bool()>& kill_when) {
   if (exe.empty()) exe = GRANPACK_EXE;
   const std::string log = "/tmp/granpack-test-" + std::to_string(::getpid()) + ".out";
   pid_t pid = ::fork();
@@ -44,7 +53,13 @@ inline Result run_program(std::string exe, const std::vector<std::string>& args,
   }
   Result r;
   int st = 0;
-  if (kill_after_ms >= 0) {
+  if (kill_when) {
+    while (!kill_when()) {
+      if (::waitpid(pid, &st, WNOHANG) == pid) goto done;
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    ::kill(pid, SIGKILL);
+  } else if (kill_after_ms >= 0) {
     const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(kill_after_ms);
     while (std::chrono::steady_clock::now() < until) {
       if (::waitpid(pid, &st, WNOHANG) == pid) goto done;

@@ -9,6 +9,10 @@
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <chrono>
+#include <functional>
+#include <sstream>
+#include <vector>
 
 #include "core/snapshot.hpp"
 #include "process.hpp"
@@ -105,6 +109,118 @@ TEST(KillAndResume, DamagedNewestCheckpointFallsBackToTheOlderOne) {
   EXPECT_NE(r.output.find("truncated"), std::string::npos) << r.output;
   std::string why;
   EXPECT_TRUE(same_snapshots(expect, read_snapshot(dir + "/snapshots/final.h5"), why)) << why;
+}
+
+// A corpus of damaged checkpoint folders, made from a finished run: each kind of damage
+// to the newest checkpoint or the manifest. Every resume ends by itself (no signal, well
+// under 10 s past the run's own time), from an older checkpoint or from the start, to the
+// same bits as the undamaged run, and touches nothing outside its folder.
+struct Damage {
+  const char* name;
+  std::function<void(const fs::path& dir, const fs::path& newest, const fs::path& outside)> apply;
+};
+
+void flip_byte(const fs::path& file, double where) {
+  std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
+  const auto at = static_cast<std::streamoff>(where * static_cast<double>(fs::file_size(file)));
+  f.seekg(at);
+  char c = 0;
+  f.get(c);
+  f.seekp(at);
+  f.put(static_cast<char>(c ^ 0x5a));
+}
+
+void edit_manifest(const fs::path& dir, const std::function<void(std::string&)>& edit) {
+  const fs::path m = dir / "checkpoints" / "manifest.json";
+  std::stringstream ss;
+  ss << std::ifstream(m).rdbuf();
+  std::string text = ss.str();
+  edit(text);
+  std::ofstream(m, std::ios::trunc) << text;
+}
+
+const std::vector<Damage>& damages() {
+  static const std::vector<Damage> list = {
+      {"truncated to half", [](auto&, auto& newest, auto&) { fs::resize_file(newest, fs::file_size(newest) / 2); }},
+      {"truncated to nothing", [](auto&, auto& newest, auto&) { fs::resize_file(newest, 0); }},
+      {"one byte flipped in the data", [](auto&, auto& newest, auto&) { flip_byte(newest, 0.6); }},
+      {"one byte flipped in the header", [](auto&, auto& newest, auto&) { flip_byte(newest, 0.001); }},
+      {"flipped, manifest gone",
+       [](auto& dir, auto& newest, auto&) {
+         flip_byte(newest, 0.6);
+         fs::remove(dir / "checkpoints" / "manifest.json");
+       }},
+      {"flipped, manifest without CRC",
+       [](auto& dir, auto& newest, auto&) {
+         flip_byte(newest, 0.6);
+         edit_manifest(dir, [](std::string& t) {
+           for (size_t at; (at = t.find("\"crc32\"")) != std::string::npos;) t.replace(at, 7, "\"crc_0\"");
+         });
+       }},
+      {"manifest not JSON", [](auto& dir, auto&, auto&) { edit_manifest(dir, [](std::string& t) { t = "{\"checkpoints\": ["; }); }},
+      {"manifest names a file outside the folder",
+       [](auto& dir, auto& newest, auto& outside) {
+         const std::string name = newest.filename().string();
+         edit_manifest(dir, [&](std::string& t) { t.replace(t.find(name), name.size(), outside.string()); });
+       }},
+      {"manifest names the wrong step",
+       [](auto& dir, auto& newest, auto&) {
+         const std::string name = newest.filename().string();
+         edit_manifest(dir, [&](std::string& t) { t.replace(t.find(name), name.size(), "ckpt-000000000001.h5"); });
+       }},
+      {"newest replaced by a folder",
+       [](auto&, auto& newest, auto&) {
+         fs::remove(newest);
+         fs::create_directories(newest);
+       }},
+      {"newest is a link to a file outside",
+       [](auto&, auto& newest, auto& outside) {
+         fs::remove(newest);
+         fs::create_symlink(outside, newest);
+       }},
+      {"every checkpoint truncated",
+       [](auto& dir, auto&, auto&) {
+         for (auto& e : fs::directory_iterator(dir / "checkpoints"))
+           if (e.path().extension() == ".h5") fs::resize_file(e.path(), 100);
+       }},
+  };
+  return list;
+}
+
+TEST(KillAndResume, EveryKindOfDamageResumesToTheSameBitsAndTouchesNothingOutside) {
+  const std::string campaign = temp("damage.json");
+  std::ofstream(campaign) << kCampaign;
+  const fs::path good = temp("undamaged");
+  fs::remove_all(good);
+  ASSERT_EQ(test::run_granpack({"run", campaign, "--out", good.string()}).status, 0);
+  const Snapshot expect = read_snapshot(good.string() + "/snapshots/final.h5");
+  const fs::path outside = temp("outside-sentinel.h5");
+  const std::string sentinel = "a file of the user's, outside every output folder";
+  for (const auto& d : damages()) {
+    SCOPED_TRACE(d.name);
+    std::ofstream(outside, std::ios::trunc) << sentinel;
+    const fs::path dir = temp("damaged-copy");
+    fs::remove_all(dir);
+    fs::copy(good, dir, fs::copy_options::recursive);
+    fs::remove(dir / "snapshots" / "final.h5");
+    std::vector<fs::path> cks;
+    for (auto& e : fs::directory_iterator(dir / "checkpoints"))
+      if (e.path().extension() == ".h5") cks.push_back(e.path());
+    std::sort(cks.begin(), cks.end());
+    ASSERT_FALSE(cks.empty());
+    d.apply(dir, cks.back(), outside);
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto r = test::run_granpack({"run", campaign, "--out", dir.string(), "--resume"});
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    EXPECT_EQ(r.status, 0) << r.output;
+    EXPECT_LT(s, 30.0) << "a resume that takes this long hangs";
+    std::string why;
+    if (r.status == 0) EXPECT_TRUE(same_snapshots(expect, read_snapshot(dir.string() + "/snapshots/final.h5"), why)) << why;
+    std::stringstream left;
+    left << std::ifstream(outside).rdbuf();
+    EXPECT_EQ(left.str(), sentinel) << "a file outside the output folder was changed";
+    EXPECT_TRUE(fs::exists(outside)) << "a file outside the output folder was deleted";
+  }
 }
 
 TEST(KillAndResume, ResumeRefusesCheckpointsOfAnotherCampaign) {

@@ -169,6 +169,28 @@ TEST(Convert, SnapshotToLammpsDataAndDumpAndBack) {
   EXPECT_NE(data.find("Atoms # sphere"), std::string::npos);
 }
 
+TEST(Convert, ARadiusMakesALammpsPackOneTheAnalysisMeasures) {
+  const std::string out = temp("convert-radius-run");
+  fs::remove_all(out);
+  ASSERT_EQ(test::run_granpack({"run", poured_campaign(), "--out", out}).status, 0);
+  std::string frame;
+  for (const auto& e : fs::directory_iterator(fs::path(out) / "trajectory")) frame = std::max(frame, e.path().string());
+  const std::string dump = temp("radius.dump"), bare = temp("bare.h5"), with = temp("with-radius.h5");
+  ASSERT_EQ(test::run_granpack({"convert", frame, dump}).status, 0);
+  ASSERT_EQ(test::run_granpack({"convert", dump, bare}).status, 0);
+  auto r = test::run_granpack({"analyze", bare, "--out", temp("bare-report")});
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("no container"), std::string::npos) << r.output;
+  const double R = read_snapshot(frame).container_radius;
+  ASSERT_EQ(test::run_granpack({"convert", dump, with, "--radius", std::to_string(R)}).status, 0);
+  EXPECT_DOUBLE_EQ(read_snapshot(with).container_radius, R);
+  r = test::run_granpack({"analyze", with, "--out", temp("radius-report")});
+  EXPECT_EQ(r.status, 0) << r.output;
+  r = test::run_granpack({"convert", dump, with, "--radius", "-1"});
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("--radius"), std::string::npos) << r.output;
+}
+
 TEST(Convert, UnknownKindsAndBadDumpsExitTwo) {
   const std::string txt = temp("pack.txt");
   std::ofstream(txt) << "x";

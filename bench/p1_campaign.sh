@@ -1,0 +1,74 @@
+#!/usr/bin/env bash
+# The whole P1 campaign side by side: COUNT spheres poured into R = 5 d (flat base) from
+# 40 d at fill fraction 0.13, relaxed to 1e-8 (at most 60 tau), measured. granpack on 2
+# ranks and with 2 threads against LAMMPS built with the same flags on 2 ranks
+# (bench/lammps/in.p1: fix pour, wall/gran, halt, balance), alternated, REPS rounds.
+# Prints each run's wall time (whole process), the medians and the ratio, and the pack
+# statistics of both (phi_core, phi_section, height from granpack's analysis; LAMMPS'
+# final dump converted with `granpack convert`), with a different seed per round.
+#   bench/p1_campaign.sh [REPS] [COUNT]       # defaults 3 2000
+set -euo pipefail
+cd "$(dirname "$0")/.."
+REPS=${1:-3}
+COUNT=${2:-2000}
+source bench/bench_env.sh
+LMP=$PWD/bench/lammps-build/build/lmp
+LMP_IN=$PWD/bench/lammps/in.p1
+[[ -x $LMP ]] || { echo "no same-flags LAMMPS: run bench/build_lammps.sh first" >&2; exit 2; }
+
+campaign() {  # seed
+  cat <<JSON
+{ "name": "p1-bench", "seed": $1,
+  "contact": { "law": "hooke", "kn": 2.0e5, "gamma_n": 50.0, "mu": 0.5, "mu_wall": 0.5 },
+  "container": { "radius": 5.0, "base": "flat" }, "timestep": 1.0e-4,
+  "phases": [ { "type": "pour", "mode": "fixed", "count": $COUNT, "height": 40.0, "fill_fraction": 0.13 },
+              { "type": "relax", "ke_per_particle": 1.0e-8, "max_time": 60.0 },
+              { "type": "measure", "name": "final", "plots": "none" } ],
+  "checkpoint": { "every_steps": 0 }, "output": { "log_every_steps": 100000 } }
+JSON
+}
+seconds() { python3 -c "import sys; print(float(sys.argv[2]) - float(sys.argv[1]))" "$@"; }
+stats() {  # report.json -> "phi_core phi_section height"
+  python3 -c "import json,sys; r=json.load(open(sys.argv[1])); print(r['phi_core'], r['phi_section'], r['height'])" "$1"
+}
+
+declare -A T S
+for rep in $(seq 1 "$REPS"); do
+  campaign "$rep" > "$WORK/p1-$rep.json"
+  for mode in 2r 2t; do
+    out=$WORK/g-$rep-$mode
+    t0=$(date +%s.%N)
+    if [[ $mode == 2r ]]; then
+      # exit 4 (the relax reached its 60 tau limit) still measures: the outputs are written
+      mpirun --oversubscribe -np 2 "$EXE" run "$WORK/p1-$rep.json" --out "$out" --threads 1 >/dev/null 2>&1 || true
+    else
+      "$EXE" run "$WORK/p1-$rep.json" --out "$out" --threads 2 >/dev/null 2>&1 || true
+    fi
+    T[granpack-$mode]+=" $(seconds "$t0" "$(date +%s.%N)")"
+    S[granpack-$mode]+="$(stats "$out/report/final/report.json");"
+  done
+  pour=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['phases'][0]['steps'])" "$WORK/g-$rep-2r/summary.json")
+  t0=$(date +%s.%N)
+  (cd "$WORK" && mpirun --oversubscribe -np 2 "$LMP" -in "$LMP_IN" -var pour "$pour" -var count "$COUNT" \
+     -var seed $((4767 + 2 * rep)) -var dump "$WORK/l-$rep.dump" -log none -screen "$WORK/lmp-$rep.out" >/dev/null 2>&1)
+  T[lammps-2r]+=" $(seconds "$t0" "$(date +%s.%N)")"
+  "$EXE" convert "$WORK/l-$rep.dump" "$WORK/l-$rep.h5" --radius 5 >/dev/null
+  "$EXE" analyze "$WORK/l-$rep.h5" --out "$WORK/l-$rep-report" >/dev/null 2>&1 || true
+  S[lammps-2r]+="$(stats "$WORK/l-$rep-report/report.json");"
+done
+
+echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); P1 of $COUNT, $REPS alternated rounds; $(date -u +%F)"
+echo
+echo "| run | wall seconds, median | runs | phi_core (mean +- sd) | phi_section | height (d) |"
+echo "| --- | --- | --- | --- | --- | --- |"
+for k in granpack-2r granpack-2t lammps-2r; do
+  python3 - "$k" "${T[$k]}" "${S[$k]}" <<'PY'
+import statistics, sys
+name, times, stats = sys.argv[1], [float(x) for x in sys.argv[2].split()], sys.argv[3]
+rows = [[float(v) for v in r.split()] for r in stats.split(";") if r.strip()]
+def ms(i):
+    v = [r[i] for r in rows]
+    return f"{statistics.mean(v):.4f} +- {statistics.stdev(v):.4f}" if len(v) > 1 else f"{v[0]:.4f}"
+print(f"| {name} | {statistics.median(times):.1f} | {', '.join(f'{t:.1f}' for t in times)} | {ms(0)} | {ms(1)} | {ms(2)} |")
+PY
+done

@@ -355,8 +355,8 @@ void CheckpointStore::write_one(const Checkpoint& c) {
   }
 }
 
-std::optional<Checkpoint> CheckpointStore::load_newest_valid(
-    const std::function<void(const std::string&)>& note) const {
+std::optional<Checkpoint> CheckpointStore::load_newest_valid(const std::function<void(const std::string&)>& note,
+                                                             const std::function<void(const Checkpoint&)>& check) const {
   std::vector<std::pair<int64_t, nlohmann::json>> candidates;  // newest first
   const bool have_manifest = fs::exists(fs::path(dir_) / "manifest.json");
   try {
@@ -393,6 +393,7 @@ std::optional<Checkpoint> CheckpointStore::load_newest_valid(
         throw std::runtime_error("its CRC-32 differs from the manifest's (corrupted)");
       Checkpoint c = read_checkpoint_file(path);
       if (c.meta.step != step) throw std::runtime_error("it holds step " + std::to_string(c.meta.step));
+      if (check) check(c);
       return c;
     } catch (const std::exception& ex) {
       note("checkpoint " + path + " is not usable: " + ex.what() + "; trying an older one");

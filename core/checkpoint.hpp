@@ -54,8 +54,11 @@ class CheckpointStore {
   // The step of the newest checkpoint this store wrote, if any.
   std::optional<int64_t> newest_written_step();
 
-  // The newest checkpoint that verifies; note() receives a message for each one skipped.
-  std::optional<Checkpoint> load_newest_valid(const std::function<void(const std::string&)>& note) const;
+  // The newest checkpoint that verifies and that check() accepts (it throws, with the
+  // reason, for one whose contents the caller cannot continue from); note() receives a
+  // message for each one skipped.
+  std::optional<Checkpoint> load_newest_valid(const std::function<void(const std::string&)>& note,
+                                              const std::function<void(const Checkpoint&)>& check = {}) const;
 
   const std::string& dir() const { return dir_; }
 

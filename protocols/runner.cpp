@@ -58,7 +58,10 @@ class Runner {
     if (o_.resume) {
       // Rank 0 reads; every rank learns what it found.
       std::optional<Checkpoint> ck;
-      on_root([&] { ck = store_.load_newest_valid([&](const std::string& m) { note(m); }); });
+      on_root([&] {
+        ck = store_.load_newest_valid([&](const std::string& m) { note(m); },
+                                      [&](const Checkpoint& c) { check_resumable(c); });
+      });
       const bool found = o_.domain ? o_.domain->broadcast(ck.has_value()) : ck.has_value();
       if (found) {
         // The same campaign, even when written by a version with fewer keys (filled alike).
@@ -148,6 +151,33 @@ class Runner {
   }
 
  private:
+  // Throws, with the reason, when a checkpoint that verified cannot be continued from:
+  // its phase index, its phase's progress or the runner's state do not fit this campaign.
+  // The store then falls back to an older one instead of the run failing.
+  void check_resumable(const Checkpoint& c) {
+    const auto& m = c.meta;
+    if (m.phase_index < 0 || static_cast<size_t>(m.phase_index) >= c_.phases.size())
+      throw std::runtime_error("its phase index " + std::to_string(m.phase_index) + " is not one of the campaign's " +
+                               std::to_string(c_.phases.size()) + " phases");
+    const json runner = json::parse(m.runner_state);  // throws when damaged
+    auto need = [&](const json& j, const char* key, bool (json::*is)() const noexcept) -> const json& {
+      if (!j.is_object() || !j.contains(key) || !(j[key].*is)())
+        throw std::runtime_error(std::string("its runner state lacks a valid `") + key + "`");
+      return j[key];
+    };
+    need(runner, "phases", &json::is_array);
+    need(runner, "wall_seconds", &json::is_number);
+    need(runner, "particle_steps", &json::is_number);
+    need(runner, "relax_timed_out", &json::is_boolean);
+    if (!runner.contains("current")) throw std::runtime_error("its runner state lacks `current`");
+    const json& entry = runner["current"];
+    if (!entry.is_null())
+      for (const char* key : {"start_step", "wall_at_start", "max_overlap", "particle_steps"})
+        need(entry, key, &json::is_number);
+    // The phase reads its own progress (the one resumed from restores it again).
+    c_.phases[static_cast<size_t>(m.phase_index)]->restore(json::parse(m.phase_progress));
+  }
+
   // Rank 0's file work, its outcome agreed by every rank (a failure stops them all).
   void on_root(const std::function<void()>& f) const {
     if (o_.domain) o_.domain->on_root(f);

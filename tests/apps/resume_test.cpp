@@ -14,6 +14,7 @@
 #include <sstream>
 #include <vector>
 
+#include "core/checkpoint.hpp"
 #include "core/snapshot.hpp"
 #include "process.hpp"
 
@@ -139,6 +140,15 @@ void edit_manifest(const fs::path& dir, const std::function<void(std::string&)>&
   std::ofstream(m, std::ios::trunc) << text;
 }
 
+// Rewrites a checkpoint through granpack's own writer (so its CRC is valid) with its
+// meta changed, and drops the manifest: only the contents can tell it is unusable.
+void rewrite_meta(const fs::path& dir, const fs::path& newest, const std::function<void(CheckpointMeta&)>& edit) {
+  Checkpoint c = read_checkpoint_file(newest.string());
+  edit(c.meta);
+  write_checkpoint_file(newest.string(), c);
+  fs::remove(dir / "checkpoints" / "manifest.json");
+}
+
 const std::vector<Damage>& damages() {
   static const std::vector<Damage> list = {
       {"truncated to half", [](auto&, auto& newest, auto&) { fs::resize_file(newest, fs::file_size(newest) / 2); }},
@@ -178,6 +188,14 @@ const std::vector<Damage>& damages() {
          fs::remove(newest);
          fs::create_symlink(outside, newest);
        }},
+      {"valid CRC, runner state not JSON",
+       [](auto& dir, auto& newest, auto&) { rewrite_meta(dir, newest, [](CheckpointMeta& m) { m.runner_state = "{"; }); }},
+      {"valid CRC, runner state without its phase entry",
+       [](auto& dir, auto& newest, auto&) {
+         rewrite_meta(dir, newest, [](CheckpointMeta& m) { m.runner_state = R"({"phases": [], "wall_seconds": 1})"; });
+       }},
+      {"valid CRC, phase index past the campaign's phases",
+       [](auto& dir, auto& newest, auto&) { rewrite_meta(dir, newest, [](CheckpointMeta& m) { m.phase_index = 99; }); }},
       {"every checkpoint truncated",
        [](auto& dir, auto&, auto&) {
          for (auto& e : fs::directory_iterator(dir / "checkpoints"))

@@ -22,6 +22,7 @@
 #include "core/snapshot.hpp"
 #include "granpack/version.hpp"
 #include "protocols/insertion.hpp"
+#include "protocols/json_reader.hpp"
 #include "protocols/rough_base.hpp"
 #include "protocols/phase.hpp"
 #include "protocols/trajectory.hpp"
@@ -50,7 +51,10 @@ class Runner {
   }
 
   int run() {
-    on_root([&] { fs::create_directories(o_.out_dir); });
+    on_root([&] {
+      fs::create_directories(o_.out_dir);
+      refuse_a_folder_of_another_campaign();
+    });
     const std::string campaign_text = c_.filled.dump(2) + "\n";
     size_t first_phase = 0;
     bool resumed_mid_phase = false;
@@ -151,6 +155,28 @@ class Runner {
   }
 
  private:
+  // One output folder holds one campaign's run: a run of another campaign there would
+  // mix the two (its checkpoints pruned as older than the first's, the first's snapshots
+  // beside its summary). The same campaign (output settings and analysis options aside)
+  // may start over or resume there.
+  void refuse_a_folder_of_another_campaign() const {
+    const fs::path earlier = fs::path(o_.out_dir) / "campaign.json";
+    if (!fs::exists(earlier)) return;
+    json ran;
+    try {
+      ran = read_json_file(earlier.string());
+    } catch (const std::exception&) {
+      ran = nullptr;
+    }
+    if (!ran.is_null() && same_campaign(ran, c_.filled)) return;
+    const std::string name = ran.is_object() && ran.contains("name") && ran["name"].is_string()
+                                 ? "campaign \"" + ran["name"].get<std::string>() + "\""
+                                 : "a campaign whose campaign.json cannot be read";
+    throw InputError(o_.out_dir + " holds the outputs of another run (" + name +
+                     ", or one with other settings); give this run another --out (or output.dir), or remove "
+                     "that folder first");
+  }
+
   // Throws, with the reason, when a checkpoint that verified cannot be continued from:
   // its phase index, its phase's progress or the runner's state do not fit this campaign.
   // The store then falls back to an older one instead of the run failing.

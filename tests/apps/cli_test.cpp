@@ -17,6 +17,7 @@ namespace {
 namespace fs = std::filesystem;
 
 std::string temp(const std::string& name) { return test::scratch("cli", name); }
+using test::read_text;
 
 std::string write(const std::string& name, const std::string& text) {
   const std::string p = temp(name);
@@ -175,6 +176,31 @@ TEST(Cli, UnstableRunExitsThreeAndKeepsItsLastGoodCheckpoint) {
                                                     return std::string("none");
                                                   }()});
   EXPECT_EQ(ck.status, 0) << ck.output;  // a checkpoint that reads back
+}
+
+TEST(Cli, AFolderOfAnotherCampaignIsRefusedAndKeptWhole) {
+  const std::string a = write("first.json", R"({"name":"first","seed":1,"container":{"radius":3.0},
+    "phases":[{"type":"pour","mode":"fixed","count":20,"height":6.0,"fill_fraction":0.3},{"type":"run","steps":2000},
+    {"type":"measure","name":"final","plots":"none"}],"checkpoint":{"every_steps":1000,"keep":2}})");
+  std::string other = read_text(a);
+  other.replace(other.find("\"seed\":1"), 8, "\"seed\":2");
+  const std::string b = write("second.json", other);
+  const std::string dir = temp("shared-out");
+  fs::remove_all(dir);
+  ASSERT_EQ(test::run_granpack({"run", a, "--out", dir}).status, 0);
+  const std::string summary = read_text(dir + "/summary.json"), manifest = read_text(dir + "/checkpoints/manifest.json");
+  // Another campaign (another seed) into the same folder: refused before anything is written.
+  for (const bool resume : {false, true}) {
+    std::vector<std::string> args{"run", b, "--out", dir};
+    if (resume) args.push_back("--resume");
+    const auto r = test::run_granpack(args);
+    EXPECT_EQ(r.status, 2) << r.output;
+    EXPECT_NE(r.output.find("holds the outputs of another run (campaign \"first\""), std::string::npos) << r.output;
+    EXPECT_EQ(read_text(dir + "/summary.json"), summary);
+    EXPECT_EQ(read_text(dir + "/checkpoints/manifest.json"), manifest);
+  }
+  // The same campaign may start over there.
+  EXPECT_EQ(test::run_granpack({"run", a, "--out", dir}).status, 0);
 }
 
 }  // namespace

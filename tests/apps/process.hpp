@@ -20,6 +20,14 @@ struct Result {
   std::string output;   // stdout and stderr together
 };
 
+// The whole text of a file ("" when it cannot be read).
+inline std::string read_text(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
 // Runs exe with args (exe empty: the granpack executable).
 inline Result run_program(std::string exe, const std::vector<std::string>& args, int kill_after_ms = -1,
                           const std::function<bool()>& kill_when = {});

@@ -23,12 +23,7 @@ namespace fs = std::filesystem;
 
 std::string temp(const std::string& name) { return test::scratch("trajectory", name); }
 
-std::string read_text(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using test::read_text;
 
 // A small pour watched every 1000 steps, checkpointed every 2000.
 std::string poured_campaign() {

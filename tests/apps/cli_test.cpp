@@ -176,6 +176,16 @@ TEST(Cli, UnstableRunExitsThreeAndKeepsItsLastGoodCheckpoint) {
                                                     return std::string("none");
                                                   }()});
   EXPECT_EQ(ck.status, 0) << ck.output;  // a checkpoint that reads back
+  EXPECT_NE(r.output.find("is kept: `--resume` continues from it"), std::string::npos) << r.output;
+  // Without checkpoints the message promises none.
+  std::string text = read_text(c);
+  text.replace(text.find("\"every_steps\":200"), 17, "\"every_steps\":0");
+  const std::string out2 = temp("unstable-no-checkpoints");
+  fs::remove_all(out2);
+  const auto r2 = test::run_granpack({"run", write("unstable-0.json", text), "--out", out2});
+  EXPECT_EQ(r2.status, 3) << r2.output;
+  EXPECT_NE(r2.output.find("no checkpoint was written"), std::string::npos) << r2.output;
+  EXPECT_EQ(r2.output.find("is kept"), std::string::npos) << r2.output;
 }
 
 TEST(Cli, AFolderOfAnotherCampaignIsRefusedAndKeptWhole) {

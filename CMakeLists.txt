@@ -12,11 +12,15 @@ endif()
 
 option(GRANPACK_NATIVE "Optimize for the build machine's processor (-march=native)" ON)
 option(GRANPACK_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(GRANPACK_WERROR "Treat compiler warnings as errors (CI builds with it)" OFF)
 option(GRANPACK_FUZZ "Build the libFuzzer targets of tests/fuzz (clang; scripts/fuzz.sh)" OFF)
 
 # -O3 for Release; no -ffast-math: results must be bit-reproducible across thread counts.
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(GRANPACK_WERROR)
+  add_compile_options(-Werror)
+endif()
 if(GRANPACK_NATIVE)
   include(CheckCXXCompilerFlag)
   check_cxx_compiler_flag(-march=native GRANPACK_HAS_MARCH_NATIVE)

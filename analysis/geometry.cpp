@@ -80,7 +80,10 @@ double sphere_cylinder_volume(double a, double rho, double zc, double r, double 
       if (t > t_lo && t < t_hi) cuts[nc++] = t;
   }
   cuts[nc++] = t_hi;
-  std::sort(cuts.begin(), cuts.begin() + nc);
+  // At most 8 cuts: an insertion sort (std::sort's bounds are beyond what the compiler
+  // can see here, and it warns).
+  for (int i = 1; i < nc; ++i)
+    for (int j = i; j > 0 && cuts[j] < cuts[j - 1]; --j) std::swap(cuts[j], cuts[j - 1]);
   const auto& g = gl();
   double total = 0.0;
   for (int piece = 0; piece + 1 < nc; ++piece) {

@@ -208,8 +208,9 @@ void write_study_summary(const json& summary, const std::vector<CaseResult>& cas
   csv += "\n";
   for (const auto& g : summary["groups"]) {
     csv += g["group"].get<std::string>() + "," + g["seeds"].dump();
-    for (const auto& a : axes) csv += "," + csv_value(g["axes"].value(a, json()));
-    for (const auto& c : columns) csv += "," + csv_value(g[c]["mean"]) + "," + csv_value(g[c]["std"]);
+    // Piece by piece: GCC 12 warns, wrongly, on a literal + a temporary string.
+    for (const auto& a : axes) csv.append(",").append(csv_value(g["axes"].value(a, json())));
+    for (const auto& c : columns) csv.append(",").append(csv_value(g[c]["mean"])).append(",").append(csv_value(g[c]["std"]));
     csv += "\n";
   }
   write_file_atomically((dir / "summary.csv").string(), csv);

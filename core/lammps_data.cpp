@@ -202,7 +202,10 @@ void write_lammps_dump(const std::string& path, const ParticleStore& p, const La
   for (size_t k = 0; k < p.size(); ++k) {
     const Vec3 &x = p.position[k], &v = p.velocity[k], &w = p.angular_velocity[k];
     t += std::to_string(p.id[k]) + " 1";
-    for (double c : {x.x, x.y, x.z, v.x, v.y, v.z, w.x, w.y, w.z, p.diameter[k], p.mass[k]}) t += " " + g17(c);
+    for (double c : {x.x, x.y, x.z, v.x, v.y, v.z, w.x, w.y, w.z, p.diameter[k], p.mass[k]}) {
+      t += ' ';  // not " " + g17(c): GCC 12 warns, wrongly, on a literal + a temporary string
+      t += g17(c);
+    }
     t += "\n";
   }
   write_file_atomically(path, t);

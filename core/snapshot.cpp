@@ -247,11 +247,15 @@ void write_xdmf(const std::string& h5_path, const Snapshot& s) {
   x += "   <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" + std::to_string(n) + "\"/>\n";
   x += "   <Geometry GeometryType=\"XYZ\">\n    <DataItem Dimensions=\"" + std::to_string(n) +
        " 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">" + h5 + ":/particles/position</DataItem>\n   </Geometry>\n";
+  // Appended piece by piece (GCC 12 warns, wrongly, on the chained temporaries).
   auto attr = [&](const char* name, const char* type, const char* dset, const char* number, int prec, int cols) {
-    x += std::string("   <Attribute Name=\"") + name + "\" AttributeType=\"" + type + "\" Center=\"Node\">\n";
-    x += "    <DataItem Dimensions=\"" + std::to_string(n) + (cols > 1 ? " " + std::to_string(cols) : "") +
-         "\" NumberType=\"" + number + "\" Precision=\"" + std::to_string(prec) + "\" Format=\"HDF\">" + h5 + ":" +
-         dset + "</DataItem>\n   </Attribute>\n";
+    for (const std::string& piece :
+         {std::string("   <Attribute Name=\""), std::string(name), std::string("\" AttributeType=\""), std::string(type),
+          std::string("\" Center=\"Node\">\n    <DataItem Dimensions=\""), std::to_string(n),
+          cols > 1 ? std::string(" ").append(std::to_string(cols)) : std::string(), std::string("\" NumberType=\""), std::string(number),
+          std::string("\" Precision=\""), std::to_string(prec), std::string("\" Format=\"HDF\">"), h5, std::string(":"),
+          std::string(dset), std::string("</DataItem>\n   </Attribute>\n")})
+      x += piece;
   };
   attr("id", "Scalar", "/particles/id", "Int", 8, 1);
   attr("diameter", "Scalar", "/particles/diameter", "Float", 8, 1);

@@ -27,7 +27,10 @@ fi
 
 GEN=()
 command -v ninja >/dev/null && GEN=(-G Ninja)
+# CI (CI=true) builds with warnings as errors: a warning fails the submission.
+WERROR=OFF
+[[ "${CI:-}" == true ]] && WERROR=ON
 if [[ ! -f build/CMakeCache.txt ]]; then
-  cmake -S . -B build "${GEN[@]}" -DCMAKE_BUILD_TYPE=Release >/dev/null
+  cmake -S . -B build "${GEN[@]}" -DCMAKE_BUILD_TYPE=Release -DGRANPACK_WERROR=$WERROR >/dev/null
 fi
 cmake --build build -j "$(nproc)"

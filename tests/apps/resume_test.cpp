@@ -233,7 +233,9 @@ TEST(KillAndResume, EveryKindOfDamageResumesToTheSameBitsAndTouchesNothingOutsid
     EXPECT_EQ(r.status, 0) << r.output;
     EXPECT_LT(s, 30.0) << "a resume that takes this long hangs";
     std::string why;
-    if (r.status == 0) EXPECT_TRUE(same_snapshots(expect, read_snapshot(dir.string() + "/snapshots/final.h5"), why)) << why;
+    if (r.status == 0) {
+      EXPECT_TRUE(same_snapshots(expect, read_snapshot(dir.string() + "/snapshots/final.h5"), why)) << why;
+    }
     std::stringstream left;
     left << std::ifstream(outside).rdbuf();
     EXPECT_EQ(left.str(), sentinel) << "a file outside the output folder was changed";

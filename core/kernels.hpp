@@ -249,7 +249,7 @@ inline void add_power(const ParticleStore& p, size_t k, double g, double b, Step
 template <bool kFrozen>
 StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* box, double g, double b,
                                  size_t n_owned, const std::vector<Vec3>* x_at_build = nullptr,
-                                 double limit2 = 0.0) {
+                                 double limit2 = 0.0, bool with_kinetic = true) {
   const Vec3* x_build = x_at_build && x_at_build->size() == p.size() ? x_at_build->data() : nullptr;
   const double dtf = 0.5 * dt;
   const double dtfrotate = dtf / 0.4;
@@ -271,7 +271,7 @@ StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* b
           t.ok = t.ok && std::isfinite(sum);
           if (box) t.ok = t.ok && box->holds(x, rad);
           add_power(p, k, g, b, t);
-          t.kinetic.add(kinetic_energy_of(p, k));
+          if (with_kinetic) t.kinetic.add(kinetic_energy_of(p, k));
           ++t.mobile;
           if (x_at_build) {
             Vec3 v_next = p.velocity[k];

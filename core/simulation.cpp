@@ -471,9 +471,9 @@ void Simulation::build_graph() {
   else graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] { integrate_first_half<false>(particles_, dt, n_owned_); }});
   add_force_stages(*graph_);
   if (frozen)
-    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, box] { totals_ = integrate_second_half<true>(particles_, dt, box, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2()); }});
+    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, box] { totals_ = integrate_second_half<true>(particles_, dt, box, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2(), kinetic_each_step_ || parallel()); }});
   else
-    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, box] { totals_ = integrate_second_half<false>(particles_, dt, box, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2()); }});
+    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, box] { totals_ = integrate_second_half<false>(particles_, dt, box, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2(), kinetic_each_step_ || parallel()); }});
   graph_->compile();
 
   add_force_stages(*force_graph_);
@@ -516,7 +516,8 @@ void Simulation::step(int64_t n) {
       totals_.mobile = a.mobile;
     }
     // The kinetic energy of this step, for whoever asks before the next (relax, the log).
-    kinetic_ = {step_, totals_.kinetic, totals_.mobile};
+    if (kinetic_each_step_ || parallel()) kinetic_ = {step_, totals_.kinetic, totals_.mobile};
+    else kinetic_.step = -1;  // summed on demand
     check_sound(totals_.ok);
     energy_.work += half_dt * (energy_.last_power + totals_.power);
     energy_.work_gravity += half_dt * (energy_.last_gravity + totals_.gravity_power);

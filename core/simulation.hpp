@@ -108,6 +108,11 @@ class Simulation {
 
   // Stokes drag coefficient; changing it reassembles the step graph.
   void set_drag(double b);
+  // Whether each step sums the kinetic energy as it integrates (a relax asks for it every
+  // step; other phases only at their log lines). Off, kinetic_energy() sums on demand:
+  // the exact sum gives the same bits either way. A run of several ranks always sums it,
+  // with the step's agreement (an on-demand sum there would be a collective).
+  void set_kinetic_each_step(bool on) { kinetic_each_step_ = on; }
 
   // Force evaluation that does not advance time and leaves the history unchanged.
   void setup();
@@ -179,6 +184,7 @@ class Simulation {
     ExactSum sum;
     int64_t mobile = 0;
   } kinetic_;
+  bool kinetic_each_step_ = true;
   const std::vector<Vec3>* predicted_build_ = nullptr;
   SimulationState capture_parallel() const;
   EnergyLedger energy_;

@@ -5,6 +5,8 @@
 #include <map>
 #include <stdexcept>
 
+#include <tbb/task_arena.h>
+
 namespace granpack {
 
 void StepGraph::add(Stage stage) {
@@ -49,10 +51,12 @@ void StepGraph::compile() {
   for (size_t s = 0; s < stages_.size(); ++s)
     if (indegree[s] == 0) ready.emplace(stages_[s].name, s);
   order_names_.clear();
+  sequence_.clear();
   while (!ready.empty()) {
     size_t s = ready.begin()->second;
     ready.erase(ready.begin());
     order_names_.push_back(stages_[s].name);
+    sequence_.push_back(s);
     for (size_t t : successors[s])
       if (--indegree[t] == 0) ready.emplace(stages_[t].name, t);
   }
@@ -86,6 +90,18 @@ std::vector<std::pair<std::string, double>> StepGraph::stage_seconds() const {
 
 void StepGraph::run() {
   if (!graph_) compile();
+  // On one thread the graph could overlap nothing: the stages run in their topological
+  // order without its task traffic (a few microseconds a step, a large share of a step
+  // of a small pack). Any topological order gives the same results, since stages that
+  // are not ordered share no data.
+  if (tbb::this_task_arena::max_concurrency() == 1) {
+    for (size_t s : sequence_) {
+      const auto t0 = std::chrono::steady_clock::now();
+      stages_[s].run();
+      seconds_[s] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    }
+    return;
+  }
   start_->try_put(tbb::flow::continue_msg());
   graph_->wait_for_all();
 }

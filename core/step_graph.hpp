@@ -29,7 +29,7 @@ class StepGraph {
   void add(Stage stage);
   // Resolves dependencies; throws std::logic_error on a missing producer or a cycle.
   void compile();
-  // Runs every stage once, respecting the dependencies.
+  // Runs every stage once, respecting the dependencies (on one thread: in order()).
   void run();
   // Stage names in a valid sequential order (the topological order).
   const std::vector<std::string>& order() const { return order_names_; }
@@ -41,6 +41,7 @@ class StepGraph {
   std::vector<Stage> stages_;
   std::vector<std::vector<size_t>> predecessors_;
   std::vector<std::string> order_names_;
+  std::vector<size_t> sequence_;  // the stages' indices in order()
   std::unique_ptr<tbb::flow::graph> graph_;
   std::unique_ptr<tbb::flow::broadcast_node<tbb::flow::continue_msg>> start_;
   std::vector<std::unique_ptr<tbb::flow::continue_node<tbb::flow::continue_msg>>> nodes_;

@@ -13,6 +13,7 @@ class RelaxPhase : public Phase {
   RelaxPhase(double threshold, double max_time, double drag) : threshold_(threshold), max_time_(max_time), drag_(drag) {}
   std::string type() const override { return "relax"; }
   double drag() const override { return drag_; }
+  bool reads_kinetic_energy_each_step() const override { return true; }
   void begin(PhaseContext& ctx) override { start_step_ = ctx.sim.step_count(); }
   double elapsed(const PhaseContext& ctx) const {
     return static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt;

@@ -235,6 +235,7 @@ class Runner {
     Phase& ph = *c_.phases[index];
     phase_index_ = index;
     sim_.set_drag(ph.drag());
+    sim_.set_kinetic_each_step(ph.reads_kinetic_energy_each_step());
     if (progress) ph.restore(*progress);
     else {
       store_.drain();  // the writer is the only thread on HDF5 while it runs

@@ -252,7 +252,13 @@ TEST(KillAndResume, ResumeRefusesCheckpointsOfAnotherCampaign) {
   const std::string dir = temp("other");
   fs::remove_all(dir);
   ASSERT_EQ(test::run_granpack({"run", a, "--out", dir}).status, 0);
-  const auto r = test::run_granpack({"run", b, "--out", dir, "--resume"});
+  // The folder's campaign.json says whose run it holds: refused before anything is read.
+  auto r = test::run_granpack({"run", b, "--out", dir, "--resume"});
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("holds the outputs of another run"), std::string::npos) << r.output;
+  // Without it, the checkpoints themselves say which campaign wrote them.
+  fs::remove(dir + "/campaign.json");
+  r = test::run_granpack({"run", b, "--out", dir, "--resume"});
   EXPECT_EQ(r.status, 2) << r.output;
   EXPECT_NE(r.output.find("different campaign"), std::string::npos) << r.output;
 }

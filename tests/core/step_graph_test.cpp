@@ -1,7 +1,10 @@
 // The step graph orders stages by their data, and a scene assembles only what it needs.
 #include <gtest/gtest.h>
+#include <tbb/task_arena.h>
 
+#include <algorithm>
 #include <atomic>
+#include <mutex>
 
 #include "core/simulation.hpp"
 #include "core/step_graph.hpp"
@@ -46,6 +49,41 @@ TEST(StepGraph, IndependentStagesBothRunBeforeTheirConsumer) {
     g.run();
     EXPECT_EQ(seen, 2);
   }
+}
+
+TEST(StepGraph, OnOneThreadTheStagesRunInTheListedOrder) {
+  StepGraph g;
+  std::vector<std::string> ran;
+  std::mutex m;  // "drift" and "log" may run at once on two threads
+  auto record = [&](const char* name) {
+    return [&, name] {
+      std::lock_guard lock(m);
+      ran.push_back(name);
+    };
+  };
+  g.add({"force", {"x"}, {}, {"f"}, record("force")});
+  g.add({"kick", {"f"}, {}, {"v"}, record("kick")});
+  g.add({"drift", {}, {}, {"x"}, record("drift")});
+  g.add({"log", {}, {}, {"l"}, record("log")});
+  tbb::task_arena one(1);
+  one.execute([&] {
+    for (int k = 0; k < 3; ++k) {
+      ran.clear();
+      g.run();
+      EXPECT_EQ(ran, g.order());
+    }
+  });
+  for (const auto& [name, sec] : g.stage_seconds()) EXPECT_GE(sec, 0.0) << name;
+  // On several threads the graph runs them, still after their producers.
+  tbb::task_arena two(2);
+  two.execute([&] {
+    ran.clear();
+    g.run();
+  });
+  ASSERT_EQ(ran.size(), 4u);
+  const auto at = [&](const char* n) { return std::find(ran.begin(), ran.end(), n) - ran.begin(); };
+  EXPECT_LT(at("drift"), at("force"));
+  EXPECT_LT(at("force"), at("kick"));
 }
 
 TEST(SceneFeatures, FrictionlessSceneHasNoHistoryAndNoDragStage) {

@@ -1,4 +1,5 @@
 #include "protocols/batch.hpp"
+#include "protocols/json_reader.hpp"
 #include "protocols/campaign.hpp"
 
 #include <fcntl.h>
@@ -147,9 +148,9 @@ class BatchRun {
                     {"exit_code", nullptr}, {"attempts", 0}, {"wall_seconds", 0.0}};
       if (previous.is_object() && previous.contains("cases") && previous["cases"].is_array())
         for (const auto& p : previous["cases"])
-          if (p.is_object() && p.value("name", "") == c.name) {
-            entry["attempts"] = p.value("attempts", 0);
-            entry["wall_seconds"] = p.value("wall_seconds", 0.0);
+          if (string_or(p, "name", "") == c.name) {
+            if (p.contains("attempts") && p["attempts"].is_number_integer()) entry["attempts"] = p["attempts"];
+            if (p.contains("wall_seconds") && p["wall_seconds"].is_number()) entry["wall_seconds"] = p["wall_seconds"];
           }
       status_.push_back(entry);
     }
@@ -212,7 +213,7 @@ class BatchRun {
 bool case_completed(const std::string& case_dir, const json* campaign) {
   const json summary = read_json_or_null(fs::path(case_dir) / "summary.json");
   if (!summary.is_object()) return false;
-  const std::string st = summary.value("status", "");
+  const std::string st = string_or(summary, "status", "");
   if (st != "completed" && st != "relax_time_limit") return false;
   if (!campaign) return true;
   const json ran = read_json_or_null(fs::path(case_dir) / "campaign.json");
@@ -224,7 +225,7 @@ bool case_completed(const std::string& case_dir, const json* campaign) {
     (void)parse_campaign(ran, "campaign.json");
     return false;  // read, and another campaign
   } catch (const std::exception&) {
-    return ran.value("name", "") == campaign->value("name", "");
+    return string_or(ran, "name", "") == string_or(*campaign, "name", "");
   }
 }
 

@@ -1,4 +1,5 @@
 #include "protocols/campaign.hpp"
+#include "protocols/json_reader.hpp"
 
 #include <unistd.h>
 
@@ -222,7 +223,7 @@ json run_defining(const json& doc) {
   json f = parse_campaign(doc, "campaign").filled;
   f.erase("output");
   for (auto& ph : f["phases"])
-    if (ph.value("type", "") == "measure") ph = json{{"type", "measure"}, {"name", ph.value("name", "")}};
+    if (string_or(ph, "type", "") == "measure") ph = json{{"type", "measure"}, {"name", string_or(ph, "name", "")}};
   return f;
 }
 }  // namespace

@@ -76,6 +76,12 @@ inline constexpr int kMaxJsonDepth = 64;             // nesting of objects and a
 // same key twice, or is not JSON (numbers beyond double's range included).
 json parse_json_text(const std::string& text, const std::string& file);
 
+// j[key] when j is an object holding a string there, otherwise fallback: for documents
+// not yet checked (an old campaign.json, a status file), where any key may hold any type.
+inline std::string string_or(const json& j, const char* key, const std::string& fallback) {
+  return j.is_object() && j.contains(key) && j[key].is_string() ? j[key].get<std::string>() : fallback;
+}
+
 // Reads and parses a file with parse_json_text.
 json read_json_file(const std::string& path);  // e.g. 'the string "abc"', 'the number -3'
 

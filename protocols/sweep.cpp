@@ -93,7 +93,8 @@ std::string without_seed_suffix(const std::string& name) {
 void absolute_load_files(json& campaign, const fs::path& folder) {
   if (!campaign.contains("phases") || !campaign["phases"].is_array()) return;
   for (auto& ph : campaign["phases"])
-    if (ph.is_object() && ph.value("type", "") == "load" && ph.contains("file") && ph["file"].is_string() &&
+    // Not yet checked as a campaign: any key may hold any type (found by fuzzing).
+    if (ph.is_object() && ph.contains("type") && ph["type"] == "load" && ph.contains("file") && ph["file"].is_string() &&
         fs::path(ph["file"].get<std::string>()).is_relative())
       ph["file"] = fs::absolute(folder / ph["file"].get<std::string>()).lexically_normal().string();
 }

@@ -238,7 +238,9 @@ LammpsData read_lammps_dump(const std::string& path) {
     {
       std::istringstream names(line.substr(11));
       std::string name;
-      for (size_t k = 0; names >> name; ++k) col[name] = k;
+      for (size_t k = 0; names >> name; ++k)
+        if (!col.emplace(name, k).second)  // a repeated name would index past the numbers (found by fuzzing)
+          fail("the column '" + name + "' is named twice in '" + line + "'");
     }
     auto need = [&](std::initializer_list<const char*> any) -> std::optional<size_t> {
       for (const char* c : any)

@@ -203,6 +203,12 @@ TEST(Convert, UnknownKindsAndBadDumpsExitTwo) {
   r = test::run_granpack({"convert", dump, temp("out.h5")});
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.output.find("the frame ends after 1 of 2 atoms"), std::string::npos) << r.output;
+  // A column named twice would index past the numbers of a line (found by fuzzing).
+  std::ofstream(dump) << "ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n1\nITEM: BOX BOUNDS ff ff ff\n0 1\n0 1\n0 1\n"
+                         "ITEM: ATOMS id x y z z diameter mass\n1 0.5 0.5 0.5 0.5 1 1\n";
+  r = test::run_granpack({"convert", dump, temp("out.h5")});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.output.find("named twice"), std::string::npos) << r.output;
 }
 
 }  // namespace

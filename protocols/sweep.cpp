@@ -99,6 +99,14 @@ void absolute_load_files(json& campaign, const fs::path& folder) {
       ph["file"] = fs::absolute(folder / ph["file"].get<std::string>()).lexically_normal().string();
 }
 
+// A case's output folder inside the batch's; the campaign's `output` must be an object
+// (the case is checked as a campaign only after this; found by fuzzing).
+void set_output_dir(json& campaign, const std::string& dir, const std::string& file) {
+  if (campaign.contains("output") && !campaign["output"].is_object())
+    throw InputError(file + ": /output: expected an object (the output settings), found " + describe(campaign["output"]));
+  campaign["output"]["dir"] = dir;
+}
+
 }  // namespace
 
 bool is_sweep_document(const json& doc) { return doc.is_object() && (doc.contains("axes") || doc.contains("sweep")); }
@@ -210,7 +218,7 @@ Sweep parse_sweep(const json& doc, const std::string& file, const std::string& b
     c.group = join_name(base_name, group_parts);
     if (!names.insert(c.name).second) c.name = join_name(base_name, {"case" + std::to_string(index)});
     c.campaign["name"] = c.name;
-    c.campaign["output"]["dir"] = (fs::path(s.out_dir) / c.name).string();
+    set_output_dir(c.campaign, (fs::path(s.out_dir) / c.name).string(), file);
     check_case(c, file);
     s.cases.push_back(std::move(c));
   }
@@ -265,7 +273,7 @@ Sweep folder_sweep(const std::string& dir, const std::string& out_override) {
       c.group = it->second;
     }
     c.axis_values = json::object();
-    c.campaign["output"]["dir"] = (fs::path(s.out_dir) / c.name).string();
+    set_output_dir(c.campaign, (fs::path(s.out_dir) / c.name).string(), f.string());
     add(std::move(c), f.string());
   }
   return s;
@@ -285,7 +293,7 @@ Sweep load_sweep(const std::string& path, const std::string& out_override) {
     s.out_dir = out_override.empty() ? "runs/" + s.name + "-batch" : out_override;
     SweepCase one{c.name, c.name, json::object(), doc};
     absolute_load_files(one.campaign, fs::path(path).parent_path());
-    one.campaign["output"]["dir"] = (fs::path(s.out_dir) / c.name).string();
+    set_output_dir(one.campaign, (fs::path(s.out_dir) / c.name).string(), path);
     s.cases.push_back(std::move(one));
     return s;
   }

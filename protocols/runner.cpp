@@ -124,28 +124,11 @@ class Runner {
       for (size_t k = first_phase; k < c_.phases.size(); ++k)
         run_phase(k, ctx, resumed_mid_phase && k == first_phase ? &phase_progress : nullptr);
     } catch (const InstabilityError& e) {
-      // Pending checkpoints hold earlier, sound states: let them land, then record why.
-      store_.drain();
-      const std::string why = std::string(e.what()) + "; " + resume_point();
-      status_ = "unstable";
-      notes_.push_back(why);
-      write_summary_even_when_full();
-      throw InstabilityError(why);
+      throw InstabilityError(record_stop("unstable", e.what()));
     } catch (const RunError& e) {
-      // A file could not be written (a full disk, say): the summary says so even then.
-      store_.drain();
-      const std::string why = std::string(e.what()) + "; " + resume_point();
-      status_ = "failed";
-      notes_.push_back(why);
-      write_summary_even_when_full();
-      throw RunError(why);
+      throw RunError(record_stop("failed", e.what()));  // a full disk, say: the summary says so even then
     } catch (const std::bad_alloc&) {
-      store_.drain();
-      const std::string why = "out of memory; " + resume_point();
-      status_ = "failed";
-      notes_.push_back(why);
-      write_summary_even_when_full(false);
-      throw RunError(why);
+      throw RunError(record_stop("failed", "out of memory", false));
     }
     store_.drain();
     report_checkpoint_errors();
@@ -393,6 +376,18 @@ class Runner {
     for (const auto& e : store_.take_errors()) note(e);
   }
 
+  // A run that stops: pending checkpoints (earlier, sound states) land first, then the
+  // summary records the status and why, with what a resume continues from. collective:
+  // false where this rank may be failing alone (out of memory). Returns the reason.
+  std::string record_stop(const char* status, const std::string& what, bool collective = true) {
+    store_.drain();
+    const std::string why = what + "; " + resume_point();
+    status_ = status;
+    notes_.push_back(why);
+    write_summary_even_when_full(collective);
+    return why;
+  }
+
   // What a stopped run can be resumed from, as the user should be told.
   std::string resume_point() {
     std::optional<int64_t> step = store_.newest_written_step();
@@ -501,8 +496,7 @@ class Runner {
   }
 
   // Collective under MPI (every rank calls it at the same points); rank 0 writes.
-  // collective: false where this rank may be failing alone (out of memory).
-  void write_summary_even_when_full(bool collective = true) {
+  void write_summary_even_when_full(bool collective) {
     const json over_ranks = collective && sim_.parallel() ? stage_seconds_over_ranks() : json();
     // Not through on_root: the run is stopping with this error already, whatever the disk says.
     if (root_) write_small_file_even_when_full((fs::path(o_.out_dir) / "summary.json").string(), summary_text(false, over_ranks));

@@ -78,6 +78,10 @@ Scene scene_of(const std::vector<Snapshot>& snaps) {
   Scene sc;
   sc.R = snaps[0].container_radius;
   if (!(sc.R > 0.0)) throw InputError("analysis: the snapshot has no container (container_radius = 0)");
+  // The profiles, shells and the stress balance are those of a cylinder on a flat base.
+  if (snaps[0].hopper)
+    throw InputError("analysis: the snapshot is of a hopper; the measurements assume a cylinder on a flat base "
+                     "(a discharge reports its flow in discharge.csv)");
   if (!(sc.R <= kMaxAnalysisRadius))
     throw InputError("analysis: container_radius " + std::to_string(sc.R) + " is beyond any campaign's (at most " +
                      std::to_string(kMaxAnalysisRadius) + ")");

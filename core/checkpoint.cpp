@@ -32,7 +32,9 @@ std::string wall_touching_name(size_t w) { return wall_result_name(w) + "_touchi
 namespace {
 
 // 2: the file carries the CRC-32 of its own contents (attribute content_crc32).
-constexpr int64_t kCheckpointVersion = 2;
+// 3: the walls by slot (side, base, and a hopper's cone: /walls/cone, wall_shear_cone)
+// and the energy removed with particles; files of versions 1 and 2 read as before.
+constexpr int64_t kCheckpointVersion = 3;
 constexpr const char* kContentDigest = "content_crc32";
 
 std::vector<double> flatten_forces(const std::vector<ContactForce>& v) {
@@ -94,11 +96,11 @@ void describe_checkpoint_datasets(h5::File& f, const SimulationState& s) {
       {"/pairs/touching", "1", "1 when the pair touched at the last evaluation"},
       {"/pairs/result", "m g", "force (3), n x F_t (3) and normal force (3) on i at the last evaluation"},
       {"/neighbor/positions_at_build", "d", "positions at the last neighbour rebuild"},
-      {"/energy/ledger", "m g d", "energy bookkeeping (kinetic and elastic at the start, works, last powers)"},
+      {"/energy/ledger", "m g d", "energy bookkeeping (kinetic and elastic at the start, works, last powers, removed)"},
   });
   if (s.particles.has_frozen()) describe_datasets(f, {{"/particles/frozen", "1", "1 for an immobilized particle"}});
   if (!s.pairs.shear.empty()) describe_datasets(f, {{"/pairs/shear", "d", "tangential elastic displacement of the pair"}});
-  for (size_t w = 0; w < kWallCount; ++w) {
+  for (size_t w = 0; w < s.walls.count; ++w) {
     if (s.particles.has_wall_history())
       f.describe(wall_history_name(w), "d", "tangential elastic displacement against the wall");
     f.describe(wall_result_name(w), "m g", "force (3), n x F_t (3) and normal force (3) of the wall contact");
@@ -117,13 +119,13 @@ void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
     f.write("/particles/torque", flatten(p.torque), 3);
     if (p.has_frozen()) f.write("/particles/frozen", p.frozen);
     if (p.has_wall_history())
-      for (size_t w = 0; w < kWallCount; ++w) f.write(wall_history_name(w), flatten(p.wall_shear[w]), 3);
+      for (size_t w = 0; w < p.wall_history_walls(); ++w) f.write(wall_history_name(w), flatten(p.wall_shear[w]), 3);
     f.write("/pairs/i", s.pairs.i);
     f.write("/pairs/j", s.pairs.j);
     f.write("/pairs/touching", s.pairs.touching);
     f.write("/pairs/result", flatten_forces(s.pairs.result), 9);
     if (!s.pairs.shear.empty()) f.write("/pairs/shear", flatten(s.pairs.shear), 3);
-    for (size_t w = 0; w < kWallCount; ++w) {
+    for (size_t w = 0; w < s.walls.count; ++w) {
       f.write(wall_result_name(w), flatten_forces(s.walls.result[w]), 9);
       f.write(wall_touching_name(w), s.walls.touching[w]);
     }
@@ -138,7 +140,7 @@ void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
     const auto& e = s.energy;
     f.write("/energy/ledger", std::vector<double>{e.kinetic_start, e.elastic_start, e.work, e.work_gravity, e.work_drag,
                                                   e.inserted_kinetic, e.last_power, e.last_gravity, e.last_drag,
-                                                  e.started ? 1.0 : 0.0});
+                                                  e.started ? 1.0 : 0.0, e.removed_kinetic, e.removed_elastic});
     describe_checkpoint_datasets(f, c.state);
     f.set_attr("phase_index", c.meta.phase_index);
     f.set_attr("phase_progress", c.meta.phase_progress);
@@ -155,7 +157,7 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   if (!f.has_attr("format") || f.attr_string("format") != "granpack-checkpoint")
     throw InputError(path + ": not a granpack checkpoint");
   const int64_t version = f.attr_int("format_version");
-  if (version != 1 && version != kCheckpointVersion)
+  if (version < 1 || version > kCheckpointVersion)
     throw InputError(path + ": unsupported checkpoint format_version " + std::to_string(version));
   Checkpoint c;
   auto& s = c.state;
@@ -172,9 +174,11 @@ Checkpoint read_checkpoint_file(const std::string& path) {
     p.enable_frozen();
     p.frozen = f.read<uint8_t>("/particles/frozen");
   }
+  // Side and base always; the cone where the file has it.
+  s.walls.count = f.exists(wall_result_name(kConeSlot)) ? 3 : 2;
   if (f.exists(wall_history_name(0))) {
-    p.enable_wall_history();
-    for (size_t w = 0; w < kWallCount; ++w) p.wall_shear[w] = unflatten(f.read<double>(wall_history_name(w), 3));
+    p.enable_wall_history(s.walls.count);
+    for (size_t w = 0; w < s.walls.count; ++w) p.wall_shear[w] = unflatten(f.read<double>(wall_history_name(w), 3));
   }
   const size_t n = p.id.size();
   for (size_t len : {p.position.size(), p.velocity.size(), p.angular_velocity.size(), p.diameter.size(),
@@ -192,7 +196,7 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   for (size_t k = 0; k < m; ++k)
     if (s.pairs.i[k] >= n || s.pairs.j[k] >= n) throw InputError(path + ": pair index out of range");
   build_pair_entries(p, s.pairs);
-  for (size_t w = 0; w < kWallCount; ++w) {
+  for (size_t w = 0; w < s.walls.count; ++w) {
     s.walls.result[w] = unflatten_forces(f.read<double>(wall_result_name(w), 9));
     s.walls.touching[w] = f.read<uint8_t>(wall_touching_name(w));
   }
@@ -204,15 +208,16 @@ Checkpoint read_checkpoint_file(const std::string& path) {
                        " particles");
   };
   if (p.has_frozen()) per_particle(p.frozen.size(), "/particles/frozen");
-  for (size_t w = 0; w < kWallCount; ++w) {
+  for (size_t w = 0; w < s.walls.count; ++w) {
     if (p.has_wall_history()) per_particle(p.wall_shear[w].size(), wall_history_name(w).c_str());
     if (!s.walls.result[w].empty()) per_particle(s.walls.result[w].size(), wall_result_name(w).c_str());
     if (!s.walls.touching[w].empty()) per_particle(s.walls.touching[w].size(), wall_touching_name(w).c_str());
   }
   if (!s.positions_at_build.empty()) per_particle(s.positions_at_build.size(), "/neighbor/positions_at_build");
   const auto e = f.read<double>("/energy/ledger");
-  if (e.size() != 10) throw InputError(path + ": /energy/ledger has the wrong length");
+  if (e.size() != (version >= 3 ? 12u : 10u)) throw InputError(path + ": /energy/ledger has the wrong length");
   s.energy = {e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8], e[9] != 0.0};
+  if (version >= 3) s.energy.removed_kinetic = e[10], s.energy.removed_elastic = e[11];
   s.step = f.attr_int("step");
   s.drag = f.attr_double("drag");
   s.max_overlap = f.attr_double("max_overlap");

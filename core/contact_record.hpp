@@ -8,7 +8,8 @@
 
 namespace granpack {
 
-// j = kSideWallId for the side wall, kBaseId for the flat base, else a particle id.
+// j = kSideWallId for the side wall, kBaseId for the base, kConeId for a hopper's cone,
+// else a particle id.
 struct ContactRecord {
   int64_t i, j;
   Vec3 force_normal, force_tangential, point, shear;
@@ -16,8 +17,9 @@ struct ContactRecord {
 
 constexpr int64_t kSideWallId = -1;
 constexpr int64_t kBaseId = -2;
+constexpr int64_t kConeId = -3;
 
-// Snapshot order: by i, then particle partners by id, then side wall, then base.
+// Snapshot order: by i, then particle partners by id, then side wall, base, cone.
 void sort_contacts(std::vector<ContactRecord>& c);
 
 }  // namespace granpack

@@ -22,14 +22,21 @@
 
 namespace granpack {
 
-// Per-particle results of the wall contacts, one slot per wall of the container (its
-// order: Container::for_each_wall).
+// Per-particle results of the wall contacts, one per wall slot of the container (side,
+// base, and a hopper's cone): slots [0, count) are in use.
 struct WallContacts {
-  std::array<std::vector<ContactForce>, kWallCount> result;
-  std::array<std::vector<uint8_t>, kWallCount> touching;
+  std::array<std::vector<ContactForce>, kMaxWalls> result;
+  std::array<std::vector<uint8_t>, kMaxWalls> touching;
+  size_t count = 2;
   void resize(size_t n) {
-    for (auto& r : result) r.assign(n, ContactForce{});
-    for (auto& t : touching) t.assign(n, 0);
+    for (size_t w = 0; w < kMaxWalls; ++w) {
+      result[w].assign(w < count ? n : 0, ContactForce{});
+      touching[w].assign(w < count ? n : 0, 0);
+    }
+  }
+  void resize(size_t n, size_t walls) {
+    count = walls;
+    resize(n);
   }
   size_t size() const { return result[0].size(); }
 };
@@ -116,8 +123,9 @@ inline void open_wall_contact(ContactForce& result, uint8_t& touching, std::vect
 }
 
 // Every wall of the container against every mobile particle, the same law for each.
-template <class Law, bool kFriction, bool kFrozen>
-double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, const Container& box, double dt,
+// Walls: a WallSet (Container::visit_walls), whose walls are unrolled in the loop.
+template <class Law, bool kFriction, bool kFrozen, class Walls>
+double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, const Walls& walls, double dt,
                       bool update_shear, size_t n_owned) {
   return tbb::parallel_reduce(
       tbb::blocked_range<size_t>(0, n_owned, kGrain), 0.0,
@@ -130,7 +138,7 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, const C
           const double rad = 0.5 * p.diameter[k];
           ContactInput in{Vec3{}, 0.0, rad, p.diameter[k], p.velocity[k], rad * p.angular_velocity[k],
                           p.mass[k]};
-          box.for_each_wall([&](const auto& wall, size_t i) {
+          walls.for_each_wall([&](const auto& wall, size_t i) {
             // Results are cleared on the transition only (particles far from a wall cost
             // a read), the history always (it goes with the contact).
             if (!wall.touches(x, rad)) {
@@ -167,7 +175,7 @@ void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, 
       f += pl.partial_force[k];
       if constexpr (kFriction) t += pl.partial_torque[k];
       if constexpr (kWalls) {
-        for (size_t i = 0; i < kWallCount; ++i) {
+        for (size_t i = 0; i < w.count; ++i) {
           f += w.result[i][k].force;
           if constexpr (kFriction) t += w.result[i][k].n_cross_ft;
         }

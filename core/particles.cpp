@@ -10,11 +10,9 @@ void ParticleStore::enable_frozen() {
   frozen_enabled_ = true;
 }
 
-void ParticleStore::enable_wall_history() {
-  if (!wall_history_enabled_) {
-    for (auto& h : wall_shear) h.assign(size(), Vec3{});
-  }
-  wall_history_enabled_ = true;
+void ParticleStore::enable_wall_history(size_t walls) {
+  for (size_t w = wall_history_walls_; w < walls && w < kMaxWalls; ++w) wall_shear[w].assign(size(), Vec3{});
+  wall_history_walls_ = std::max(wall_history_walls_, std::min(walls, kMaxWalls));
 }
 
 void ParticleStore::append(const NewParticle& p) {
@@ -28,9 +26,7 @@ void ParticleStore::append(const NewParticle& p) {
   force.push_back(Vec3{});
   torque.push_back(Vec3{});
   if (has_frozen()) frozen.push_back(p.frozen ? 1 : 0);
-  if (has_wall_history()) {
-    for (auto& h : wall_shear) h.push_back(Vec3{});
-  }
+  for (size_t w = 0; w < wall_history_walls_; ++w) wall_shear[w].push_back(Vec3{});
 }
 
 namespace {

@@ -40,17 +40,19 @@ struct ParticleStore {
   // Present only with frozen particles (rough base).
   std::vector<uint8_t> frozen;
   // Present only with wall friction: tangential history against each wall of the
-  // container, in its order (Container::for_each_wall: side wall, base).
-  std::array<std::vector<Vec3>, kWallCount> wall_shear;
+  // container, by wall slot (side wall, base, and a hopper's cone).
+  std::array<std::vector<Vec3>, kMaxWalls> wall_shear;
 
   size_t size() const { return id.size(); }
   bool has_frozen() const { return frozen_enabled_; }
-  bool has_wall_history() const { return wall_history_enabled_; }
+  bool has_wall_history() const { return wall_history_walls_ > 0; }
+  size_t wall_history_walls() const { return wall_history_walls_; }
   bool is_frozen(size_t i) const { return has_frozen() && frozen[i] != 0; }
 
   // Allocate the optional fields a scene needs (zero-initialized).
   void enable_frozen();
-  void enable_wall_history();
+  // History against `walls` walls (slots 0..walls-1); a store keeps the most it was given.
+  void enable_wall_history(size_t walls = 2);
 
   struct NewParticle {
     int64_t id;
@@ -99,17 +101,14 @@ struct ParticleStore {
     fn("force", kReduced, s.force);
     fn("torque", kReduced, s.torque);
     if (s.has_frozen()) fn("frozen", kIdentity, s.frozen);
-    if (s.has_wall_history()) {
-      // Named after the walls: checkpoints keep the names of format 2.
-      fn("wall_shear_side", kHistory, s.wall_shear[0]);
-      fn("wall_shear_base", kHistory, s.wall_shear[1]);
-      static_assert(kWallCount == 2, "a field per wall");
-    }
+    // Named after the walls: checkpoints keep the names of format 2.
+    static constexpr const char* kNames[kMaxWalls] = {"wall_shear_side", "wall_shear_base", "wall_shear_cone"};
+    for (size_t w = 0; w < s.wall_history_walls_; ++w) fn(kNames[w], kHistory, s.wall_shear[w]);
   }
 
   // Presence of the optional fields (an empty store may still have them).
   bool frozen_enabled_ = false;
-  bool wall_history_enabled_ = false;
+  size_t wall_history_walls_ = 0;
 };
 
 // Mass of a sphere of diameter d and density rho.

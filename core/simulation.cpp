@@ -21,7 +21,8 @@ Simulation::Simulation(SceneConfig config, ParticleStore particles, Domain* doma
   n_owned_ = particles_.size();
   if (parallel()) predicted_build_ = &neighbors_.positions_at_build();
   friction_ = config_.contact.has_friction();
-  if (friction_ && config_.container) particles_.enable_wall_history();
+  walls_.count = wall_count();
+  if (friction_ && config_.container) particles_.enable_wall_history(wall_count());
   build_graph();
 }
 
@@ -40,9 +41,64 @@ void Simulation::drop_ghosts() {
 
 void Simulation::particles_changed() {
   forget_step_agreement();
-  if (friction_ && config_.container) particles_.enable_wall_history();
+  if (friction_ && config_.container) particles_.enable_wall_history(wall_count());
   set_up_ = false;
   build_graph();  // the frozen feature may have appeared
+}
+
+int64_t Simulation::remove_particles_below(double z_cut) {
+  // Decided on positions, which every rank also holds for its ghosts: both ends of a
+  // pair between ranks agree on whether it goes.
+  const size_t n = particles_.size();
+  std::vector<uint8_t> leaving(n, 0);
+  int64_t removed = 0;
+  for (size_t k = 0; k < n; ++k)
+    if (!particles_.is_frozen(k) && particles_.position[k].z < z_cut) {
+      leaving[k] = 1;
+      removed += k < n_owned_;
+    }
+  if (parallel()) removed = domain_->sum(removed);
+  if (removed == 0) return 0;
+  book_removal(leaving);
+  forget_step_agreement();
+  if (parallel()) {
+    refresh_decomposition(&leaving);
+  } else {
+    const std::vector<PairHistory> history = touching_pair_history(&leaving);
+    std::vector<uint8_t> keep(n);
+    for (size_t k = 0; k < n; ++k) keep[k] = !leaving[k];
+    particles_.filter(keep);
+    n_owned_ = particles_.size();
+    neighbors_.rebuild(particles_, pairs_, friction_, SIZE_MAX, &history);
+  }
+  walls_.resize(particles_.size());
+  return removed;
+}
+
+// The ledger keeps what the leaving particles take: their kinetic energy and the springs
+// of their contacts (each pair once: by the owner of i; walls by the owner).
+void Simulation::book_removal(const std::vector<uint8_t>& leaving) {
+  const auto& p = particles_;
+  for (size_t k = 0; k < n_owned_; ++k) {
+    if (!leaving[k]) continue;
+    energy_.removed_kinetic += kinetic_energy_of(p, k);
+    // Their share of the last step's power leaves the trapezoid of the next.
+    StepTotals share;
+    add_power(p, k, config_.gravity, config_.drag, share);
+    energy_.last_power -= share.power;
+    energy_.last_gravity -= share.gravity_power;
+    energy_.last_drag -= share.drag_power;
+  }
+  for (size_t k = 0; k < pairs_.size(); ++k) {
+    const uint32_t a = pairs_.i[k], b = pairs_.j[k];
+    if (pairs_.touching[k] && a < n_owned_ && (leaving[a] || leaving[b]))
+      energy_.removed_elastic += pair_spring_energy(k);
+  }
+  if (config_.container && walls_.size() == p.size())
+    config_.container->for_each_wall([&](const auto& wall, size_t i) {
+      for (size_t k = 0; k < n_owned_; ++k)
+        if (leaving[k] && walls_.touching[i][k]) energy_.removed_elastic += wall_spring_energy(wall.gap(p.position[k]), k, i);
+    });
 }
 
 void Simulation::insert(const std::vector<ParticleStore::NewParticle>& added) {
@@ -85,17 +141,26 @@ constexpr int64_t kListedPairCost = 1;      // per particle of the pair
 constexpr int64_t kTouchingPairExtra = 7;   // per particle, beyond the listed cost (41 / 4.8 - 1)
 constexpr int64_t kWallContactCost = 17;    // a whole contact, one particle: 2 x 41 / 4.8
 
+// The tangential history of the touching pairs by id pair (what a rebuild carries),
+// without the pairs of particles flagged in `leaving` (indices of this rank's store).
+std::vector<PairHistory> Simulation::touching_pair_history(const std::vector<uint8_t>* leaving) const {
+  std::vector<PairHistory> history;
+  if (!friction_) return history;
+  for (size_t k = 0; k < pairs_.size(); ++k) {
+    if (!pairs_.touching[k]) continue;
+    const uint32_t a = pairs_.i[k], b = pairs_.j[k];
+    if (leaving && ((*leaving)[a] || (*leaving)[b])) continue;
+    history.push_back({particles_.id[a], particles_.id[b], pairs_.shear[k], particles_.position[a].z,
+                       particles_.position[b].z});
+  }
+  return history;
+}
+
 // Migration, balancing and new ghosts at a rebuild: the history of every touching pair
 // travels by id pair, the owned particles are sorted by cell, the ghosts appended behind.
-void Simulation::refresh_decomposition() {
-  std::vector<PairHistory> history;
-  if (friction_)
-    for (size_t k = 0; k < pairs_.size(); ++k)
-      if (pairs_.touching[k]) {
-        const uint32_t a = pairs_.i[k], b = pairs_.j[k];
-        history.push_back({particles_.id[a], particles_.id[b], pairs_.shear[k], particles_.position[a].z,
-                           particles_.position[b].z});
-      }
+// With `leaving`, the flagged particles are removed first.
+void Simulation::refresh_decomposition(const std::vector<uint8_t>* leaving) {
+  std::vector<PairHistory> history = touching_pair_history(leaving);
   // Each owned particle's cost: itself, its share of the pairs of the old list (more for
   // those touching), and its wall contacts.
   std::vector<int64_t> cost(n_owned_, kParticleCost);
@@ -106,9 +171,18 @@ void Simulation::refresh_decomposition() {
       for (uint32_t e = pairs_.j_offsets[k]; e < pairs_.j_offsets[k + 1]; ++e) cost[k] += pair_cost(pairs_.j_entries[e]);
     }
   if (walls_.size() == particles_.size())
-    for (const auto& touching : walls_.touching)
-      for (size_t k = 0; k < n_owned_; ++k) cost[k] += kWallContactCost * touching[k];
+    for (size_t w = 0; w < walls_.count; ++w)
+      for (size_t k = 0; k < n_owned_; ++k) cost[k] += kWallContactCost * walls_.touching[w][k];
   drop_ghosts();
+  if (leaving) {
+    std::vector<uint8_t> keep(n_owned_);
+    for (size_t k = 0; k < n_owned_; ++k) keep[k] = !(*leaving)[k];
+    particles_.filter(keep);
+    size_t w = 0;
+    for (size_t k = 0; k < n_owned_; ++k)
+      if (keep[k]) cost[w++] = cost[k];
+    cost.resize(w);
+  }
   domain_->balance(particles_, cost);
   domain_->migrate(particles_, history);
   double dmax = 0.0;
@@ -174,6 +248,7 @@ void Simulation::replace_particles(ParticleStore particles) {
   energy_ = EnergyLedger{};  // the books start again with the loaded state
   pairs_ = PairList{};
   walls_ = WallContacts{};
+  walls_.count = wall_count();
   neighbors_.invalidate();
   particles_changed();
 }
@@ -187,8 +262,9 @@ void Simulation::restore_contact_history(const std::vector<ContactRecord>& recor
   for (const auto& r : records) {
     auto it = index.find(r.i);
     if (it == index.end()) continue;
-    const size_t wall = Container::wall_index(r.j);
-    if (wall < kWallCount && particles_.has_wall_history()) particles_.wall_shear[wall][it->second] = r.shear;
+    const size_t wall = Container::wall_slot(r.j);
+    if (wall < particles_.wall_history_walls()) particles_.wall_shear[wall][it->second] = r.shear;
+    else if (wall < kMaxWalls) continue;  // a wall this container does not have
     else if (r.j >= 0) pair_shear[{std::min(r.i, r.j), std::max(r.i, r.j)}] = r.shear;
   }
   for (size_t k = 0; k < pairs_.size(); ++k) {
@@ -210,8 +286,8 @@ namespace {
 
 // One particle's wall contacts and one touching pair, as gathered from the ranks.
 struct WallRow {
-  std::array<ContactForce, kWallCount> result;
-  std::array<uint8_t, kWallCount> touching{};
+  std::array<ContactForce, kMaxWalls> result;
+  std::array<uint8_t, kMaxWalls> touching{};
 };
 struct PairRow {
   int64_t i, j;
@@ -230,7 +306,7 @@ SimulationState Simulation::capture_parallel() const {
   for (size_t k = 0; k < n_owned_; ++k) {
     p.pack_record(k, kAllFields, records);
     WallRow row;
-    for (size_t i = 0; w && i < kWallCount; ++i) row.result[i] = walls_.result[i][k], row.touching[i] = walls_.touching[i][k];
+    for (size_t i = 0; w && i < walls_.count; ++i) row.result[i] = walls_.result[i][k], row.touching[i] = walls_.touching[i][k];
     wall_rows.push_back(row);
   }
   const auto all_records = domain_->gather_to_root(records);
@@ -251,17 +327,17 @@ SimulationState Simulation::capture_parallel() const {
   // Particles in id order with their wall contacts.
   auto& q = s.particles;
   if (p.has_frozen()) q.enable_frozen();
-  if (p.has_wall_history()) q.enable_wall_history();
+  if (p.has_wall_history()) q.enable_wall_history(p.wall_history_walls());
   for (const std::byte* c = all_records.data(); c < all_records.data() + all_records.size();) q.append_record(c, kAllFields);
   std::vector<uint32_t> order(q.size());
   std::iota(order.begin(), order.end(), 0u);
   std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return q.id[a] < q.id[b]; });
   q.permute(order);
-  s.walls.resize(q.size());
+  s.walls.resize(q.size(), walls_.count);
   std::unordered_map<int64_t, uint32_t> index;
   for (size_t k = 0; k < q.size(); ++k) {
     const WallRow& r = all_walls[order[k]];
-    for (size_t i = 0; i < kWallCount; ++i) s.walls.result[i][k] = r.result[i], s.walls.touching[i][k] = r.touching[i];
+    for (size_t i = 0; i < walls_.count; ++i) s.walls.result[i][k] = r.result[i], s.walls.touching[i][k] = r.touching[i];
     index.emplace(q.id[k], static_cast<uint32_t>(k));
   }
   // Touching pairs by (i, partner id): a valid pair list whose history the next rebuild carries.
@@ -302,16 +378,22 @@ void Simulation::restore(SimulationState s) {
   pairs_ = std::move(s.pairs);
   walls_ = std::move(s.walls);
   neighbors_.set_positions_at_build(std::move(s.positions_at_build));
-  if (walls_.size() != particles_.size()) walls_.resize(particles_.size());
+  if (walls_.size() != particles_.size() || walls_.count != wall_count()) walls_.resize(particles_.size(), wall_count());
   if (parallel()) neighbors_.invalidate();  // distribute the particles at the first step
   forget_step_agreement();
   step_ = s.step;
   config_.drag = s.drag;
   max_overlap_ = s.max_overlap;
   energy_ = s.energy;
-  if (friction_ && config_.container) particles_.enable_wall_history();
+  if (friction_ && config_.container) particles_.enable_wall_history(wall_count());
   build_graph();
   set_up_ = s.set_up;
+}
+
+void Simulation::set_outlet_open(bool open) {
+  if (!config_.container || config_.container->outlet_open == open) return;
+  config_.container->outlet_open = open;
+  build_graph();
 }
 
 void Simulation::set_drag(double b) {
@@ -339,9 +421,14 @@ PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, const bool
 template <class Law, bool kFriction>
 std::function<double()> wall_stage(ParticleStore& p, WallContacts& w, Law law, Container box, double dt,
                                    const bool& update, bool frozen, const size_t& n) {
+  // One instantiation per kind of container; which one runs is decided once per step.
   if (frozen)
-    return [&p, &w, law, box, dt, &update, &n] { return evaluate_walls<Law, kFriction, true>(p, w, law, box, dt, update, n); };
-  return [&p, &w, law, box, dt, &update, &n] { return evaluate_walls<Law, kFriction, false>(p, w, law, box, dt, update, n); };
+    return [&p, &w, law, box, dt, &update, &n] {
+      return box.visit_walls([&](const auto& walls) { return evaluate_walls<Law, kFriction, true>(p, w, law, walls, dt, update, n); });
+    };
+  return [&p, &w, law, box, dt, &update, &n] {
+    return box.visit_walls([&](const auto& walls) { return evaluate_walls<Law, kFriction, false>(p, w, law, walls, dt, update, n); });
+  };
 }
 
 template <class Factor>
@@ -527,33 +614,39 @@ void Simulation::step(int64_t n) {
   }
 }
 
-double Simulation::elastic_energy() const {
+// Hooke: kn delta^2 / 2 + kt s^2 / 2. Hertz: the normal potential of kn sqrt(delta/d)
+// delta, 2/5 kn delta^(5/2) / sqrt(d); tangential kt f s^2 / 2.
+double Simulation::spring_energy(double overlap, double d, const Vec3* shear) const {
+  if (overlap <= 0) return 0.0;
   const auto& c = config_.contact;
   const bool hertz = c.law == LawKind::hertz;
-  auto spring = [&](double overlap, double d, const Vec3* shear) {
-    // Hooke: kn delta^2 / 2 + kt s^2 / 2. Hertz: the normal potential of
-    // kn sqrt(delta/d) delta, 2/5 kn delta^(5/2) / sqrt(d); tangential kt f s^2 / 2.
-    const double f = hertz ? std::sqrt(overlap / d) : 1.0;
-    double e = hertz ? 0.4 * c.kn * overlap * overlap * f : 0.5 * c.kn * overlap * overlap;
-    if (shear) e += 0.5 * c.kt * f * norm2(*shear);
-    return e;
-  };
+  const double f = hertz ? std::sqrt(overlap / d) : 1.0;
+  double e = hertz ? 0.4 * c.kn * overlap * overlap * f : 0.5 * c.kn * overlap * overlap;
+  if (shear) e += 0.5 * c.kt * f * norm2(*shear);
+  return e;
+}
+
+double Simulation::pair_spring_energy(size_t k) const {
+  const auto& p = particles_;
+  const uint32_t a = pairs_.i[k], b = pairs_.j[k];
+  const double radsum = 0.5 * (p.diameter[a] + p.diameter[b]);
+  return spring_energy(radsum - norm(p.position[a] - p.position[b]), radsum, friction_ ? &pairs_.shear[k] : nullptr);
+}
+
+double Simulation::wall_spring_energy(double gap, size_t k, size_t slot) const {
+  const auto& p = particles_;
+  return spring_energy(0.5 * p.diameter[k] - gap, p.diameter[k], friction_ ? &p.wall_shear[slot][k] : nullptr);
+}
+
+double Simulation::elastic_energy() const {
   double e = 0.0;
   const auto& p = particles_;
-  for (size_t k = 0; k < pairs_.size(); ++k) {
-    if (!pairs_.touching[k] || pairs_.i[k] >= n_owned_) continue;
-    const uint32_t a = pairs_.i[k], b = pairs_.j[k];
-    const double radsum = 0.5 * (p.diameter[a] + p.diameter[b]);
-    const double overlap = radsum - norm(p.position[a] - p.position[b]);
-    if (overlap > 0) e += spring(overlap, radsum, friction_ ? &pairs_.shear[k] : nullptr);
-  }
+  for (size_t k = 0; k < pairs_.size(); ++k)
+    if (pairs_.touching[k] && pairs_.i[k] < n_owned_) e += pair_spring_energy(k);
   if (config_.container && walls_.size() == p.size()) {
     config_.container->for_each_wall([&](const auto& wall, size_t i) {
-      for (size_t k = 0; k < n_owned_; ++k) {
-        if (!walls_.touching[i][k]) continue;
-        const double overlap = 0.5 * p.diameter[k] - wall.gap(p.position[k]);
-        if (overlap > 0) e += spring(overlap, p.diameter[k], friction_ ? &p.wall_shear[i][k] : nullptr);
-      }
+      for (size_t k = 0; k < n_owned_; ++k)
+        if (walls_.touching[i][k]) e += wall_spring_energy(wall.gap(p.position[k]), k, i);
     });
   }
   return parallel() ? domain_->sum(e) : e;
@@ -563,10 +656,12 @@ double Simulation::elastic_energy() const {
 EnergyLedger Simulation::ledger_over_ranks() const {
   EnergyLedger l = energy_;
   if (!parallel()) return l;
-  double v[] = {l.work, l.work_gravity, l.work_drag, l.inserted_kinetic, l.last_power, l.last_gravity, l.last_drag};
-  domain_->sum(v, 7);
+  double v[] = {l.work,       l.work_gravity, l.work_drag,         l.inserted_kinetic, l.last_power,
+                l.last_gravity, l.last_drag,  l.removed_kinetic, l.removed_elastic};
+  domain_->sum(v, 9);
   l.work = v[0], l.work_gravity = v[1], l.work_drag = v[2], l.inserted_kinetic = v[3];
   l.last_power = v[4], l.last_gravity = v[5], l.last_drag = v[6];
+  l.removed_kinetic = v[7], l.removed_elastic = v[8];
   return l;
 }
 
@@ -578,11 +673,13 @@ EnergyBalance Simulation::energy_balance() const {
   b.gravity_work = l.work_gravity;
   b.inserted_kinetic = l.inserted_kinetic;
   b.initial = l.kinetic_start + l.elastic_start;
+  b.removed = l.removed_kinetic + l.removed_elastic;
   const double contact_work = l.work - l.work_gravity - l.work_drag;
-  b.dissipated_contacts = -contact_work - (b.elastic - l.elastic_start);
+  // Springs that left with removed particles were stored, not dissipated.
+  b.dissipated_contacts = -contact_work - (b.elastic + l.removed_elastic - l.elastic_start);
   b.dissipated_drag = -l.work_drag;
   const double input = b.gravity_work + b.inserted_kinetic + b.initial;
-  b.residual = input - (b.kinetic + b.elastic + b.dissipated_contacts + b.dissipated_drag);
+  b.residual = input - (b.kinetic + b.elastic + b.dissipated_contacts + b.dissipated_drag + b.removed);
   const double scale = std::fabs(b.gravity_work) + b.inserted_kinetic + b.initial;
   b.relative_residual = scale > 0 ? b.residual / scale : 0.0;
   return b;
@@ -683,8 +780,8 @@ RunObservables Simulation::observables() const {
   // Each touching pair once (by the owner of i), counted for both its particles.
   for (size_t k = 0; k < pairs_.size(); ++k) contacts += 2 * (pairs_.touching[k] && pairs_.i[k] < n_owned_);
   if (walls_.size() == p.size())
-    for (const auto& touching : walls_.touching)
-      for (size_t k = 0; k < n_owned_; ++k) contacts += touching[k];
+    for (size_t w = 0; w < walls_.count; ++w)
+      for (size_t k = 0; k < n_owned_; ++k) contacts += walls_.touching[w][k];
   if (parallel()) {
     max_v2 = domain_->max(max_v2);
     top = domain_->max(top);

@@ -39,6 +39,9 @@ struct EnergyLedger {
   double inserted_kinetic = 0.0;
   double last_power = 0.0, last_gravity = 0.0, last_drag = 0.0;
   bool started = false;
+  // What particles took with them when they were removed (a discharge): their kinetic
+  // energy, and the springs of the contacts they left (none, when they fell free).
+  double removed_kinetic = 0.0, removed_elastic = 0.0;
 };
 
 // The energy balance of SPEC.md section 6: work of gravity and insertion (plus the energy
@@ -52,7 +55,7 @@ struct RunObservables {
 };
 
 struct EnergyBalance {
-  double kinetic, elastic, gravity_work, inserted_kinetic, initial;
+  double kinetic, elastic, gravity_work, inserted_kinetic, initial, removed;
   double dissipated_contacts, dissipated_drag;
   double residual, relative_residual;
 };
@@ -94,7 +97,16 @@ class Simulation {
 
   const PairList& pairs() const { return pairs_; }
   const WallContacts& walls() const { return walls_; }
+  // The walls of the container (2: side and base; 3 with a hopper's cone), 2 without one.
+  size_t wall_count() const { return config_.container ? config_.container->wall_count() : 2; }
+  // Opens or closes the container's outlet (a discharge): the walls' kernel changes.
+  void set_outlet_open(bool open);
   long neighbor_rebuilds() const { return neighbors_.rebuild_count(); }
+
+  // Removes the mobile particles whose centre is below z_cut (those that left through an
+  // outlet), between steps; the energy ledger keeps what they take. Collective under
+  // MPI. Returns how many left (over all ranks).
+  int64_t remove_particles_below(double z_cut);
 
   // Append particles at rest or moving, not touching anything: their force is the body
   // force, so the next half kick is exact without a separate force evaluation.
@@ -167,7 +179,12 @@ class Simulation {
   StepTotals totals_;
   Domain* domain_ = nullptr;
   size_t n_owned_ = 0;
-  void refresh_decomposition();
+  void refresh_decomposition(const std::vector<uint8_t>* leaving = nullptr);
+  std::vector<PairHistory> touching_pair_history(const std::vector<uint8_t>* leaving) const;
+  void book_removal(const std::vector<uint8_t>& leaving);
+  double spring_energy(double overlap, double d, const Vec3* shear) const;
+  double pair_spring_energy(size_t pair) const;
+  double wall_spring_energy(double gap, size_t particle, size_t slot) const;
   void split_rows_at_ghosts();
   bool agree_on_rebuild(bool local);
   void forget_step_agreement();

@@ -78,6 +78,12 @@ Snapshot take_snapshot(const Simulation& sim, const std::string& campaign_json, 
   s.step = sim.step_count();
   s.time = sim.time();
   s.container_radius = sim.config().container ? sim.config().container->radius : 0.0;
+  if (const auto& box = sim.config().container) {
+    s.hopper = box->is_hopper();
+    s.hopper_half_angle = box->hopper_half_angle;
+    s.cone_top = box->cone_top;
+    s.outlet_diameter = box->outlet_diameter;
+  }
   s.gravity = sim.config().gravity;
   s.mu = sim.config().contact.mu;
   s.mu_wall = sim.config().contact.mu_wall;
@@ -157,6 +163,9 @@ void write_snapshot(const std::string& path, const Snapshot& s, const std::funct
     f.set_attr("step", s.step);
     f.set_attr("time", s.time);
     f.set_attr("container_radius", s.container_radius);
+    f.set_attr("container_shape", std::string(s.hopper ? "hopper" : "cylinder"));
+    if (s.hopper) f.set_attr("hopper_half_angle", s.hopper_half_angle), f.set_attr("cone_top", s.cone_top);
+    if (s.outlet_diameter > 0) f.set_attr("outlet_diameter", s.outlet_diameter);
     f.set_attr("format_version", kSnapshotFormatVersion);
     f.set_attr("campaign", s.campaign);
     f.set_attr("version", std::string(kVersionString));
@@ -215,6 +224,9 @@ Snapshot read_snapshot(const std::string& path) {
   s.step = f.attr_int("step");
   s.time = f.attr_double("time");
   s.container_radius = f.attr_double("container_radius");
+  s.hopper = f.has_attr("container_shape") && f.attr_string("container_shape") == "hopper";
+  if (s.hopper) s.hopper_half_angle = f.attr_double("hopper_half_angle"), s.cone_top = f.attr_double("cone_top");
+  if (f.has_attr("outlet_diameter")) s.outlet_diameter = f.attr_double("outlet_diameter");
   s.campaign = f.attr_string("campaign");
   if (f.has_attr("gravity")) s.gravity = f.attr_double("gravity");
   if (f.has_attr("mu")) s.mu = f.attr_double("mu");

@@ -21,6 +21,10 @@ struct Snapshot {
   int64_t step = 0;
   double time = 0.0;
   double container_radius = 0.0;  // 0: no container
+  // The container's shape beyond its radius (a hopper's cone, an outlet); a snapshot
+  // without these attributes is of a plain cylinder.
+  bool hopper = false;
+  double hopper_half_angle = 0.0, cone_top = 0.0, outlet_diameter = 0.0;
   double gravity = 1.0;
   double mu = 0.5, mu_wall = 0.5;
   std::string campaign;  // the campaign JSON as run

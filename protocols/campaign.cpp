@@ -18,12 +18,28 @@ double CampaignConfig::particle_mass() const { return sphere_mass(diameter, dens
 SceneConfig CampaignConfig::scene() const {
   SceneConfig s;
   s.contact = contact;
-  if (container) s.container = Container{container->radius};
+  if (container) {
+    Container box{container->radius};
+    box.shape = container->hopper ? ContainerShape::hopper : ContainerShape::cylinder;
+    box.hopper_half_angle = container->hopper_half_angle;
+    box.cone_top = container->cone_top;
+    box.outlet_diameter = container->outlet_diameter;
+    s.container = box;
+  }
   s.gravity = gravity;
   s.dt = timestep;
   s.skin = skin;
   s.max_overlap = max_overlap;
   return s;
+}
+
+double ContainerSpec::pile_top(int64_t n, double d, double phi) const {
+  const double volume = static_cast<double>(n) * M_PI / 6.0 * d * d * d / phi;
+  if (!hopper) return floor() + volume / (M_PI * radius * radius);
+  const double r0 = radius - cone_top * std::tan(hopper_half_angle * M_PI / 180.0);
+  const double frustum = M_PI * cone_top / 3.0 * (radius * radius + radius * r0 + r0 * r0);
+  if (volume <= frustum) return cone_top;  // within the cone: below its top
+  return cone_top + (volume - frustum) / (M_PI * radius * radius);
 }
 
 CampaignConfig load_campaign(const std::string& path) { return parse_campaign(read_json_file(path), path); }
@@ -53,13 +69,37 @@ void read_contact(ObjectReader& r, CampaignConfig& c) {
 
 void read_container(ObjectReader& r, CampaignConfig& c) {
   ContainerSpec s;
+  const double d = c.diameter;
   s.radius = r.number("radius", 10.0, "a number in [2, 10000] (in d; inserting needs radius - d > d)",
-                      [&](double v) { return v >= 2.0 * c.diameter && v <= 1.0e4 * c.diameter; });
+                      [&](double v) { return v >= 2.0 * d && v <= 1.0e4 * d; });
+  s.hopper = r.choice("shape", "cylinder", {"cylinder", "hopper"}) == "hopper";
   s.rough = r.choice("base", "flat", {"flat", "rough"}) == "rough";
   s.rough_height = r.number("rough_height", 2.0, "a number in [1, 100] particle diameters",
-                            [&](double v) { return v >= c.diameter && v <= 100.0 * c.diameter; });
+                            [&](double v) { return v >= d && v <= 100.0 * d; });
   if (!s.rough && r.has("rough_height")) r.fail("rough_height", "no rough_height with base \"flat\"", "a value");
   if (!s.rough) r.forget("rough_height");
+  if (s.hopper) {
+    s.hopper_half_angle = r.number("hopper_half_angle", std::nullopt, "an angle in degrees in [5, 85] from the axis",
+                                   [](double v) { return v >= 5.0 && v <= 85.0; });
+    s.cone_top = r.number("cone_top", std::nullopt, "a height in d in (0, 1e6] where the cone meets the cylinder",
+                          [](double v) { return v > 0.0 && v <= 1.0e6; });
+  } else {
+    for (const char* key : {"hopper_half_angle", "cone_top"})
+      if (r.has(key)) r.fail(key, std::string("no ") + key + " with shape \"cylinder\" (it needs \"hopper\")", "a value");
+  }
+  const double bottom_radius = s.hopper ? s.radius - s.cone_top * std::tan(s.hopper_half_angle * M_PI / 180.0) : s.radius;
+  if (s.hopper && bottom_radius < d) {
+    std::ostringstream found;
+    found << "the cone reaches z = 0 with radius " << bottom_radius << " d (radius - cone_top tan(angle))";
+    r.fail("cone_top", "a cone that is at least 1 d wide at the base", found.str());
+  }
+  std::ostringstream outlet;
+  outlet << "0 (no outlet) or a diameter of at least 2 d that fits the bottom of the container (at most "
+         << 2.0 * bottom_radius << " d here)";
+  s.outlet_diameter = r.number("outlet_diameter", 0.0, outlet.str(),
+                               [&](double v) { return v == 0.0 || (v >= 2.0 * d && v <= 2.0 * bottom_radius); });
+  if (s.rough && (s.hopper || s.outlet_diameter > 0.0))
+    r.fail("base", "base \"flat\" with a hopper or an outlet (a rough base covers a flat floor only)", "\"rough\"");
   r.finish();
   c.container = s;
 }

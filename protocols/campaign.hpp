@@ -18,6 +18,17 @@ struct ContainerSpec {
   double radius = 10.0;
   bool rough = false;
   double rough_height = 2.0;
+  bool hopper = false;             // shape "hopper": a cone below cone_top
+  double hopper_half_angle = 0.0;  // degrees from the axis
+  double cone_top = 0.0;
+  double outlet_diameter = 0.0;    // 0: no outlet
+
+  // The lowest height above which the whole cross-section (radius R) is free: where
+  // insertion regions may start (the top of a rough base, a hopper's cone_top).
+  double floor() const { return hopper ? cone_top : (rough ? rough_height : 0.0); }
+  // Where a pile of n spheres of diameter d at packing fraction phi ends: a hopper's cone
+  // (a frustum) fills first.
+  double pile_top(int64_t n, double d, double phi) const;
 };
 
 struct CampaignConfig {

@@ -34,6 +34,9 @@ class Phase {
   virtual std::string type() const = 0;
   virtual std::string label() const { return type(); }
   virtual double drag() const { return 0.0; }
+  // Whether the phase opens the container's outlet; once opened it stays open for the
+  // phases after it.
+  virtual bool opens_outlet() const { return false; }
   // Whether done() reads the kinetic energy every step (the step then sums it as it goes).
   virtual bool reads_kinetic_energy_each_step() const { return false; }
   virtual void begin(PhaseContext&) {}

@@ -8,6 +8,7 @@ const std::vector<std::pair<std::string, PhaseFactory>>& phase_registry() {
   static const std::vector<std::pair<std::string, PhaseFactory>> registry = {
       {"load", make_load_phase},   {"pour", make_pour_phase},   {"sediment", make_sediment_phase},
       {"relax", make_relax_phase}, {"run", make_run_phase},     {"measure", make_measure_phase},
+      {"discharge", make_discharge_phase},
   };
   return registry;
 }

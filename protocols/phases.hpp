@@ -18,6 +18,7 @@ std::shared_ptr<Phase> make_relax_phase(ObjectReader& in, const CampaignConfig& 
 std::shared_ptr<Phase> make_run_phase(ObjectReader& in, const CampaignConfig& c);
 std::shared_ptr<Phase> make_load_phase(ObjectReader& in, const CampaignConfig& c);
 std::shared_ptr<Phase> make_measure_phase(ObjectReader& in, const CampaignConfig& c);
+std::shared_ptr<Phase> make_discharge_phase(ObjectReader& in, const CampaignConfig& c);
 
 // The registry: type name -> factory, in the order documented.
 const std::vector<std::pair<std::string, PhaseFactory>>& phase_registry();

@@ -148,10 +148,12 @@ std::shared_ptr<Phase> make_pour_phase(ObjectReader& in, const CampaignConfig& c
   p.seed = c.seed;
   p.phase_index = c.phases.size();
   if (c.gravity <= 0.0) in.fail_here("a pour needs gravity > 0");
-  const double base = c.container->rough ? c.container->rough_height : 0.0;
-  const double pile = base + expected_pack_height(p.count, c.diameter, c.container->radius, 0.6);
+  const double base = c.container->floor();
+  const double pile = c.container->pile_top(p.count, c.diameter, 0.6);
   if (p.height - p.thickness < base + c.diameter)
-    in.fail("height", "an insertion region above the base (height > " + std::to_string(base + c.diameter + p.thickness) + ")",
+    in.fail("height",
+            std::string("an insertion region above the ") + (c.container->hopper ? "cone" : "base") + " (height > " +
+                std::to_string(base + c.diameter + p.thickness) + ")",
             describe(in.raw("height")));
   if (!p.rising && p.height - p.thickness < pile) {
     std::ostringstream e;

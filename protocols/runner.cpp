@@ -219,6 +219,9 @@ class Runner {
     phase_index_ = index;
     sim_.set_drag(ph.drag());
     sim_.set_kinetic_each_step(ph.reads_kinetic_energy_each_step());
+    bool outlet_open = false;  // opened by this phase or one before it
+    for (size_t k = 0; k <= index; ++k) outlet_open = outlet_open || c_.phases[k]->opens_outlet();
+    sim_.set_outlet_open(outlet_open);
     if (progress) ph.restore(*progress);
     else {
       store_.drain();  // the writer is the only thread on HDF5 while it runs
@@ -289,6 +292,7 @@ class Runner {
                        {"gravity_work", e.gravity_work},
                        {"inserted_kinetic", e.inserted_kinetic},
                        {"initial", e.initial},
+                       {"removed", e.removed},
                        {"residual", e.residual}};
     entry["errors"] = {{"max_overlap_over_d", entry["max_overlap"]},
                        {"energy_balance_residual", e.relative_residual}};

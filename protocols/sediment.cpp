@@ -93,8 +93,10 @@ std::shared_ptr<Phase> make_sediment_phase(ObjectReader& in, const CampaignConfi
   p.count = read_count(in, "count");
   p.fill_fraction = in.number("fill_fraction", 0.13, "a number in (0, 0.3] (a dilute cloud)",
                               [](double v) { return v > 0.0 && v <= 0.3; });
-  const double base = c.container->rough ? c.container->rough_height : 0.0;
-  p.bottom = in.number("bottom", 10.0, "a number above the base (> " + std::to_string(base + c.diameter) + ") and <= 1e6",
+  const double base = c.container->floor();
+  p.bottom = in.number("bottom", std::max(10.0, base + 10.0),
+                       std::string("a number above the ") + (c.container->hopper ? "cone" : "base") + " (> " +
+                           std::to_string(base + c.diameter) + ") and <= 1e6",
                        [&](double v) { return v > base + c.diameter && v <= 1e6; });
   p.drag = read_drag(in, "drag", 0.0, c);
   p.spread = in.number("velocity_spread", 10.0, "a number in [0, 1e4] (d/tau)",

@@ -46,10 +46,31 @@ const char* kSedimentCampaign = R"({"name":"ks","seed":9,"container":{"radius":3
   {"type":"measure","name":"final","plots":"none"}],
   "checkpoint":{"every_steps":1500,"keep":2},"output":{"log_every_steps":1000}})";
 
+// A hopper with an outlet: pour, relax, a discharge (particles removed while it runs),
+// measure. The cone's wall history and the discharge's samples go through checkpoints.
+const char* kDischargeCampaign = R"({"name":"kd","seed":4,"container":{"radius":3.0,"shape":"hopper",
+  "hopper_half_angle":30,"cone_top":3.0,"outlet_diameter":2.4},"phases":[
+  {"type":"pour","mode":"fixed","count":70,"height":14.0,"fill_fraction":0.3},
+  {"type":"relax","ke_per_particle":1e-5,"max_time":60.0},
+  {"type":"discharge","time":8.0,"sample_interval":0.5},
+  {"type":"measure","name":"final","plots":"none"}],
+  "checkpoint":{"every_steps":1500,"keep":2},"output":{"log_every_steps":1000}})";
+
+std::string file_text(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+std::string tag_of(const char* campaign) {
+  return campaign == kCampaign ? "pour" : campaign == kSedimentCampaign ? "sediment" : "discharge";
+}
+
 class KillAndResumeCampaigns : public ::testing::TestWithParam<const char*> {};
 
 TEST_P(KillAndResumeCampaigns, BitIdenticalAfterRandomKills) {
-  const std::string tag = GetParam() == kCampaign ? "pour" : "sediment";
+  const std::string tag = tag_of(GetParam());
   const std::string campaign = temp("kr-" + tag + ".json");
   std::ofstream(campaign) << GetParam();
   const std::string ref_dir = temp("reference-" + tag);
@@ -76,17 +97,17 @@ TEST_P(KillAndResumeCampaigns, BitIdenticalAfterRandomKills) {
     ASSERT_EQ(second.status, 0) << second.output;
     ++resumed;
     std::string why;
-    if (same_snapshots(expect, read_snapshot(dir + "/snapshots/final.h5"), why)) ++identical;
+    if (file_text(dir + "/discharge.csv") != file_text(ref_dir + "/discharge.csv")) why = "discharge.csv differs";
+    if (why.empty() && same_snapshots(expect, read_snapshot(dir + "/snapshots/final.h5"), why)) ++identical;
     else ADD_FAILURE() << "round " << round << ": " << why << "\n" << second.output;
   }
   EXPECT_EQ(resumed, 3);
   EXPECT_EQ(identical, resumed);
 }
 
-INSTANTIATE_TEST_SUITE_P(PourAndSediment, KillAndResumeCampaigns, ::testing::Values(kCampaign, kSedimentCampaign),
-                         [](const ::testing::TestParamInfo<const char*>& info) {
-                           return std::string(info.param == kCampaign ? "pour" : "sediment");
-                         });
+INSTANTIATE_TEST_SUITE_P(PourSedimentDischarge, KillAndResumeCampaigns,
+                         ::testing::Values(kCampaign, kSedimentCampaign, kDischargeCampaign),
+                         [](const ::testing::TestParamInfo<const char*>& info) { return tag_of(info.param); });
 
 TEST(KillAndResume, DamagedNewestCheckpointFallsBackToTheOlderOne) {
   const std::string campaign = temp("kr2.json");

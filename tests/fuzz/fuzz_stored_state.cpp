@@ -84,7 +84,7 @@ void fuzz_checkpoint(FuzzedDataProvider& in, const std::string& path) {
   s.pairs.touching = array_of<uint8_t>(in, m, [&] { return in.ConsumeIntegral<uint8_t>(); });
   s.pairs.result = array_of<ContactForce>(in, m, [&] { return any_force(in); });
   if (in.ConsumeBool()) s.pairs.shear = array_of<Vec3>(in, m, [&] { return any_vec(in); });
-  for (size_t w = 0; w < kWallCount; ++w) {
+  for (size_t w = 0; w < s.walls.count; ++w) {
     s.walls.result[w] = array_of<ContactForce>(in, n, [&] { return any_force(in); });
     s.walls.touching[w] = array_of<uint8_t>(in, n, [&] { return in.ConsumeIntegral<uint8_t>(); });
   }

@@ -27,6 +27,7 @@ namespace {
 std::string wall_history_name(size_t w) { return std::string("/particles/wall_shear_") + Container::wall_name(w); }
 std::string wall_result_name(size_t w) { return std::string("/walls/") + Container::wall_name(w); }
 std::string wall_touching_name(size_t w) { return wall_result_name(w) + "_touching"; }
+std::string wall_roll_name(size_t w) { return std::string("/particles/wall_roll_") + Container::wall_name(w); }
 }  // namespace
 
 namespace {
@@ -100,6 +101,9 @@ void describe_checkpoint_datasets(h5::File& f, const SimulationState& s) {
   });
   if (s.particles.has_frozen()) describe_datasets(f, {{"/particles/frozen", "1", "1 for an immobilized particle"}});
   if (!s.pairs.shear.empty()) describe_datasets(f, {{"/pairs/shear", "d", "tangential elastic displacement of the pair"}});
+  if (s.pairs.rolling) describe_datasets(f, {{"/pairs/roll", "d", "rolling displacement of the pair (rolling resistance)"}});
+  for (size_t w = 0; w < s.particles.wall_roll_walls(); ++w)
+    f.describe(wall_roll_name(w), "d", "rolling displacement against the wall (rolling resistance)");
   for (size_t w = 0; w < s.walls.count; ++w) {
     if (s.particles.has_wall_history())
       f.describe(wall_history_name(w), "d", "tangential elastic displacement against the wall");
@@ -120,11 +124,13 @@ void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
     if (p.has_frozen()) f.write("/particles/frozen", p.frozen);
     if (p.has_wall_history())
       for (size_t w = 0; w < p.wall_history_walls(); ++w) f.write(wall_history_name(w), flatten(p.wall_shear[w]), 3);
+    for (size_t w = 0; w < p.wall_roll_walls(); ++w) f.write(wall_roll_name(w), flatten(p.wall_roll[w]), 3);
     f.write("/pairs/i", s.pairs.i);
     f.write("/pairs/j", s.pairs.j);
     f.write("/pairs/touching", s.pairs.touching);
     f.write("/pairs/result", flatten_forces(s.pairs.result), 9);
     if (!s.pairs.shear.empty()) f.write("/pairs/shear", flatten(s.pairs.shear), 3);
+    if (s.pairs.rolling) f.write("/pairs/roll", flatten(s.pairs.roll), 3);
     for (size_t w = 0; w < s.walls.count; ++w) {
       f.write(wall_result_name(w), flatten_forces(s.walls.result[w]), 9);
       f.write(wall_touching_name(w), s.walls.touching[w]);
@@ -180,6 +186,10 @@ Checkpoint read_checkpoint_file(const std::string& path) {
     p.enable_wall_history(s.walls.count);
     for (size_t w = 0; w < s.walls.count; ++w) p.wall_shear[w] = unflatten(f.read<double>(wall_history_name(w), 3));
   }
+  if (f.exists(wall_roll_name(0))) {
+    p.enable_wall_rolling(s.walls.count);
+    for (size_t w = 0; w < s.walls.count; ++w) p.wall_roll[w] = unflatten(f.read<double>(wall_roll_name(w), 3));
+  }
   const size_t n = p.id.size();
   for (size_t len : {p.position.size(), p.velocity.size(), p.angular_velocity.size(), p.diameter.size(),
                      p.mass.size(), p.force.size(), p.torque.size()})
@@ -189,9 +199,13 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   s.pairs.touching = f.read<uint8_t>("/pairs/touching");
   s.pairs.result = unflatten_forces(f.read<double>("/pairs/result", 9));
   if (f.exists("/pairs/shear")) s.pairs.shear = unflatten(f.read<double>("/pairs/shear", 3));
+  if (f.exists("/pairs/roll")) {
+    s.pairs.rolling = true;
+    s.pairs.roll = unflatten(f.read<double>("/pairs/roll", 3));
+  }
   const size_t m = s.pairs.i.size();
   if (s.pairs.j.size() != m || s.pairs.touching.size() != m || s.pairs.result.size() != m ||
-      (!s.pairs.shear.empty() && s.pairs.shear.size() != m))
+      (!s.pairs.shear.empty() && s.pairs.shear.size() != m) || (s.pairs.rolling && s.pairs.roll.size() != m))
     throw InputError(path + ": pair datasets have different lengths");
   for (size_t k = 0; k < m; ++k)
     if (s.pairs.i[k] >= n || s.pairs.j[k] >= n) throw InputError(path + ": pair index out of range");
@@ -210,6 +224,7 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   if (p.has_frozen()) per_particle(p.frozen.size(), "/particles/frozen");
   for (size_t w = 0; w < s.walls.count; ++w) {
     if (p.has_wall_history()) per_particle(p.wall_shear[w].size(), wall_history_name(w).c_str());
+    if (p.wall_roll_walls() > 0) per_particle(p.wall_roll[w].size(), wall_roll_name(w).c_str());
     if (!s.walls.result[w].empty()) per_particle(s.walls.result[w].size(), wall_result_name(w).c_str());
     if (!s.walls.touching[w].empty()) per_particle(s.walls.touching[w].size(), wall_touching_name(w).c_str());
   }

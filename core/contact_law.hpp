@@ -19,8 +19,14 @@ struct ContactParams {
   double gamma_t = 0.0;
   double mu = 0.5;
   double mu_wall = 0.5;
+  // Rolling resistance (contact.rolling_friction; 0: none): the coefficient mu_r, the
+  // rolling spring k_r and dashpot gamma_r of RollingResistance.
+  double rolling_friction = 0.0;
+  double rolling_stiffness = 0.0;
+  double rolling_damping = 0.0;
 
   bool has_friction() const { return mu > 0.0 || mu_wall > 0.0; }
+  bool has_rolling() const { return rolling_friction > 0.0; }
 };
 
 // One contact as the law sees it. For a wall, the partner is the wall's contact point:
@@ -109,6 +115,47 @@ class SpringDashpot {
 
  private:
   double kn_, kt_, gamma_n_, gamma_t_, mu_;
+};
+
+// Rolling resistance: an elastic-plastic spring-dashpot on the relative rolling
+// displacement (Ai et al. 2011, in the form of LAMMPS' granular "sds" rolling model). The
+// rolling velocity v_r = R_eff (w_i - w_j) x n is integrated into the history xi (kept in
+// the tangent plane); F_r = -k_r xi - m_eff gamma_r v_r, capped at mu_r |F_n| with the
+// history rescaled as for sliding; the torque on i is R_eff n x F_r (j gets its opposite),
+// at most mu_r R_eff |F_n|: a sphere rolling on a plane loses 0.7 m v^2 over the distance
+// 0.7 v^2 / (mu_r g). k_r = 2.25 k_n mu_r^2 by default (Ai et al.'s rolling stiffness
+// k_n R_eff^2 2.25 mu_r^2 as a torque per angle, over R_eff^2).
+class RollingResistance {
+ public:
+  RollingResistance(double k, double gamma, double mu) : k_(k), gamma_(gamma), mu_(mu) {}
+
+  // del = r_i - r_j (or from the wall's contact point), rsq = |del|^2, fn_mag = |F_n|.
+  Vec3 torque(const Vec3& del, double rsq, double fn_mag, const Vec3& w_rel, double r_eff, double meff, Vec3& xi,
+              double dt, bool update) const {
+    const Vec3 n = del * (1.0 / std::sqrt(rsq));
+    const Vec3 vr = r_eff * cross(w_rel, n);
+    if (update) {
+      xi += vr * dt;
+      xi -= n * dot(xi, n);
+    }
+    const double mg = meff * gamma_;
+    Vec3 fr = -(k_ * xi + mg * vr);
+    const double cap = mu_ * fn_mag;
+    const double mag = norm(fr);
+    if (mag > cap) {
+      if (norm2(xi) != 0.0) {
+        const double ratio = cap / mag;
+        xi = ratio * (xi + (mg / k_) * vr) - (mg / k_) * vr;
+        fr *= ratio;
+      } else {
+        fr = Vec3{};
+      }
+    }
+    return r_eff * cross(n, fr);
+  }
+
+ private:
+  double k_, gamma_, mu_;
 };
 
 // Binary Hookean contact time and restitution for effective mass meff (SPEC.md 2).

@@ -244,7 +244,7 @@ int Domain::owner_of(double z) const {
 double Domain::slab_lo(int r) const { return r == 0 ? -INFINITY : bounds_[r - 1]; }
 double Domain::slab_hi(int r) const { return r == size_ - 1 ? INFINITY : bounds_[r]; }
 
-void Domain::migrate(ParticleStore& p, std::vector<PairHistory>& history) const {
+void Domain::migrate(ParticleStore& p, std::vector<PairHistory>& history, FieldMask fields) const {
   if (!parallel()) return;
   // After a balance a particle may belong to any rank: a sparse exchange with the ranks
   // that get something (usually the neighbours).
@@ -254,10 +254,10 @@ void Domain::migrate(ParticleStore& p, std::vector<PairHistory>& history) const 
     const int r = owner_of(p.position[k].z);
     if (r == rank_) continue;
     keep[k] = 0;
-    p.pack_record(k, kMigrantFields, out[r]);
+    p.pack_record(k, fields, out[r]);
   }
   p.filter(keep);
-  append_records(p, exchange_sparse(out), kMigrantFields, "migration");
+  append_records(p, exchange_sparse(out), fields, "migration");
 
   // Each touching pair's history to the new owners of its two particles (a rank knows
   // where both go: it held both, one of them as a ghost).

@@ -27,6 +27,7 @@ struct PairHistory {
   int64_t i, j;
   Vec3 shear;
   double zi = 0.0, zj = 0.0;
+  Vec3 roll{};  // rolling history (rolling resistance only)
 };
 
 // Slab boundaries that split a histogram of cost over z into `parts` shares as equal as
@@ -79,7 +80,9 @@ class Domain {
 
   // Sends every owned particle to the owner of its slab, and each touching pair's history
   // to the owners of both particles. p holds owned particles only, before and after.
-  void migrate(ParticleStore& p, std::vector<PairHistory>& history) const;
+  // fields: what a migrant takes along (kMigrantFields at a rebuild inside a step, whose
+  // forces are recomputed; kAllFields between steps, where the next half kick reads them).
+  void migrate(ParticleStore& p, std::vector<PairHistory>& history, FieldMask fields = kMigrantFields) const;
 
   // Appends to p (owned particles only) the ghosts the partner ranks send: their
   // particles within cut of this rank's slab. Remembers what to send for the updates.

@@ -187,6 +187,67 @@ void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, 
   }, tbb::static_partitioner());
 }
 
+// Rolling resistance, a stage of its own after the gather (only scenes with
+// contact.rolling_friction have it): every touching pair's rolling torque, from the
+// normal force the pair kernel left in its result, summed per particle over its pairs as
+// i (all rows: under MPI also the ghosts' pairs as i). Non-touching pairs lose their
+// rolling history (cleared on the transition only, as the results are).
+inline void evaluate_rolling_pairs(ParticleStore& p, PairList& pl, const RollingResistance& law, double dt,
+                                   bool update) {
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, p.size(), 256), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t a = r.begin(); a < r.end(); ++a) {
+      Vec3 tsum;
+      for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
+        if (!pl.touching[k]) {
+          if (norm2(pl.roll[k]) != 0.0) pl.roll[k] = Vec3{};
+          if (norm2(pl.roll_torque[k]) != 0.0) pl.roll_torque[k] = Vec3{};
+          continue;
+        }
+        const uint32_t b = pl.j[k];
+        const Vec3 del = p.position[a] - p.position[b];
+        const double ra = 0.5 * p.diameter[a], rb = 0.5 * p.diameter[b];
+        const double ma = p.mass[a], mb = p.mass[b];
+        double meff = ma * mb / (ma + mb);
+        if (p.is_frozen(a)) meff = mb;
+        if (p.is_frozen(b)) meff = ma;
+        const Vec3 t = law.torque(del, norm2(del), norm(pl.result[k].fn), p.angular_velocity[a] - p.angular_velocity[b],
+                                  ra * rb / (ra + rb), meff, pl.roll[k], dt, update);
+        pl.roll_torque[k] = t;
+        tsum += t;
+      }
+      pl.partial_roll[a] = tsum;
+    }
+  }, tbb::static_partitioner());
+}
+
+// Adds each owned particle's rolling torques to the gathered torque, in canonical order:
+// its pairs as j (by partner id), its pairs as i, then its walls (R_eff = R_i, m_eff = m_i).
+template <class Walls>
+void add_rolling_torques(ParticleStore& p, const PairList& pl, const WallContacts& w, const Walls* walls,
+                         const RollingResistance& law, double dt, bool update, size_t n_owned) {
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t k = r.begin(); k < r.end(); ++k) {
+      Vec3 t;
+      for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) t -= pl.roll_torque[pl.j_entries[e]];
+      t += pl.partial_roll[k];
+      if (walls && !p.is_frozen(k)) {
+        const Vec3 x = p.position[k];
+        const double rad = 0.5 * p.diameter[k];
+        walls->for_each_wall([&](const auto& wall, size_t i) {
+          Vec3& xi = p.wall_roll[i][k];
+          if (!w.touching[i][k]) {
+            if (norm2(xi) != 0.0) xi = Vec3{};
+            return;
+          }
+          const WallTouch c = wall.touch(x);
+          t += law.torque(c.del, c.rsq, norm(w.result[i][k].fn), p.angular_velocity[k], rad, p.mass[k], xi, dt, update);
+        });
+      }
+      p.torque[k] += t;
+    }
+  }, tbb::static_partitioner());
+}
+
 // Gravity -m g z and Stokes drag -b v, each compiled in only when the scene has it.
 template <bool kGravity, bool kDrag>
 void apply_body_forces(ParticleStore& p, double g, double b, size_t n_owned) {

@@ -15,7 +15,7 @@ namespace granpack {
 size_t PairList::bytes() const {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
   return b(i) + b(j) + b(shear) + b(result) + b(touching) + b(i_offsets) + b(j_offsets) + b(j_entries) +
-         b(partial_force) + b(partial_torque);
+         b(partial_force) + b(partial_torque) + b(roll) + b(roll_torque) + b(partial_roll);
 }
 
 bool NeighborFinder::needs_rebuild(const ParticleStore& p) const {
@@ -99,15 +99,20 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
   const bool ghosts = n_owned < n;
 
   // Tangential history of the old list, keyed by (lower id, higher id).
-  std::unordered_map<uint64_t, Vec3> history;
+  struct Carried {
+    Vec3 shear, roll;
+  };
+  std::unordered_map<uint64_t, Carried> history;
   auto key = [](int64_t a, int64_t b) { return (static_cast<uint64_t>(a) << 32) | static_cast<uint64_t>(b); };
+  const bool rolling = pairs.rolling;
   if (with_history && carried) {
     history.reserve(carried->size());
-    for (const auto& h : *carried) history.emplace(key(h.i, h.j), h.shear);
+    for (const auto& h : *carried) history.emplace(key(h.i, h.j), Carried{h.shear, h.roll});
   } else if (with_history) {
     history.reserve(pairs.size());
     for (size_t k = 0; k < pairs.size(); ++k)
-      if (pairs.touching[k]) history.emplace(key(p.id[pairs.i[k]], p.id[pairs.j[k]]), pairs.shear[k]);
+      if (pairs.touching[k])
+        history.emplace(key(p.id[pairs.i[k]], p.id[pairs.j[k]]), Carried{pairs.shear[k], rolling ? pairs.roll[k] : Vec3{}});
   }
 
   double dmax = 0.0;
@@ -189,16 +194,19 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
   pairs.touching.assign(total, 0);
   if (with_history) {
     pairs.shear.assign(total, Vec3{});
+    if (rolling) pairs.roll.assign(total, Vec3{});
     for (size_t k = 0; k < total; ++k) {
       auto it = history.find(key(p.id[pairs.i[k]], p.id[pairs.j[k]]));
       if (it != history.end()) {
-        pairs.shear[k] = it->second;
+        pairs.shear[k] = it->second.shear;
+        if (rolling) pairs.roll[k] = it->second.roll;
         pairs.touching[k] = 1;
       }
     }
   } else {
     pairs.shear.clear();
   }
+
 
   build_pair_entries(p, pairs);
   x_at_build_ = p.position;
@@ -229,6 +237,11 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs) {
   });
   pairs.partial_force.assign(n, Vec3{});
   pairs.partial_torque.assign(n, Vec3{});
+  if (pairs.rolling) {
+    pairs.roll.resize(pairs.size());  // a list restored without rolling history starts at rest
+    pairs.roll_torque.assign(pairs.size(), Vec3{});
+    pairs.partial_roll.assign(n, Vec3{});
+  }
 }
 
 std::vector<std::pair<int64_t, int64_t>> brute_force_pairs(const ParticleStore& p, double skin) {

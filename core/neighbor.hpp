@@ -25,6 +25,11 @@ struct PairList {
   std::vector<uint32_t> j_offsets;    // size()+1 of the particles
   std::vector<uint32_t> j_entries;    // pair indices
   std::vector<Vec3> partial_force, partial_torque;  // per particle, its pairs as i
+  // With rolling resistance only (rolling = true): the rolling history per pair, carried
+  // like the tangential one, the rolling torque on i of the last evaluation, and per
+  // particle the sum of those of its pairs as i.
+  bool rolling = false;
+  std::vector<Vec3> roll, roll_torque, partial_roll;
 
   size_t size() const { return i.size(); }
   size_t bytes() const;

@@ -15,6 +15,11 @@ void ParticleStore::enable_wall_history(size_t walls) {
   wall_history_walls_ = std::max(wall_history_walls_, std::min(walls, kMaxWalls));
 }
 
+void ParticleStore::enable_wall_rolling(size_t walls) {
+  for (size_t w = wall_roll_walls_; w < walls && w < kMaxWalls; ++w) wall_roll[w].assign(size(), Vec3{});
+  wall_roll_walls_ = std::max(wall_roll_walls_, std::min(walls, kMaxWalls));
+}
+
 void ParticleStore::append(const NewParticle& p) {
   if (p.frozen) enable_frozen();  // before the push, so the new field starts aligned
   id.push_back(p.id);
@@ -27,6 +32,7 @@ void ParticleStore::append(const NewParticle& p) {
   torque.push_back(Vec3{});
   if (has_frozen()) frozen.push_back(p.frozen ? 1 : 0);
   for (size_t w = 0; w < wall_history_walls_; ++w) wall_shear[w].push_back(Vec3{});
+  for (size_t w = 0; w < wall_roll_walls_; ++w) wall_roll[w].push_back(Vec3{});
 }
 
 namespace {

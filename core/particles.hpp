@@ -42,17 +42,21 @@ struct ParticleStore {
   // Present only with wall friction: tangential history against each wall of the
   // container, by wall slot (side wall, base, and a hopper's cone).
   std::array<std::vector<Vec3>, kMaxWalls> wall_shear;
+  // Present only with rolling resistance: the rolling history against each wall.
+  std::array<std::vector<Vec3>, kMaxWalls> wall_roll;
 
   size_t size() const { return id.size(); }
   bool has_frozen() const { return frozen_enabled_; }
   bool has_wall_history() const { return wall_history_walls_ > 0; }
   size_t wall_history_walls() const { return wall_history_walls_; }
+  size_t wall_roll_walls() const { return wall_roll_walls_; }
   bool is_frozen(size_t i) const { return has_frozen() && frozen[i] != 0; }
 
   // Allocate the optional fields a scene needs (zero-initialized).
   void enable_frozen();
   // History against `walls` walls (slots 0..walls-1); a store keeps the most it was given.
   void enable_wall_history(size_t walls = 2);
+  void enable_wall_rolling(size_t walls);
 
   struct NewParticle {
     int64_t id;
@@ -104,11 +108,14 @@ struct ParticleStore {
     // Named after the walls: checkpoints keep the names of format 2.
     static constexpr const char* kNames[kMaxWalls] = {"wall_shear_side", "wall_shear_base", "wall_shear_cone"};
     for (size_t w = 0; w < s.wall_history_walls_; ++w) fn(kNames[w], kHistory, s.wall_shear[w]);
+    static constexpr const char* kRollNames[kMaxWalls] = {"wall_roll_side", "wall_roll_base", "wall_roll_cone"};
+    for (size_t w = 0; w < s.wall_roll_walls_; ++w) fn(kRollNames[w], kHistory, s.wall_roll[w]);
   }
 
   // Presence of the optional fields (an empty store may still have them).
   bool frozen_enabled_ = false;
   size_t wall_history_walls_ = 0;
+  size_t wall_roll_walls_ = 0;
 };
 
 // Mass of a sphere of diameter d and density rho.

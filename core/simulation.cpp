@@ -21,9 +21,24 @@ Simulation::Simulation(SceneConfig config, ParticleStore particles, Domain* doma
   n_owned_ = particles_.size();
   if (parallel()) predicted_build_ = &neighbors_.positions_at_build();
   friction_ = config_.contact.has_friction();
+  // The rolling history is carried with the tangential one (at rebuilds, between ranks).
+  if (config_.contact.has_rolling() && !friction_)
+    throw std::invalid_argument("rolling resistance needs sliding friction (mu or mu_wall > 0)");
   walls_.count = wall_count();
-  if (friction_ && config_.container) particles_.enable_wall_history(wall_count());
+  enable_histories();
   build_graph();
+}
+
+// The history arrays the scene's laws keep: tangential against the walls (friction), and
+// rolling for pairs and walls (rolling resistance).
+void Simulation::enable_histories() {
+  if (friction_ && config_.container) particles_.enable_wall_history(wall_count());
+  if (!config_.contact.has_rolling()) return;
+  if (config_.container) particles_.enable_wall_rolling(wall_count());
+  if (!pairs_.rolling) {
+    pairs_.rolling = true;
+    if (pairs_.i_offsets.size() == particles_.size() + 1) build_pair_entries(particles_, pairs_);
+  }
 }
 
 // What the last step agreed for the next (the rebuild decision, its kinetic energy) no
@@ -41,7 +56,7 @@ void Simulation::drop_ghosts() {
 
 void Simulation::particles_changed() {
   forget_step_agreement();
-  if (friction_ && config_.container) particles_.enable_wall_history(wall_count());
+  enable_histories();
   set_up_ = false;
   build_graph();  // the frozen feature may have appeared
 }
@@ -151,14 +166,14 @@ std::vector<PairHistory> Simulation::touching_pair_history(const std::vector<uin
     const uint32_t a = pairs_.i[k], b = pairs_.j[k];
     if (leaving && ((*leaving)[a] || (*leaving)[b])) continue;
     history.push_back({particles_.id[a], particles_.id[b], pairs_.shear[k], particles_.position[a].z,
-                       particles_.position[b].z});
+                       particles_.position[b].z, pairs_.rolling ? pairs_.roll[k] : Vec3{}});
   }
   return history;
 }
 
 // Migration, balancing and new ghosts at a rebuild: the history of every touching pair
 // travels by id pair, the owned particles are sorted by cell, the ghosts appended behind.
-// With `leaving`, the flagged particles are removed first.
+// With `leaving` (between steps), the flagged particles are removed first.
 void Simulation::refresh_decomposition(const std::vector<uint8_t>* leaving) {
   std::vector<PairHistory> history = touching_pair_history(leaving);
   // Each owned particle's cost: itself, its share of the pairs of the old list (more for
@@ -184,7 +199,8 @@ void Simulation::refresh_decomposition(const std::vector<uint8_t>* leaving) {
     cost.resize(w);
   }
   domain_->balance(particles_, cost);
-  domain_->migrate(particles_, history);
+  // A removal runs between steps: the next half kick reads the migrants' forces.
+  domain_->migrate(particles_, history, leaving ? kAllFields : kMigrantFields);
   double dmax = 0.0;
   for (double d : particles_.diameter) dmax = std::max(dmax, d);
   dmax = domain_->max(dmax);
@@ -249,7 +265,7 @@ void Simulation::replace_particles(ParticleStore particles) {
   pairs_ = PairList{};
   walls_ = WallContacts{};
   walls_.count = wall_count();
-  neighbors_.invalidate();
+  neighbors_.invalidate();  // the next rebuild gives the rolling arrays (particles_changed marks them)
   particles_changed();
 }
 
@@ -293,6 +309,7 @@ struct PairRow {
   int64_t i, j;
   Vec3 shear;
   ContactForce result;
+  Vec3 roll;
 };
 
 }  // namespace
@@ -314,7 +331,8 @@ SimulationState Simulation::capture_parallel() const {
   std::vector<PairRow> pair_rows;
   for (size_t k = 0; k < pairs_.size(); ++k)
     if (pairs_.touching[k] && pairs_.i[k] < n_owned_)  // each pair once: by the owner of i
-      pair_rows.push_back({p.id[pairs_.i[k]], p.id[pairs_.j[k]], friction_ ? pairs_.shear[k] : Vec3{}, pairs_.result[k]});
+      pair_rows.push_back({p.id[pairs_.i[k]], p.id[pairs_.j[k]], friction_ ? pairs_.shear[k] : Vec3{}, pairs_.result[k],
+                           pairs_.rolling ? pairs_.roll[k] : Vec3{}});
   auto all_pairs = domain_->gather_to_root(pair_rows);
   SimulationState s;
   s.step = step_;
@@ -328,6 +346,7 @@ SimulationState Simulation::capture_parallel() const {
   auto& q = s.particles;
   if (p.has_frozen()) q.enable_frozen();
   if (p.has_wall_history()) q.enable_wall_history(p.wall_history_walls());
+  if (p.wall_roll_walls() > 0) q.enable_wall_rolling(p.wall_roll_walls());
   for (const std::byte* c = all_records.data(); c < all_records.data() + all_records.size();) q.append_record(c, kAllFields);
   std::vector<uint32_t> order(q.size());
   std::iota(order.begin(), order.end(), 0u);
@@ -348,9 +367,11 @@ SimulationState Simulation::capture_parallel() const {
     s.pairs.i.push_back(index.at(r.i));
     s.pairs.j.push_back(index.at(r.j));
     if (friction_) s.pairs.shear.push_back(r.shear);
+    if (pairs_.rolling) s.pairs.roll.push_back(r.roll);
     s.pairs.result.push_back(r.result);
     s.pairs.touching.push_back(1);
   }
+  s.pairs.rolling = pairs_.rolling;
   build_pair_entries(q, s.pairs);
   return s;  // positions_at_build empty: the resumed run rebuilds at its first step
 }
@@ -385,7 +406,7 @@ void Simulation::restore(SimulationState s) {
   config_.drag = s.drag;
   max_overlap_ = s.max_overlap;
   energy_ = s.energy;
-  if (friction_ && config_.container) particles_.enable_wall_history(wall_count());
+  enable_histories();
   build_graph();
   set_up_ = s.set_up;
 }
@@ -525,6 +546,22 @@ void Simulation::add_force_stages(StepGraph& g) {
            gather();
            max_overlap_ = std::max({pair_overlap_, interior_overlap_, wall_overlap_});
          }});
+  if (config_.contact.has_rolling()) {
+    // After the gather (it adds to the torques the gather wrote); beside the body forces,
+    // which write the forces only.
+    const auto& c = config_.contact;
+    const RollingResistance law(c.rolling_stiffness, c.rolling_damping, c.rolling_friction);
+    g.add({"rolling_resistance", {"contact_forces"}, {}, {"rolling_torques"}, [this, law] {
+             evaluate_rolling_pairs(particles_, pairs_, law, config_.dt, update_shear_);
+             if (!config_.container) {
+               add_rolling_torques<WallSet<>>(particles_, pairs_, walls_, nullptr, law, config_.dt, update_shear_, n_owned_);
+               return;
+             }
+             config_.container->visit_walls([&](const auto& walls) {
+               add_rolling_torques(particles_, pairs_, walls_, &walls, law, config_.dt, update_shear_, n_owned_);
+             });
+           }});
+  }
 
   if (body) {
     const double gr = config_.gravity, b = config_.drag;
@@ -558,9 +595,9 @@ void Simulation::build_graph() {
   else graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] { integrate_first_half<false>(particles_, dt, n_owned_); }});
   add_force_stages(*graph_);
   if (frozen)
-    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, box] { totals_ = integrate_second_half<true>(particles_, dt, box, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2(), kinetic_each_step_ || parallel()); }});
+    graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities"}, [this, dt, box] { totals_ = integrate_second_half<true>(particles_, dt, box, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2(), kinetic_each_step_ || parallel()); }});
   else
-    graph_->add({"final_integrate", {"forces"}, {}, {"velocities"}, [this, dt, box] { totals_ = integrate_second_half<false>(particles_, dt, box, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2(), kinetic_each_step_ || parallel()); }});
+    graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities"}, [this, dt, box] { totals_ = integrate_second_half<false>(particles_, dt, box, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2(), kinetic_each_step_ || parallel()); }});
   graph_->compile();
 
   add_force_stages(*force_graph_);
@@ -626,16 +663,23 @@ double Simulation::spring_energy(double overlap, double d, const Vec3* shear) co
   return e;
 }
 
+// The rolling spring k_r xi^2 / 2 (rolling resistance).
+double Simulation::rolling_spring_energy(const Vec3& xi) const { return 0.5 * config_.contact.rolling_stiffness * norm2(xi); }
+
 double Simulation::pair_spring_energy(size_t k) const {
   const auto& p = particles_;
   const uint32_t a = pairs_.i[k], b = pairs_.j[k];
   const double radsum = 0.5 * (p.diameter[a] + p.diameter[b]);
-  return spring_energy(radsum - norm(p.position[a] - p.position[b]), radsum, friction_ ? &pairs_.shear[k] : nullptr);
+  double e = spring_energy(radsum - norm(p.position[a] - p.position[b]), radsum, friction_ ? &pairs_.shear[k] : nullptr);
+  if (pairs_.rolling) e += rolling_spring_energy(pairs_.roll[k]);
+  return e;
 }
 
 double Simulation::wall_spring_energy(double gap, size_t k, size_t slot) const {
   const auto& p = particles_;
-  return spring_energy(0.5 * p.diameter[k] - gap, p.diameter[k], friction_ ? &p.wall_shear[slot][k] : nullptr);
+  double e = spring_energy(0.5 * p.diameter[k] - gap, p.diameter[k], friction_ ? &p.wall_shear[slot][k] : nullptr);
+  if (p.wall_roll_walls() > slot) e += rolling_spring_energy(p.wall_roll[slot][k]);
+  return e;
 }
 
 double Simulation::elastic_energy() const {
@@ -795,11 +839,12 @@ double largest_safe_timestep(const ContactParams& c, double lightest_mass) {
   const double meff = 0.5 * lightest_mass;
   const double undamped = M_PI * std::sqrt(meff / c.kn);
   double tc = hooke_contact_time(c.kn, c.gamma_n, meff);
+  // (The rolling spring, 2.25 mu_r^2 k_n by default, is softer than the normal one.)
   if (!std::isfinite(tc)) tc = undamped;  // overdamped: the elastic time scale still applies
   tc = std::min(tc, undamped * 2.0);
   // Explicit damping is stable for dt * gamma < 2; keep a factor 10 margin like t_c/10.
   double dt = tc / 10.0;
-  const double gmax = std::max(c.gamma_n, c.gamma_t);
+  const double gmax = std::max({c.gamma_n, c.gamma_t, c.rolling_damping});
   if (gmax > 0.0) dt = std::min(dt, 0.2 / gmax);
   return dt;
 }

@@ -180,10 +180,12 @@ class Simulation {
   Domain* domain_ = nullptr;
   size_t n_owned_ = 0;
   void refresh_decomposition(const std::vector<uint8_t>* leaving = nullptr);
+  void enable_histories();
   std::vector<PairHistory> touching_pair_history(const std::vector<uint8_t>* leaving) const;
   void book_removal(const std::vector<uint8_t>& leaving);
   double spring_energy(double overlap, double d, const Vec3* shear) const;
   double pair_spring_energy(size_t pair) const;
+  double rolling_spring_energy(const Vec3& xi) const;
   double wall_spring_energy(double gap, size_t particle, size_t slot) const;
   void split_rows_at_ghosts();
   bool agree_on_rebuild(bool local);

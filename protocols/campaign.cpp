@@ -64,6 +64,16 @@ void read_contact(ObjectReader& r, CampaignConfig& c) {
   k.mu = r.non_negative("mu", 0.5);
   k.mu_wall = r.non_negative("mu_wall", 0.5);
   if (k.has_friction() && k.kt <= 0.0) r.fail("kt", "a number > 0 when mu or mu_wall > 0", "0");
+  k.rolling_friction = r.number("rolling_friction", 0.0, "a rolling friction coefficient in [0, 1]",
+                                [](double v) { return v >= 0.0 && v <= 1.0; });
+  if (k.has_rolling()) {
+    if (!k.has_friction()) r.fail("rolling_friction", "0 when mu = mu_wall = 0 (rolling needs sliding friction)", "a value > 0");
+    k.rolling_stiffness = r.positive("rolling_stiffness", 2.25 * k.kn * k.rolling_friction * k.rolling_friction);
+    k.rolling_damping = r.non_negative("rolling_damping", k.gamma_n);
+  } else {
+    for (const char* key : {"rolling_stiffness", "rolling_damping"})
+      if (r.has(key)) r.fail(key, std::string("no ") + key + " without rolling_friction > 0", "a value");
+  }
   r.finish();
 }
 

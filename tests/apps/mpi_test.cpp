@@ -56,6 +56,37 @@ TEST(Mpi, SameBitsOnOneToFourRanksWithOneOrTwoThreads) {
     }
 }
 
+// A hopper with rolling resistance and a discharge: the cone's contacts, the rolling
+// history of pairs and walls migrating with their particles, and particles removed on
+// every rank while they leave through the outlet.
+const char* kHopperCampaign = R"({"name":"mh","seed":6,"timestep":4e-4,
+  "contact":{"rolling_friction":0.1},
+  "container":{"radius":4.0,"shape":"hopper","hopper_half_angle":30,"cone_top":2.0,"outlet_diameter":4.0},
+  "phases":[
+  {"type":"sediment","count":80,"bottom":4.0,"velocity_spread":1.0,"time":4.0},
+  {"type":"discharge","time":3.0,"sample_interval":0.5},
+  {"type":"measure","name":"final","plots":"none"}],
+  "checkpoint":{"every_steps":0},"output":{"log_every_steps":5000}})";
+
+TEST(Mpi, HopperWithRollingAndDischargeHasTheSameBitsOnOneToThreeRanks) {
+  const std::string campaign = temp("mh.json");
+  std::ofstream(campaign) << kHopperCampaign;
+  const auto ref = test::run_granpack({"run", campaign, "--out", temp("mh-serial"), "--threads", "2"});
+  ASSERT_EQ(ref.status, 0) << ref.output;
+  const Snapshot expect = read_snapshot(temp("mh-serial") + "/snapshots/final.h5");
+  std::ifstream csv(temp("mh-serial") + "/discharge.csv");
+  const std::string expect_csv((std::istreambuf_iterator<char>(csv)), std::istreambuf_iterator<char>());
+  EXPECT_GT(std::count(expect_csv.begin(), expect_csv.end(), '\n'), 5);
+  for (int ranks : {2, 3}) {
+    const std::string out = temp("mh-r" + std::to_string(ranks));
+    const auto r = mpirun(ranks, {"run", campaign, "--out", out, "--threads", "1"});
+    ASSERT_EQ(r.status, 0) << ranks << " ranks: " << r.output;
+    EXPECT_TRUE(identical(expect, read_snapshot(out + "/snapshots/final.h5"))) << ranks << " ranks";
+    std::ifstream got(out + "/discharge.csv");
+    EXPECT_EQ(std::string((std::istreambuf_iterator<char>(got)), std::istreambuf_iterator<char>()), expect_csv);
+  }
+}
+
 TEST(Mpi, SettledPackOnFourRanksReportsItsImbalance) {
   const std::string campaign = temp("settled.json");
   std::ofstream(campaign) << R"({"name":"st","container":{"radius":10.0},"phases":[

@@ -46,13 +46,14 @@ const char* kSedimentCampaign = R"({"name":"ks","seed":9,"container":{"radius":3
   {"type":"measure","name":"final","plots":"none"}],
   "checkpoint":{"every_steps":1500,"keep":2},"output":{"log_every_steps":1000}})";
 
-// A hopper with an outlet: pour, relax, a discharge (particles removed while it runs),
-// measure. The cone's wall history and the discharge's samples go through checkpoints.
-const char* kDischargeCampaign = R"({"name":"kd","seed":4,"container":{"radius":3.0,"shape":"hopper",
-  "hopper_half_angle":30,"cone_top":3.0,"outlet_diameter":2.4},"phases":[
-  {"type":"pour","mode":"fixed","count":70,"height":14.0,"fill_fraction":0.3},
-  {"type":"relax","ke_per_particle":1e-5,"max_time":60.0},
-  {"type":"discharge","time":8.0,"sample_interval":0.5},
+// A hopper with an outlet and rolling resistance: pour, relax, a discharge (particles
+// removed while it runs), measure. The cone's wall history, the rolling history and the
+// discharge's samples go through checkpoints.
+const char* kDischargeCampaign = R"({"name":"kd","seed":4,"timestep":4e-4,"contact":{"rolling_friction":0.1},
+  "container":{"radius":4.0,"shape":"hopper","hopper_half_angle":30,"cone_top":2.0,"outlet_diameter":4.0},
+  "phases":[
+  {"type":"sediment","count":80,"bottom":4.0,"velocity_spread":1.0,"time":4.0},
+  {"type":"discharge","time":4.0,"sample_interval":0.5},
   {"type":"measure","name":"final","plots":"none"}],
   "checkpoint":{"every_steps":1500,"keep":2},"output":{"log_every_steps":1000}})";
 

@@ -3,6 +3,7 @@
 // evaluation: geometry, relative kinematics and the tangential history go in, the force
 // and the updated history come out. The arithmetic follows the operation order of
 // LAMMPS' gran/hooke/history and gran/hertz/history so that both codes round alike.
+#include <algorithm>
 #include <cmath>
 
 #include "core/vec3.hpp"
@@ -124,7 +125,8 @@ class SpringDashpot {
 // history rescaled as for sliding; the torque on i is R_eff n x F_r (j gets its opposite),
 // at most mu_r R_eff |F_n|: a sphere rolling on a plane loses 0.7 m v^2 over the distance
 // 0.7 v^2 / (mu_r g). k_r = 2.25 k_n mu_r^2 by default (Ai et al.'s rolling stiffness
-// k_n R_eff^2 2.25 mu_r^2 as a torque per angle, over R_eff^2).
+// k_n R_eff^2 2.25 mu_r^2 as a torque per angle, over R_eff^2). A viscous twisting damper
+// comes with it (below).
 class RollingResistance {
  public:
   RollingResistance(double k, double gamma, double mu) : k_(k), gamma_(gamma), mu_(mu) {}
@@ -151,7 +153,13 @@ class RollingResistance {
         fr = Vec3{};
       }
     }
-    return r_eff * cross(n, fr);
+    // Twisting, the spin about the normal that neither sliding nor rolling resists: a
+    // dashpot m_eff gamma_r R_eff^2 on the relative twist rate, capped at the same mu_r
+    // R_eff |F_n| (without it a sphere spinning on the base about the vertical never stops).
+    const double twist = dot(w_rel, n);
+    const double damp = std::min(meff * gamma_ * r_eff * r_eff * std::fabs(twist), mu_ * r_eff * fn_mag);
+    const Vec3 t_twist = n * (twist > 0.0 ? -damp : damp);
+    return r_eff * cross(n, fr) + t_twist;
   }
 
  private:

@@ -76,5 +76,30 @@ TEST(RollingResistance, PairTorquesAreOppositeAndCappedAtMuRReffFn) {
   EXPECT_LT(dot(t1, p.angular_velocity[0]), 0.0);    // it opposes the rolling
 }
 
+// A sphere on the base spinning about the vertical: sliding and rolling resistance leave
+// it spinning; the twisting damper brings it to rest, no faster than its cap allows
+// (|dw/dt| <= mu_r R m g / I once the damper saturates).
+TEST(RollingResistance, ASphereSpinningAboutTheNormalComesToRest) {
+  for (double mu_r : {0.0, 0.1}) {
+    SceneConfig scene = free_scene(1e-4);
+    scene.gravity = 1.0;
+    scene.container = Container{100.0};
+    if (mu_r > 0) scene.contact = with_rolling(mu_r);
+    const double m = test::unit_mass();
+    Simulation sim(scene, store_of({sphere(1, {0, 0, 0.5 - m / scene.contact.kn}, {}, {0, 0, 2.0})}));
+    sim.step(20000);  // 2 tau
+    const double w = sim.particles().angular_velocity[0].z;
+    if (mu_r == 0) {
+      EXPECT_NEAR(w, 2.0, 1e-9);
+      continue;
+    }
+    // Saturated: dw/dt = -mu_r R m g / (0.4 m R^2) = -0.5 / tau^2 here (the normal force is m g).
+    EXPECT_NEAR(w, 2.0 - mu_r * 0.5 / (0.4 * 0.25) * 2.0, 1e-6);
+    sim.step(30000);  // it stops at 4 tau
+    EXPECT_NEAR(sim.particles().angular_velocity[0].z, 0.0, 1e-6);
+    EXPECT_LT(sim.kinetic_energy(), 1e-12);
+  }
+}
+
 }  // namespace
 }  // namespace granpack

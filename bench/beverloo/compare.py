@@ -21,6 +21,8 @@ def cases(batch):
     for summary in sorted(pathlib.Path(batch).glob("*/summary.json")):
         s = json.loads(summary.read_text())
         by_type = {p["type"]: p for p in s["phases"]}
+        if s.get("status") != "completed" or "discharge" not in by_type:
+            continue  # still running
         d = by_type["discharge"]
         m = by_type["measure"]
         camp = json.loads((summary.parent / "campaign.json").read_text())
@@ -36,39 +38,55 @@ def cases(batch):
         }
 
 
+def by_outlet(rows):
+    """Per outlet: the seeds' rates, their mean and spread (sample standard deviation)."""
+    out = {}
+    for r in rows:
+        out.setdefault(r["D"], []).append(r)
+    for D, rs in sorted(out.items()):
+        rates = [r["W"] for r in rs if r["W"] is not None]
+        mean = float(np.mean(rates)) if rates else None
+        spread = float(np.std(rates, ddof=1)) if len(rates) > 1 else (rs[0]["dW"] if rates else None)
+        yield D, rs, rates, mean, spread
+
+
 def main(batch):
-    rows = sorted(cases(batch), key=lambda c: c["D"])
-    flowing = [r for r in rows if r["W"] is not None]
-    rho_b, g, d = rows[0]["rho_b"], rows[0]["g"], rows[0]["d"]
-    D = np.array([r["D"] for r in flowing])
-    W = np.array([r["W"] for r in flowing])
-    dW = np.array([r["dW"] for r in flowing])
+    rows = list(cases(batch))
+    rho_b = float(np.mean([r["rho_b"] for r in rows]))
+    g, d = rows[0]["g"], rows[0]["d"]
+    groups = list(by_outlet(rows))
+    flowing = [(D, mean, spread) for D, _, rates, mean, spread in groups if rates]
+    D = np.array([f[0] for f in flowing])
+    W = np.array([f[1] for f in flowing])
+    dW = np.array([f[2] for f in flowing])
     y = W ** 0.4
     sy = 0.4 * W ** -0.6 * dW
     A = np.vstack([D, np.ones_like(D)]).T
     w = 1.0 / sy ** 2
     cov = np.linalg.inv(A.T @ (A * w[:, None]))
     slope, intercept = cov @ (A.T @ (w * y))
-    # The scatter about the line, not the tiny per-rate errors, sets the fit's uncertainty.
+    # The scatter about the line, when larger than the errors, sets the fit's uncertainty.
     resid = y - (slope * D + intercept)
     dof = max(len(D) - 2, 1)
-    scale = max(1.0, float(np.sum(w * resid ** 2)) / dof)
-    cov = cov * scale
+    cov = cov * max(1.0, float(np.sum(w * resid ** 2)) / dof)
     k = -intercept / slope
     C = slope ** 2.5 / (rho_b * math.sqrt(g))
     dk = math.sqrt(cov[1, 1] / slope ** 2 + intercept ** 2 * cov[0, 0] / slope ** 4 -
                    2 * intercept * cov[0, 1] / slope ** 3)
     dC = 2.5 * slope ** 1.5 * math.sqrt(cov[0, 0]) / (rho_b * math.sqrt(g))
-    print(f"bulk density rho_b = {rho_b:.4f} m/d^3 (phi_bulk of the filled pack)\n")
-    print("| D (d) | W (m/tau) | Beverloo C=0.58, k=1.5 | ratio | fit window (tau) | discharged (m) |")
+    print(f"bulk density rho_b = {rho_b:.4f} m/d^3 (phi_bulk of the filled packs, mean)\n")
+    print("| D (d) | seeds | W (m/tau), mean +- seed spread | per seed | Beverloo C=0.58, k=1.5 | ratio |")
     print("|---|---|---|---|---|---|")
-    for r in rows:
-        bev = 0.58 * rho_b * math.sqrt(g) * max(r["D"] - 1.5 * d, 0.0) ** 2.5
-        if r["W"] is None:
-            print(f"| {r['D']:g} | clogged | {bev:.2f} | - | - | {r['discharged']:.0f} |")
-        else:
-            print(f"| {r['D']:g} | {r['W']:.2f} +- {r['dW']:.2f} | {bev:.2f} | {r['W'] / bev:.3f} | "
-                  f"{r['window'][0]:g}-{r['window'][1]:g} | {r['discharged']:.0f} |")
+    for Dv, rs, rates, mean, spread in groups:
+        bev = 0.58 * rho_b * math.sqrt(g) * max(Dv - 1.5 * d, 0.0) ** 2.5
+        seeds = len(rs)
+        if not rates:
+            print(f"| {Dv:g} | {seeds} | clogged | - | {bev:.2f} | - |")
+            continue
+        each = ", ".join(f"{x:.2f}" for x in rates)
+        clogged = seeds - len(rates)
+        note = f" ({clogged} clogged)" if clogged else ""
+        print(f"| {Dv:g} | {seeds}{note} | {mean:.2f} +- {spread:.2f} | {each} | {bev:.2f} | {mean / bev:.3f} |")
     print(f"\nfit over {len(D)} outlets: C = {C:.3f} +- {dC:.3f}, k = {k:.2f} +- {dk:.2f}")
 
 

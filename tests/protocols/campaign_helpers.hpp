@@ -29,6 +29,7 @@ struct Driver {
   int64_t run_phase(size_t k, int64_t max_steps = 100000000, const std::function<void()>& each_step = nullptr) {
     Phase& ph = *campaign.phases[k];
     sim.set_drag(ph.drag());
+    if (ph.opens_outlet()) sim.set_outlet_open(true);
     ph.begin(ctx);
     int64_t steps = 0;
     for (; steps < max_steps; ++steps) {

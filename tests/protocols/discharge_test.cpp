@@ -1,0 +1,79 @@
+// The discharge: its steady-rate fit, and a small silo emptied through its outlet with
+// the particles, the mass and the energy accounted for.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include "campaign_helpers.hpp"
+#include "protocols/discharge.hpp"
+
+namespace granpack {
+namespace {
+
+// Samples of a flow that starts at t = 2 and runs at 12.5 m/tau until the silo is empty.
+std::vector<DischargeSample> linear_flow(double start_mass) {
+  std::vector<DischargeSample> s;
+  for (double t = 0; t <= 40.0; t += 0.5) {
+    const double left = std::max(0.0, start_mass - 12.5 * std::max(0.0, t - 2.0));
+    s.push_back({t, static_cast<int64_t>(left), left, 0.0});
+  }
+  return s;
+}
+
+TEST(DischargeRate, TheFitRecoversASteadyRateOverItsWindow) {
+  const auto samples = linear_flow(400.0);
+  const SteadyRate r = fit_steady_rate(samples, 400.0, 0.98, 0.3);
+  EXPECT_NEAR(r.rate, 12.5, 1e-12);
+  EXPECT_NEAR(r.error, 0.0, 1e-9);
+  // The window: from 2 % discharged (after the start at t = 2) to 70 % (t = 24.4).
+  EXPECT_GE(r.from_time, 2.5);
+  EXPECT_LE(r.to_time, 24.4);
+  EXPECT_GT(r.to_time, 23.0);
+  // Too few samples in the window: no fit.
+  EXPECT_LT(fit_steady_rate({samples[0], samples[10]}, 400.0, 0.98, 0.3).points, 3);
+}
+
+TEST(Discharge, EmptiesASiloAndAccountsForEveryParticleAndTheEnergy) {
+  test::Driver d(test::campaign_from(R"({"name":"ds","seed":3,"timestep":2e-4,
+    "container":{"radius":3.0,"outlet_diameter":4.0},"phases":[
+    {"type":"sediment","count":60,"bottom":2.0,"velocity_spread":1.0,"time":3.0},
+    {"type":"discharge","time":8.0,"sample_interval":0.5}]})"));
+  d.ctx.out_dir = (std::filesystem::temp_directory_path() / "granpack-discharge-test").string();
+  std::filesystem::create_directories(d.ctx.out_dir);
+  d.run_phase(0);
+  ASSERT_EQ(d.sim.global_particle_count(), 60);
+  d.run_phase(1);
+  const json& r = d.last_result.extra;
+  const int64_t left = r["particles_left"];
+  EXPECT_EQ(left, static_cast<int64_t>(d.sim.particles().size()));
+  EXPECT_LT(left, 40);  // most left through an outlet of 4 d in 8 tau
+  EXPECT_NEAR(r["discharged_mass"].get<double>(), (60 - left) * d.campaign.particle_mass(), 1e-9);
+  // The file: counts never rise, each rate is the mass that left over its interval.
+  std::ifstream csv(d.ctx.out_dir + "/discharge.csv");
+  std::string line;
+  std::getline(csv, line);
+  EXPECT_EQ(line, "time,particles,mass_flow_rate");
+  double t_prev = -1, n_prev = 60;
+  int rows = 0;
+  while (std::getline(csv, line)) {
+    double t, n, w;
+    char c1, c2;
+    std::istringstream(line) >> t >> c1 >> n >> c2 >> w;
+    EXPECT_LE(n, n_prev);
+    if (t_prev >= 0) {
+      EXPECT_NEAR(w * (t - t_prev), (n_prev - n) * d.campaign.particle_mass(), 1e-6);
+    }
+    t_prev = t, n_prev = n;
+    ++rows;
+  }
+  EXPECT_EQ(rows, 17);  // t = 0, 0.5, ..., 8
+  EXPECT_EQ(n_prev, left);
+  const EnergyBalance b = d.sim.energy_balance();
+  EXPECT_GT(b.removed, 0.0);
+  EXPECT_LT(std::fabs(b.relative_residual), 1e-6);
+}
+
+}  // namespace
+}  // namespace granpack

@@ -24,7 +24,7 @@ struct Scene {
   double R = 0;
   double g = 1;
   double mu = 0.5, mu_wall = 0.5;
-  double base = 0.0;  // top of the frozen layer, 0 on a flat base
+  double base = 0.0;   // top of the frozen layer, 0 on a flat base
   double density = 0;  // particle material density
 };
 
@@ -80,8 +80,9 @@ Scene scene_of(const std::vector<Snapshot>& snaps) {
   if (!(sc.R > 0.0)) throw InputError("analysis: the snapshot has no container (container_radius = 0)");
   // The profiles, shells and the stress balance are those of a cylinder on a flat base.
   if (snaps[0].hopper)
-    throw InputError("analysis: the snapshot is of a hopper; the measurements assume a cylinder on a flat base "
-                     "(a discharge reports its flow in discharge.csv)");
+    throw InputError(
+        "analysis: the snapshot is of a hopper; the measurements assume a cylinder on a flat base "
+        "(a discharge reports its flow in discharge.csv)");
   if (!(sc.R <= kMaxAnalysisRadius))
     throw InputError("analysis: container_radius " + std::to_string(sc.R) + " is beyond any campaign's (at most " +
                      std::to_string(kMaxAnalysisRadius) + ")");
@@ -89,12 +90,14 @@ Scene scene_of(const std::vector<Snapshot>& snaps) {
   sc.mu = snaps[0].mu;
   sc.mu_wall = snaps[0].mu_wall;
   for (const auto& s : snaps)
-    if (s.container_radius != sc.R) throw InputError("analysis: snapshots of different container radii cannot be averaged");
+    if (s.container_radius != sc.R)
+      throw InputError("analysis: snapshots of different container radii cannot be averaged");
   check_snapshots(snaps);
   // Base height: the top of the frozen layer (rough base) or 0.
   for (const auto& s : snaps)
     for (size_t k = 0; k < s.particles.size(); ++k)
-      if (s.particles.is_frozen(k)) sc.base = std::max(sc.base, s.particles.position[k].z + 0.5 * s.particles.diameter[k]);
+      if (s.particles.is_frozen(k))
+        sc.base = std::max(sc.base, s.particles.position[k].z + 0.5 * s.particles.diameter[k]);
   // Material density from the first mobile particle.
   const auto& p = snaps[0].particles;
   for (size_t k = 0; k < p.size(); ++k)
@@ -214,13 +217,16 @@ json histogram(const std::vector<double>& values, double width, double max_x, bo
   std::vector<double> count(nb, 0.0);
   for (double v : values) {
     const double bin = std::max(0.0, v) / width;
-    if (bin < static_cast<double>(nb)) count[static_cast<size_t>(bin)] += 1.0;  // values past max_x (or NaN)
-                                                                               // stay in the normalization only
+    if (bin < static_cast<double>(nb))
+      count[static_cast<size_t>(bin)] += 1.0;  // values past max_x (or NaN)
+                                               // stay in the normalization only
   }
   std::vector<double> x(nb), p(nb);
   double norm = 0.0;
-  if (by_max) norm = *std::max_element(count.begin(), count.end());
-  else norm = static_cast<double>(values.size()) * width;
+  if (by_max)
+    norm = *std::max_element(count.begin(), count.end());
+  else
+    norm = static_cast<double>(values.size()) * width;
   for (size_t b = 0; b < nb; ++b) {
     x[b] = (b + 0.5) * width;
     p[b] = norm > 0 ? count[b] / norm : 0.0;
@@ -246,10 +252,10 @@ json force_distribution(const std::vector<double>& fn, const std::vector<double>
 json zeta_distribution(const std::vector<double>& z) {
   json h = z.empty() ? json{{"x", json::array()}, {"p", json::array()}} : histogram(z, 0.02, 1.02, true);
   // No contact in the region: no fraction (null), not a fraction of zero.
-  h["fraction_near_one"] = z.empty() ? json(nullptr)
-                                     : json(static_cast<double>(std::count_if(z.begin(), z.end(),
-                                                                              [](double v) { return v >= 0.99; })) /
-                                            static_cast<double>(z.size()));
+  h["fraction_near_one"] =
+      z.empty() ? json(nullptr)
+                : json(static_cast<double>(std::count_if(z.begin(), z.end(), [](double v) { return v >= 0.99; })) /
+                       static_cast<double>(z.size()));
   h["count"] = z.size();
   return h;
 }
@@ -266,10 +272,10 @@ json number_or_null(const std::optional<double>& v) { return v ? number_or_null(
 // --- the pack: height, bulk region, packing fractions ---------------------------------
 
 struct PackShape {
-  double height = 0.0;             // where phi(z) falls to half its bulk value
+  double height = 0.0;  // where phi(z) falls to half its bulk value
   double bulk_lo = 0.0, bulk_hi = 0.0;
-  std::vector<double> z, phi;      // phi(z) of the whole cross-section
-  size_t mobile = 0;               // over all snapshots
+  std::vector<double> z, phi;  // phi(z) of the whole cross-section
+  size_t mobile = 0;           // over all snapshots
 };
 
 PackShape pack_shape(const std::vector<Snapshot>& snaps, const Scene& sc, const Options& opt) {
@@ -284,7 +290,8 @@ PackShape pack_shape(const std::vector<Snapshot>& snaps, const Scene& sc, const 
   if (out.mobile == 0) throw InputError("analysis: the snapshot holds no mobile particle");
   const double dzv = 0.5;
   const size_t nslab = static_cast<size_t>(std::ceil(zmax / dzv)) + 1;
-  if (nslab > 100000000) throw InputError("analysis: the pack is " + std::to_string(zmax) + " d high: too high to profile");
+  if (nslab > 100000000)
+    throw InputError("analysis: the pack is " + std::to_string(zmax) + " d high: too high to profile");
   const auto phi_z = vertical_profile(snaps, sc, dzv, nslab);
   auto mean_between = [&](double z1, double z2) {
     double sum = 0;
@@ -419,14 +426,18 @@ ForceBalance force_balance(const std::vector<Snapshot>& snaps) {
       if (ii == index.end()) continue;
       const double fz = c.force_normal.z + c.force_tangential.z;
       const bool i_frozen = p.is_frozen(ii->second);
-      if (c.j == kBaseId) fb.base += fz;
-      else if (c.j == kSideWallId) fb.wall += fz;
+      if (c.j == kBaseId)
+        fb.base += fz;
+      else if (c.j == kSideWallId)
+        fb.wall += fz;
       else if (c.j >= 0) {
         const auto jj = index.find(c.j);
         if (jj == index.end()) continue;
         const bool j_frozen = p.is_frozen(jj->second);
-        if (i_frozen && !j_frozen) fb.base -= fz;  // force on the mobile j
-        else if (j_frozen && !i_frozen) fb.base += fz;
+        if (i_frozen && !j_frozen)
+          fb.base -= fz;  // force on the mobile j
+        else if (j_frozen && !i_frozen)
+          fb.base += fz;
       }
     }
   }
@@ -474,7 +485,7 @@ Saturation saturation_of(const Profile& prof) {
 
 struct StressFits {
   bool fitted = false;
-  std::string note;  // why not, or why the fits are not to be trusted
+  std::string note;      // why not, or why the fits are not to be trusted
   double depth_max = 0;  // deepest fitted slab
   double rho_g = 0, base_region = 0;
   bool base_region_from_data = true;
@@ -504,8 +515,8 @@ StressFits fit_stress(const StressProfile& sp, const Scene& sc, double height, d
   // quarter against the hydrostatic slope rho g: a shallow pack is still hydrostatic there.
   f.saturated = f.sat.slope < 0.25 * rho_g;
   if (!f.saturated)
-    f.note = "the stress still grows with depth in the deepest fitted slabs (slope " + std::to_string(f.sat.slope / rho_g) +
-             " rho g): the deepest slabs are not yet depth-independent";
+    f.note = "the stress still grows with depth in the deepest fitted slabs (slope " +
+             std::to_string(f.sat.slope / rho_g) + " rho g): the deepest slabs are not yet depth-independent";
   f.janssen = fit_janssen(prof, rho_g, f.sat.sigma);
   f.modified = fit_modified_janssen(prof, rho_g, f.sat.sigma);
   f.vanel = fit_vanel_clement(prof, rho_g, f.sat.sigma);
@@ -530,8 +541,9 @@ std::string distrust(const StressFits& f, bool converged, const Estimate& l, dou
   if (l.error > 0.5 * l.value)
     return "l is poorly determined (standard error " + percent_text(l.error / l.value) + " of it)";
   if (f.depth_max - a < l.value)
-    return "the fitted depths end " + std::to_string(f.depth_max - a) + " d past the hydrostatic part, less than l = " +
-           std::to_string(l.value) + " d: the saturation is extrapolated, not measured";
+    return "the fitted depths end " + std::to_string(f.depth_max - a) +
+           " d past the hydrostatic part, less than l = " + std::to_string(l.value) +
+           " d: the saturation is extrapolated, not measured";
   return "";
 }
 
@@ -625,9 +637,9 @@ json fits_json(const StressFits& f, const Scene& sc) {
 // Depth ranges of the two regions where P(zeta) is measured, each empty with a reason
 // when the fits do not define it.
 struct ZetaRegions {
-  std::optional<double> saturated_min;                    // depth below which the stress is saturated
-  std::optional<double> hydrostatic_min, hydrostatic_max; // below the loose surface, above a
-  double base_top = 0;                                    // z above which contacts count (above the base region)
+  std::optional<double> saturated_min;                     // depth below which the stress is saturated
+  std::optional<double> hydrostatic_min, hydrostatic_max;  // below the loose surface, above a
+  double base_top = 0;                                     // z above which contacts count (above the base region)
   std::string saturated_reason, hydrostatic_reason;
 };
 
@@ -645,8 +657,8 @@ ZetaRegions zeta_regions(const StressFits& f, const json& fits, const Scene& sc,
       z.hydrostatic_min = opt.loose_surface;
       z.hydrostatic_max = a;
     } else {
-      z.hydrostatic_reason = "the Vanel-Clement depth a = " + std::to_string(a) + " d lies within the loose surface layer (" +
-                             std::to_string(opt.loose_surface) + " d)";
+      z.hydrostatic_reason = "the Vanel-Clement depth a = " + std::to_string(a) +
+                             " d lies within the loose surface layer (" + std::to_string(opt.loose_surface) + " d)";
     }
   } else {
     z.hydrostatic_reason = "no trusted Vanel-Clement fit to define the hydrostatic region";
@@ -698,7 +710,9 @@ json contact_statistics(const std::vector<Snapshot>& snaps, const Scene& sc, dou
   if (!reg.saturated_reason.empty()) regions["saturated_reason"] = reg.saturated_reason;
   if (!reg.hydrostatic_reason.empty()) regions["hydrostatic_reason"] = reg.hydrostatic_reason;
   return {{"force_distributions",
-           {{"bulk", force_distribution(bn, bt)}, {"side_wall", force_distribution(wn, wt)}, {"base", force_distribution(gn, gt)}}},
+           {{"bulk", force_distribution(bn, bt)},
+            {"side_wall", force_distribution(wn, wt)},
+            {"base", force_distribution(gn, gt)}}},
           {"zeta",
            {{"saturated", {{"bulk", zeta_distribution(zb_sat)}, {"side_wall", zeta_distribution(zw_sat)}}},
             {"hydrostatic", {{"bulk", zeta_distribution(zb_hyd)}, {"side_wall", zeta_distribution(zw_hyd)}}},
@@ -845,7 +859,9 @@ json analyze(const std::vector<Snapshot>& snaps, const Options& opt) {
   r["rattler_fraction_core"] = coord.rattler_fraction;
   r["core_particles"] = coord.particles;
   r["stress_zz"] = {{"z", sp.z}, {"sigma", sp.sigma}};
-  r["force_balance"] = {{"weight", balance.weight}, {"base", balance.base}, {"wall", balance.wall},
+  r["force_balance"] = {{"weight", balance.weight},
+                        {"base", balance.base},
+                        {"wall", balance.wall},
                         {"wall_fraction", balance.weight > 0 ? balance.wall / balance.weight : 0.0},
                         {"residual", balance.residual()}};
   r["fits"] = fits_report;

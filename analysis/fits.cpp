@@ -131,7 +131,9 @@ ModifiedJanssenFit fit_modified_janssen(const Profile& p, double rho_g, double s
   auto model = [&](const std::vector<double>& q, double h) { return janssen(lbar, length(q[0]), rho_g, h); };
   const auto fit = least_squares(model, {std::max(lbar, 1e-3)}, p.h, p.sigma);
   const double l = length(fit.p[0]);
-  return {{l, fit.error[0]}, lbar, chi2(p.sigma, evaluate(p, [&](double h) { return janssen(lbar, l, rho_g, h); })),
+  return {{l, fit.error[0]},
+          lbar,
+          chi2(p.sigma, evaluate(p, [&](double h) { return janssen(lbar, l, rho_g, h); })),
           fit.converged};
 }
 

@@ -56,11 +56,14 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
     const auto z = vec(st["z"]), s = vec(st["sigma"]);
     const auto& f = report["fits"];
     const bool fitted = f.contains("rho_g");
-    auto number = [](const json& j, const char* k) { return j.contains(k) && j[k].is_number() ? j[k].get<double>() : NAN; };
+    auto number = [](const json& j, const char* k) {
+      return j.contains(k) && j[k].is_number() ? j[k].get<double>() : NAN;
+    };
     // A fit that is not trusted has null parameters: its curve is drawn from nothing (NaN).
     const double rg = fitted ? f["rho_g"].get<double>() : NAN, sat = fitted ? f["sigma_saturation"].get<double>() : NAN;
     const double lj = fitted ? number(f["janssen"], "l") : NAN, lm = fitted ? number(f["modified_janssen"], "l") : NAN;
-    const double av = fitted ? number(f["vanel_clement"], "a") : NAN, lv = fitted ? number(f["vanel_clement"], "l") : NAN;
+    const double av = fitted ? number(f["vanel_clement"], "a") : NAN,
+                 lv = fitted ? number(f["vanel_clement"], "l") : NAN;
     for (size_t k = 0; k < z.size(); ++k) {
       if (z[k] > height) continue;
       const double d = height - z[k];
@@ -74,7 +77,8 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
     write_columns(dir / "stress.dat",
                   "h [d]  sigma_zz [m g/d^2]  rho_g_h  janssen  modified_janssen  vanel_clement (nan: no trusted fit)",
                   {h, sig, hyd, jan, mjan, vc});
-    write_columns(dir / "phi_radial.dat", "r [d]  phi(r)", {vec(report["phi_radial"]["r"]), vec(report["phi_radial"]["phi"])});
+    write_columns(dir / "phi_radial.dat", "r [d]  phi(r)",
+                  {vec(report["phi_radial"]["r"]), vec(report["phi_radial"]["phi"])});
     const auto& fd = report["force_distributions"];
     for (const char* pop : {"bulk", "side_wall", "base"}) {
       write_columns(dir / (std::string("pfn_") + pop + ".dat"), std::string("f_n/<f_n>  P  (") + pop + ")",
@@ -96,12 +100,15 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
     if (fitted) {
       auto pm = [&](double v, const json& e) {
         char buf[64];
-        if (e.is_number()) std::snprintf(buf, sizeof buf, "%.3g +- %.2g", v, e.get<double>());
-        else std::snprintf(buf, sizeof buf, "%.3g", v);
+        if (e.is_number())
+          std::snprintf(buf, sizeof buf, "%.3g +- %.2g", v, e.get<double>());
+        else
+          std::snprintf(buf, sizeof buf, "%.3g", v);
         return std::string(buf);
       };
-      std::string curves = "plot 'stress.dat' u 1:2 w p pt 7 ps 0.8 t 'simulation', '' u 1:3 w l lw 1.5 dt 3 "
-                           "lc rgb 'gray30' t 'hydrostatic {/Symbol r} g h'";
+      std::string curves =
+          "plot 'stress.dat' u 1:2 w p pt 7 ps 0.8 t 'simulation', '' u 1:3 w l lw 1.5 dt 3 "
+          "lc rgb 'gray30' t 'hydrostatic {/Symbol r} g h'";
       if (std::isfinite(lj)) curves += ", '' u 1:4 w l lw 2 t 'Janssen, l = " + pm(lj, f["janssen"]["l_error"]) + " d'";
       if (std::isfinite(lm))
         curves += ", '' u 1:5 w l lw 2 t 'modified Janssen, l = " + pm(lm, f["modified_janssen"]["l_error"]) + " d'";
@@ -109,38 +116,46 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
         curves += ", '' u 1:6 w l lw 2 dt 2 t 'Vanel-Clement, a = " + pm(av, f["vanel_clement"]["a_error"]) +
                   " d, l = " + pm(lv, f["vanel_clement"]["l_error"]) + " d'";
       if (!f.value("saturated", false))
-        gp += "set label 1 'not saturated: no depth-independent region, no fit' at graph 0.35, graph 0.1 tc rgb 'red'\n";
+        gp +=
+            "set label 1 'not saturated: no depth-independent region, no fit' at graph 0.35, graph 0.1 tc rgb 'red'\n";
       gp += curves + "\nunset label 1\n";
     } else {
       gp += "plot 'stress.dat' u 1:2 w lp pt 7 ps 0.8 t 'simulation'\n";
     }
-    gp += "set output 'phi_radial.png'\nset xlabel 'r  [d]'\nset ylabel '{/Symbol f}(r)'\nunset key\n"
-          "plot 'phi_radial.dat' u 1:2 w l lw 2\n";
-    gp += "set output 'force_distributions.png'\nset logscale y\nset xlabel 'f = F / <F>'\nset ylabel 'P(f)'\n"
-          "set key right top\nset yrange [1e-4:*]\n"
-          "plot 'pfn_bulk.dat' u 1:($2>0?$2:1/0) w lp pt 7 ps 0.6 t 'f_n bulk', "
-          "'pfn_side_wall.dat' u 1:($2>0?$2:1/0) w lp pt 5 ps 0.6 t 'f_n side wall', "
-          "'pfn_base.dat' u 1:($2>0?$2:1/0) w lp pt 9 ps 0.6 t 'f_n base', "
-          "'pft_bulk.dat' u 1:($2>0?$2:1/0) w l dt 2 t 'f_t bulk', "
-          "'pft_side_wall.dat' u 1:($2>0?$2:1/0) w l dt 2 t 'f_t side wall', "
-          "'pft_base.dat' u 1:($2>0?$2:1/0) w l dt 3 t 'f_t base'\n";
-    gp += "unset logscale y\nset yrange [0:1.05]\nset output 'zeta.png'\nset xrange [0:1.02]\nset xlabel '{/Symbol z} = F_t / ({/Symbol m} F_n)'\n"
-          "set ylabel 'P({/Symbol z}) / max'\nset key right top\n";
+    gp +=
+        "set output 'phi_radial.png'\nset xlabel 'r  [d]'\nset ylabel '{/Symbol f}(r)'\nunset key\n"
+        "plot 'phi_radial.dat' u 1:2 w l lw 2\n";
+    gp +=
+        "set output 'force_distributions.png'\nset logscale y\nset xlabel 'f = F / <F>'\nset ylabel 'P(f)'\n"
+        "set key right top\nset yrange [1e-4:*]\n"
+        "plot 'pfn_bulk.dat' u 1:($2>0?$2:1/0) w lp pt 7 ps 0.6 t 'f_n bulk', "
+        "'pfn_side_wall.dat' u 1:($2>0?$2:1/0) w lp pt 5 ps 0.6 t 'f_n side wall', "
+        "'pfn_base.dat' u 1:($2>0?$2:1/0) w lp pt 9 ps 0.6 t 'f_n base', "
+        "'pft_bulk.dat' u 1:($2>0?$2:1/0) w l dt 2 t 'f_t bulk', "
+        "'pft_side_wall.dat' u 1:($2>0?$2:1/0) w l dt 2 t 'f_t side wall', "
+        "'pft_base.dat' u 1:($2>0?$2:1/0) w l dt 3 t 'f_t base'\n";
+    gp +=
+        "unset logscale y\nset yrange [0:1.05]\nset output 'zeta.png'\nset xrange [0:1.02]\nset xlabel '{/Symbol z} = "
+        "F_t / ({/Symbol m} F_n)'\n"
+        "set ylabel 'P({/Symbol z}) / max'\nset key right top\n";
     // A pack with no hydrostatic or depth-independent region has no P(zeta) to draw: say
     // so on the figure instead of leaving empty axes.
     bool any_zeta = false;
     for (const char* reg : {"saturated", "hydrostatic"})
       for (const char* pop : {"bulk", "side_wall"}) any_zeta = any_zeta || !zt[reg][pop]["x"].empty();
     if (!any_zeta)
-      gp += "set label 1 'no P({/Symbol z}): the pack has neither a hydrostatic' at graph 0.5, 0.55 center tc rgb 'red'\n"
-            "set label 2 'nor a depth-independent region (report.json: zeta.*.reason)' at graph 0.5, 0.48 center "
-            "tc rgb 'red'\n";
-    gp += "plot 'zeta_saturated_bulk.dat' w l lw 2 t 'bulk, depth-independent', "
-          "'zeta_saturated_side_wall.dat' w l lw 2 t 'side wall, depth-independent', "
-          "'zeta_hydrostatic_bulk.dat' w l dt 2 lw 2 t 'bulk, hydrostatic (above a)', "
-          "'zeta_hydrostatic_side_wall.dat' w l dt 2 lw 2 t 'side wall, hydrostatic (above a)'\n";
-    r["plots"] = run_gnuplot(dir, gp) ? json::array({"stress.png", "phi_radial.png", "force_distributions.png", "zeta.png"})
-                                      : json("failed: see gnuplot.log");
+      gp +=
+          "set label 1 'no P({/Symbol z}): the pack has neither a hydrostatic' at graph 0.5, 0.55 center tc rgb 'red'\n"
+          "set label 2 'nor a depth-independent region (report.json: zeta.*.reason)' at graph 0.5, 0.48 center "
+          "tc rgb 'red'\n";
+    gp +=
+        "plot 'zeta_saturated_bulk.dat' w l lw 2 t 'bulk, depth-independent', "
+        "'zeta_saturated_side_wall.dat' w l lw 2 t 'side wall, depth-independent', "
+        "'zeta_hydrostatic_bulk.dat' w l dt 2 lw 2 t 'bulk, hydrostatic (above a)', "
+        "'zeta_hydrostatic_side_wall.dat' w l dt 2 lw 2 t 'side wall, hydrostatic (above a)'\n";
+    r["plots"] = run_gnuplot(dir, gp)
+                     ? json::array({"stress.png", "phi_radial.png", "force_distributions.png", "zeta.png"})
+                     : json("failed: see gnuplot.log");
   }
   write_file_atomically((dir / "report.json").string(), r.dump(2) + "\n");
 }

@@ -82,8 +82,10 @@ std::vector<std::pair<std::string, std::vector<const CaseResult*>>> grouped(cons
   std::vector<std::pair<std::string, std::vector<const CaseResult*>>> out;
   for (const auto& c : cases) {
     auto it = std::find_if(out.begin(), out.end(), [&](const auto& g) { return g.first == c.group; });
-    if (it == out.end()) out.push_back({c.group, {&c}});
-    else it->second.push_back(&c);
+    if (it == out.end())
+      out.push_back({c.group, {&c}});
+    else
+      it->second.push_back(&c);
   }
   return out;
 }
@@ -210,7 +212,8 @@ void write_study_summary(const json& summary, const std::vector<CaseResult>& cas
     csv += g["group"].get<std::string>() + "," + g["seeds"].dump();
     // Piece by piece: GCC 12 warns, wrongly, on a literal + a temporary string.
     for (const auto& a : axes) csv.append(",").append(csv_value(g["axes"].value(a, json())));
-    for (const auto& c : columns) csv.append(",").append(csv_value(g[c]["mean"])).append(",").append(csv_value(g[c]["std"]));
+    for (const auto& c : columns)
+      csv.append(",").append(csv_value(g[c]["mean"])).append(",").append(csv_value(g[c]["std"]));
     csv += "\n";
   }
   write_file_atomically((dir / "summary.csv").string(), csv);
@@ -238,40 +241,52 @@ void write_study_summary(const json& summary, const std::vector<CaseResult>& cas
     }
   }
   std::string gp = "set terminal pngcairo size 1000,650 font 'Sans,12'\nset grid\nset datafile missing 'nan'\n";
-  gp += "set output 'phi_core.png'\nset title 'Core packing fraction by case (mean and seed spread)'\n"
-        "set ylabel '{/Symbol f}_{core}'\nset xtics rotate by -30 noenhanced\nunset key\nset offsets 0.5,0.5,0,0\n"
-        "plot 'groups.dat' u 1:2:3:xtic(7) w yerrorbars pt 7 ps 1.2 lw 2\n";
-  gp += "set output 'kappa_mu_wall.png'\nset title '{/Symbol k} = R/(2 {/Symbol m}_w l) of the Vanel-Clement fit'\n"
-        "set xlabel '{/Symbol m}_w'\nset ylabel '{/Symbol k}'\nset xtics norotate\nset xtics auto\nset offsets 0.1,0.1,0,0\n"
-        "plot 'groups.dat' u ($6 >= 0 ? $6 : 1/0):4:5 w yerrorbars pt 7 ps 1.2 lw 2, "
-        "'' u ($6 >= 0 ? $6 : 1/0):4:7 w labels left offset 1,0 font ',9' noenhanced\n"
-        "set offsets 0,0,0,0\n";
+  gp +=
+      "set output 'phi_core.png'\nset title 'Core packing fraction by case (mean and seed spread)'\n"
+      "set ylabel '{/Symbol f}_{core}'\nset xtics rotate by -30 noenhanced\nunset key\nset offsets 0.5,0.5,0,0\n"
+      "plot 'groups.dat' u 1:2:3:xtic(7) w yerrorbars pt 7 ps 1.2 lw 2\n";
+  gp +=
+      "set output 'kappa_mu_wall.png'\nset title '{/Symbol k} = R/(2 {/Symbol m}_w l) of the Vanel-Clement fit'\n"
+      "set xlabel '{/Symbol m}_w'\nset ylabel '{/Symbol k}'\nset xtics norotate\nset xtics auto\nset offsets "
+      "0.1,0.1,0,0\n"
+      "plot 'groups.dat' u ($6 >= 0 ? $6 : 1/0):4:5 w yerrorbars pt 7 ps 1.2 lw 2, "
+      "'' u ($6 >= 0 ? $6 : 1/0):4:7 w labels left offset 1,0 font ',9' noenhanced\n"
+      "set offsets 0,0,0,0\n";
   std::string stress_plot, pf_plot, zeta_plot;
   for (size_t k = 0; k < groups.size(); ++k) {
     const auto& [name, members] = groups[k];
     const auto [h, s] = mean_stress(members);
-    write_table(fig / ("stress_" + std::to_string(k) + ".dat"), "depth_d sigma_zz_mg_per_d2 (seed mean) " + name, {h, s});
+    write_table(fig / ("stress_" + std::to_string(k) + ".dat"), "depth_d sigma_zz_mg_per_d2 (seed mean) " + name,
+                {h, s});
     const auto [fx, fp] = mean_histogram(members, "/force_distributions/bulk/fn");
     write_table(fig / ("pfn_" + std::to_string(k) + ".dat"), "f_n P(f_n) bulk (seed mean) " + name, {fx, fp});
     const auto [zx, zp] = mean_histogram(members, "/zeta/saturated/side_wall");
-    write_table(fig / ("zeta_" + std::to_string(k) + ".dat"), "zeta P(zeta)/max side wall, saturated (seed mean) " + name,
-                {zx, zp});
+    write_table(fig / ("zeta_" + std::to_string(k) + ".dat"),
+                "zeta P(zeta)/max side wall, saturated (seed mean) " + name, {zx, zp});
     const std::string sep = k ? ", " : "";
     // gnuplot cycles 8 colours: past them, squares and dashes keep every group apart.
     const std::string style = " lc " + std::to_string(k % 8 + 1) + (k < 8 ? " pt 7 dt 1" : " pt 5 dt 2");
     stress_plot += sep + "'stress_" + std::to_string(k) + ".dat' w lp" + style + " ps 0.5 t " + gp_quote(name);
-    pf_plot += sep + "'pfn_" + std::to_string(k) + ".dat' u 1:($2>0?$2:1/0) w lp" + style + " ps 0.5 t " + gp_quote(name);
+    pf_plot +=
+        sep + "'pfn_" + std::to_string(k) + ".dat' u 1:($2>0?$2:1/0) w lp" + style + " ps 0.5 t " + gp_quote(name);
     zeta_plot += sep + "'zeta_" + std::to_string(k) + ".dat' w l" + style + " lw 2 t " + gp_quote(name);
   }
   if (!groups.empty()) {
-    gp += "set key left top\nset output 'stress.png'\nset title 'Vertical stress (seed mean) against depth'\n"
-          "set xlabel 'depth h = z_0 - z [d]'\nset ylabel '{/Symbol s}_{zz} [m g/d^2]'\nplot " + stress_plot + "\n";
-    gp += "set key right top\nset output 'force_distribution.png'\nset title 'Normal contact forces in the bulk'\n"
-          "set logscale y\nset yrange [1e-4:*]\nset xrange [0:6]\nset xlabel 'f_n = F_n/<F_n>'\nset ylabel 'P(f_n)'\n"
-          "plot " + pf_plot + "\nunset logscale y\nset autoscale\n";
-    gp += "set key outside right top\nset output 'zeta.png'\nset title 'Mobilization of the side-wall contacts, depth-independent region'\n"
-          "set xrange [0:1.02]\nset yrange [0:1.05]\nset xlabel '{/Symbol z} = F_t/({/Symbol m}_w F_n)'\n"
-          "set ylabel 'P({/Symbol z}) / max'\nplot " + zeta_plot + "\n";
+    gp +=
+        "set key left top\nset output 'stress.png'\nset title 'Vertical stress (seed mean) against depth'\n"
+        "set xlabel 'depth h = z_0 - z [d]'\nset ylabel '{/Symbol s}_{zz} [m g/d^2]'\nplot " +
+        stress_plot + "\n";
+    gp +=
+        "set key right top\nset output 'force_distribution.png'\nset title 'Normal contact forces in the bulk'\n"
+        "set logscale y\nset yrange [1e-4:*]\nset xrange [0:6]\nset xlabel 'f_n = F_n/<F_n>'\nset ylabel 'P(f_n)'\n"
+        "plot " +
+        pf_plot + "\nunset logscale y\nset autoscale\n";
+    gp +=
+        "set key outside right top\nset output 'zeta.png'\nset title 'Mobilization of the side-wall contacts, "
+        "depth-independent region'\n"
+        "set xrange [0:1.02]\nset yrange [0:1.05]\nset xlabel '{/Symbol z} = F_t/({/Symbol m}_w F_n)'\n"
+        "set ylabel 'P({/Symbol z}) / max'\nplot " +
+        zeta_plot + "\n";
   }
   std::ofstream(fig / "figures.gp") << gp;
   const std::string cmd = "cd '" + fig.string() + "' && gnuplot figures.gp > gnuplot.log 2>&1";

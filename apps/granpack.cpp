@@ -95,7 +95,7 @@ int cmd_run(const std::string& file, std::string out, int threads, bool resume, 
   compute.execute([&] { rc = run_campaign(c, o); });
   if (domain.rank() == 0)
     std::fprintf(stderr, "granpack: campaign \"%s\" %s; outputs in %s\n", c.name.c_str(),
-               rc == 0 ? "completed" : "completed, but a relax phase hit its time limit", o.out_dir.c_str());
+                 rc == 0 ? "completed" : "completed, but a relax phase hit its time limit", o.out_dir.c_str());
   return rc;
 }
 
@@ -131,11 +131,12 @@ int cmd_analyze(const std::vector<std::string>& files, std::string out) {
   if (out.empty()) out = "report-" + fs::path(files[0]).stem().string();
   const auto report = analysis::analyze(snaps);
   analysis::write_report(report, snaps, out);
-  std::printf("%s: %zu snapshot(s), %.0f particles, phi_core %.4f, phi_section %.4f, n_c(core) %.3f, force balance "
-              "residual %.2e\n",
-              (fs::path(out) / "report.json").c_str(), snaps.size(), report["particles"].get<double>(),
-              report["phi_core"].get<double>(), report["phi_section"].get<double>(), report["coordination_core"].get<double>(),
-              report["force_balance"]["residual"].get<double>());
+  std::printf(
+      "%s: %zu snapshot(s), %.0f particles, phi_core %.4f, phi_section %.4f, n_c(core) %.3f, force balance "
+      "residual %.2e\n",
+      (fs::path(out) / "report.json").c_str(), snaps.size(), report["particles"].get<double>(),
+      report["phi_core"].get<double>(), report["phi_section"].get<double>(), report["coordination_core"].get<double>(),
+      report["force_balance"]["residual"].get<double>());
   return 0;
 }
 
@@ -174,8 +175,10 @@ int cmd_convert(const std::string& in, const std::string& out, double radius) {
     write_snapshot(out, s);
   } else {
     const LammpsBox box = box_around(s.particles, s.container_radius);
-    if (to == FileKind::lammps_data) write_lammps_data(out, s.particles, box, static_cast<long>(s.step));
-    else write_lammps_dump(out, s.particles, box, static_cast<long>(s.step));
+    if (to == FileKind::lammps_data)
+      write_lammps_data(out, s.particles, box, static_cast<long>(s.step));
+    else
+      write_lammps_dump(out, s.particles, box, static_cast<long>(s.step));
   }
   std::printf("%s: %zu particles from %s%s\n", out.c_str(), s.particles.size(), in.c_str(),
               from == FileKind::snapshot && to != FileKind::snapshot ? " (contacts are not carried)" : "");
@@ -189,12 +192,12 @@ int cmd_info(const std::string& file) {
     const Checkpoint c = read_checkpoint_file(file);
     size_t touching = 0;
     for (auto t : c.state.pairs.touching) touching += t;
-    std::printf("%s: granpack checkpoint\n  step %lld  time %.6g  phase index %lld\n  particles %zu  pair contacts %zu\n"
-                "  phase progress %s\n",
-                file.c_str(), static_cast<long long>(c.meta.step),
-                static_cast<double>(c.meta.step) * nlohmann::json::parse(c.meta.campaign).value("timestep", 1e-4),
-                static_cast<long long>(c.meta.phase_index), c.state.particles.size(), touching,
-                c.meta.phase_progress.c_str());
+    std::printf(
+        "%s: granpack checkpoint\n  step %lld  time %.6g  phase index %lld\n  particles %zu  pair contacts %zu\n"
+        "  phase progress %s\n",
+        file.c_str(), static_cast<long long>(c.meta.step),
+        static_cast<double>(c.meta.step) * nlohmann::json::parse(c.meta.campaign).value("timestep", 1e-4),
+        static_cast<long long>(c.meta.phase_index), c.state.particles.size(), touching, c.meta.phase_progress.c_str());
     return 0;
   }
   f.close();
@@ -202,11 +205,11 @@ int cmd_info(const std::string& file) {
   size_t walls = 0, base = 0, frozen = 0;
   for (const auto& c : s.contacts) walls += c.j == kSideWallId, base += c.j == kBaseId;
   for (size_t k = 0; k < s.particles.size(); ++k) frozen += s.particles.is_frozen(k);
-  std::printf("%s: granpack snapshot (format %lld)\n  phase %s  step %lld  time %.6g\n  particles %zu (%zu frozen)  "
-              "container radius %g\n  contacts %zu (%zu side wall, %zu base)\n",
-              file.c_str(), static_cast<long long>(kSnapshotFormatVersion), s.phase.c_str(),
-              static_cast<long long>(s.step), s.time, s.particles.size(), frozen, s.container_radius,
-              s.contacts.size(), walls, base);
+  std::printf(
+      "%s: granpack snapshot (format %lld)\n  phase %s  step %lld  time %.6g\n  particles %zu (%zu frozen)  "
+      "container radius %g\n  contacts %zu (%zu side wall, %zu base)\n",
+      file.c_str(), static_cast<long long>(kSnapshotFormatVersion), s.phase.c_str(), static_cast<long long>(s.step),
+      s.time, s.particles.size(), frozen, s.container_radius, s.contacts.size(), walls, base);
   return 0;
 }
 
@@ -276,7 +279,8 @@ int run_main(int argc, char** argv) {
   std::string sweep, only, slurm;
   int jobs = 1;
   bool summary_only = false, reanalyze = false;
-  auto* batch = app.add_subcommand("batch", "run every case of a sweep (or folder of campaigns), skipping completed ones");
+  auto* batch =
+      app.add_subcommand("batch", "run every case of a sweep (or folder of campaigns), skipping completed ones");
   batch->add_option("sweep", sweep, "sweep JSON file or folder of campaign files")->required();
   batch->add_option("--out", out, "the batch's folder (default: the sweep's output.dir)");
   batch->add_option("--jobs", jobs, "cases run at once (default 1)")->check(CLI::Range(1, 256));

@@ -47,9 +47,10 @@ int main(int argc, char** argv) {
         vmax = std::max(vmax, std::fabs(v[c]));
       }
     }
-    std::printf("matched %zu of %zu particles\nmax |dx| = %.3e d\nmax |dv| = %.3e d/tau (max |v| = %.3e)\n"
-                "max |dw| = %.3e 1/tau\n",
-                matched, snap.particles.size(), dx, dv, vmax, dw);
+    std::printf(
+        "matched %zu of %zu particles\nmax |dx| = %.3e d\nmax |dv| = %.3e d/tau (max |v| = %.3e)\n"
+        "max |dw| = %.3e 1/tau\n",
+        matched, snap.particles.size(), dx, dv, vmax, dw);
     return matched == snap.particles.size() ? 0 : 1;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "%s\n", e.what());

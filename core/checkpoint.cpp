@@ -73,7 +73,8 @@ std::optional<int64_t> step_of_checkpoint_name(const std::string& name) {
   static constexpr std::string_view prefix = "ckpt-", suffix = ".h5";
   if (name.size() < prefix.size() + 12 + suffix.size() || name.size() > prefix.size() + 18 + suffix.size())
     return std::nullopt;
-  if (name.compare(0, prefix.size(), prefix) != 0 || name.compare(name.size() - suffix.size(), suffix.size(), suffix) != 0)
+  if (name.compare(0, prefix.size(), prefix) != 0 ||
+      name.compare(name.size() - suffix.size(), suffix.size(), suffix) != 0)
     return std::nullopt;
   int64_t step = 0;
   for (size_t k = prefix.size(); k < name.size() - suffix.size(); ++k) {
@@ -89,19 +90,23 @@ std::optional<int64_t> step_of_checkpoint_name(const std::string& name) {
 namespace {
 void describe_checkpoint_datasets(h5::File& f, const SimulationState& s) {
   describe_particle_datasets(f);
-  describe_datasets(f, {
-      {"/particles/force", "m g", "total force of the last evaluation"},
-      {"/particles/torque", "m g d", "total torque of the last evaluation"},
-      {"/pairs/i", "1", "storage row of the pair's first particle"},
-      {"/pairs/j", "1", "storage row of the pair's second particle"},
-      {"/pairs/touching", "1", "1 when the pair touched at the last evaluation"},
-      {"/pairs/result", "m g", "force (3), n x F_t (3) and normal force (3) on i at the last evaluation"},
-      {"/neighbor/positions_at_build", "d", "positions at the last neighbour rebuild"},
-      {"/energy/ledger", "m g d", "energy bookkeeping (kinetic and elastic at the start, works, last powers, removed)"},
-  });
+  describe_datasets(
+      f, {
+             {"/particles/force", "m g", "total force of the last evaluation"},
+             {"/particles/torque", "m g d", "total torque of the last evaluation"},
+             {"/pairs/i", "1", "storage row of the pair's first particle"},
+             {"/pairs/j", "1", "storage row of the pair's second particle"},
+             {"/pairs/touching", "1", "1 when the pair touched at the last evaluation"},
+             {"/pairs/result", "m g", "force (3), n x F_t (3) and normal force (3) on i at the last evaluation"},
+             {"/neighbor/positions_at_build", "d", "positions at the last neighbour rebuild"},
+             {"/energy/ledger", "m g d",
+              "energy bookkeeping (kinetic and elastic at the start, works, last powers, removed)"},
+         });
   if (s.particles.has_frozen()) describe_datasets(f, {{"/particles/frozen", "1", "1 for an immobilized particle"}});
-  if (!s.pairs.shear.empty()) describe_datasets(f, {{"/pairs/shear", "d", "tangential elastic displacement of the pair"}});
-  if (s.pairs.rolling) describe_datasets(f, {{"/pairs/roll", "d", "rolling displacement of the pair (rolling resistance)"}});
+  if (!s.pairs.shear.empty())
+    describe_datasets(f, {{"/pairs/shear", "d", "tangential elastic displacement of the pair"}});
+  if (s.pairs.rolling)
+    describe_datasets(f, {{"/pairs/roll", "d", "rolling displacement of the pair (rolling resistance)"}});
   for (size_t w = 0; w < s.particles.wall_roll_walls(); ++w)
     f.describe(wall_roll_name(w), "d", "rolling displacement against the wall (rolling resistance)");
   for (size_t w = 0; w < s.walls.count; ++w) {
@@ -191,8 +196,8 @@ Checkpoint read_checkpoint_file(const std::string& path) {
     for (size_t w = 0; w < s.walls.count; ++w) p.wall_roll[w] = unflatten(f.read<double>(wall_roll_name(w), 3));
   }
   const size_t n = p.id.size();
-  for (size_t len : {p.position.size(), p.velocity.size(), p.angular_velocity.size(), p.diameter.size(),
-                     p.mass.size(), p.force.size(), p.torque.size()})
+  for (size_t len : {p.position.size(), p.velocity.size(), p.angular_velocity.size(), p.diameter.size(), p.mass.size(),
+                     p.force.size(), p.torque.size()})
     if (len != n) throw InputError(path + ": particle datasets have different lengths");
   s.pairs.i = f.read<uint32_t>("/pairs/i");
   s.pairs.j = f.read<uint32_t>("/pairs/j");
@@ -375,8 +380,8 @@ void CheckpointStore::write_one(const Checkpoint& c) {
   }
 }
 
-std::optional<Checkpoint> CheckpointStore::load_newest_valid(const std::function<void(const std::string&)>& note,
-                                                             const std::function<void(const Checkpoint&)>& check) const {
+std::optional<Checkpoint> CheckpointStore::load_newest_valid(
+    const std::function<void(const std::string&)>& note, const std::function<void(const Checkpoint&)>& check) const {
   std::vector<std::pair<int64_t, nlohmann::json>> candidates;  // newest first
   const bool have_manifest = fs::exists(fs::path(dir_) / "manifest.json");
   try {

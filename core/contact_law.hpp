@@ -46,9 +46,9 @@ struct ContactInput {
 // T_i = -R_i (n x F_t), T_j = -R_j (n x F_t). The total comes first: it and n x F_t are
 // what the force sum reads; the normal part is kept for snapshots.
 struct ContactForce {
-  Vec3 force;       // F_n + F_t
+  Vec3 force;  // F_n + F_t
   Vec3 n_cross_ft;
-  Vec3 fn;          // F_n
+  Vec3 fn;  // F_n
   Vec3 ft() const { return force - fn; }
 };
 

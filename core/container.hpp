@@ -59,9 +59,7 @@ struct CylinderSide {
     return {x.x * radius / rho, x.y * radius / rho, x.z};
   }
   // Not escaped: the centre less than one radius beyond the wall.
-  bool holds(const Vec3& x, double rad) const {
-    return x.x * x.x + x.y * x.y < (radius + rad) * (radius + rad);
-  }
+  bool holds(const Vec3& x, double rad) const { return x.x * x.x + x.y * x.y < (radius + rad) * (radius + rad); }
 };
 
 // The base: the plane z = 0, touched from above (an outlet closed by its plate is this).
@@ -203,10 +201,14 @@ struct Container {
   // wall's name (checkpoint datasets).
   static size_t wall_slot(int64_t id) {
     switch (id) {
-      case kSideWallId: return kSideSlot;
-      case kBaseId: return kBaseSlot;
-      case kConeId: return kConeSlot;
-      default: return kMaxWalls;
+      case kSideWallId:
+        return kSideSlot;
+      case kBaseId:
+        return kBaseSlot;
+      case kConeId:
+        return kConeSlot;
+      default:
+        return kMaxWalls;
     }
   }
   static const char* wall_name(size_t slot) {

@@ -24,7 +24,8 @@ T allreduce(MPI_Comm comm, T local, MPI_Datatype type, MPI_Op op) {
 
 void check_whole_records(size_t bytes, size_t record, const char* what) {
   if (record == 0 ? bytes != 0 : bytes % record != 0)
-    throw std::logic_error(std::string(what) + ": a message does not hold whole particle records (the ranks "
+    throw std::logic_error(std::string(what) +
+                           ": a message does not hold whole particle records (the ranks "
                            "disagree on the particle fields)");
 }
 
@@ -49,7 +50,8 @@ SlabCut cut_slabs(const std::vector<int64_t>& cost_per_bin, double zlo, double z
   for (int r = 1; r < parts; ++r) {
     const double target = static_cast<double>(total) * r / parts;
     // First edge at or above the target share, or the one below when that is closer.
-    size_t e = static_cast<size_t>(std::lower_bound(cum.begin(), cum.end(), static_cast<int64_t>(std::ceil(target))) - cum.begin());
+    size_t e = static_cast<size_t>(std::lower_bound(cum.begin(), cum.end(), static_cast<int64_t>(std::ceil(target))) -
+                                   cum.begin());
     e = std::min(e, bins);
     if (e > 0 && target - static_cast<double>(cum[e - 1]) < static_cast<double>(cum[e]) - target) --e;
     edge[r] = std::max(e, edge[r - 1]);
@@ -112,9 +114,7 @@ void Domain::max(double* values, int n) const {
 void Domain::sum(double* values, int n) const {
   if (parallel()) MPI_Allreduce(MPI_IN_PLACE, values, n, MPI_DOUBLE, MPI_SUM, comm_);
 }
-int64_t Domain::sum(int64_t local) const {
-  return parallel() ? allreduce(comm_, local, MPI_INT64_T, MPI_SUM) : local;
-}
+int64_t Domain::sum(int64_t local) const { return parallel() ? allreduce(comm_, local, MPI_INT64_T, MPI_SUM) : local; }
 int64_t Domain::max_int(int64_t local) const {
   return parallel() ? allreduce(comm_, local, MPI_INT64_T, MPI_MAX) : local;
 }
@@ -234,7 +234,8 @@ void Domain::balance(const ParticleStore& owned, const std::vector<int64_t>& cos
     per[owner_of(zlo + width * (static_cast<double>(b) + 0.5))] += hist[bins + b];
     total += hist[bins + b];
   }
-  particle_imbalance_ = static_cast<double>(*std::max_element(per.begin(), per.end())) / (static_cast<double>(total) / size_);
+  particle_imbalance_ =
+      static_cast<double>(*std::max_element(per.begin(), per.end())) / (static_cast<double>(total) / size_);
 }
 
 int Domain::owner_of(double z) const {

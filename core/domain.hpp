@@ -73,8 +73,8 @@ class Domain {
   // integers; a particle's share of the work).
   void balance(const ParticleStore& owned, const std::vector<int64_t>& cost);
   int owner_of(double z) const;
-  double imbalance() const { return imbalance_; }                     // cost: max over mean per rank
-  double particle_imbalance() const { return particle_imbalance_; }   // particles: max over mean
+  double imbalance() const { return imbalance_; }                    // cost: max over mean per rank
+  double particle_imbalance() const { return particle_imbalance_; }  // particles: max over mean
   // Ranks this one exchanges ghosts with (slabs closer than the ghost cut), ascending.
   const std::vector<int>& partners() const { return partners_; }
 
@@ -133,7 +133,7 @@ class Domain {
   std::vector<double> bounds_;  // size_-1 upper bounds of slabs 0..size_-2
   double imbalance_ = 1.0, particle_imbalance_ = 1.0;
   std::vector<int> partners_;
-  mutable uint64_t sparse_round_ = 0;  // the same on every rank: all take part in each
+  mutable uint64_t sparse_round_ = 0;              // the same on every rank: all take part in each
   std::vector<std::vector<uint32_t>> ghost_send_;  // per partner: local indices sent
   std::vector<size_t> ghost_recv_;                 // per partner: ghosts received
   // The update in flight between begin and finish.

@@ -16,8 +16,10 @@ class ExactSum {
     // Terms below 2^63 once scaled (below 0.5 before: a particle's kinetic energy in any
     // settled or slow scene) convert in one instruction; the rest through the 128-bit
     // conversion of the runtime library. Both give the same integer.
-    if (std::fabs(scaled) < kInt64Range) acc_ += static_cast<int64_t>(scaled);
-    else acc_ += static_cast<__int128>(scaled);
+    if (std::fabs(scaled) < kInt64Range)
+      acc_ += static_cast<int64_t>(scaled);
+    else
+      acc_ += static_cast<__int128>(scaled);
   }
   ExactSum& operator+=(const ExactSum& o) {
     acc_ += o.acc_;
@@ -26,8 +28,8 @@ class ExactSum {
   double value() const { return static_cast<double>(acc_) / kScale; }
 
  private:
-  static constexpr double kScale = 18446744073709551616.0;  // 2^64
-  static constexpr double kLimit = 4.6e18;                   // below 2^62
+  static constexpr double kScale = 18446744073709551616.0;      // 2^64
+  static constexpr double kLimit = 4.6e18;                      // below 2^62
   static constexpr double kInt64Range = 9223372036854775808.0;  // 2^63
   __int128 acc_ = 0;
 };

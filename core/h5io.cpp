@@ -27,21 +27,29 @@ void quiet_errors() {
 template <class T>
 hid_t native_type();
 template <>
-hid_t native_type<double>() { return H5T_NATIVE_DOUBLE; }
+hid_t native_type<double>() {
+  return H5T_NATIVE_DOUBLE;
+}
 template <>
-hid_t native_type<int64_t>() { return H5T_NATIVE_INT64; }
+hid_t native_type<int64_t>() {
+  return H5T_NATIVE_INT64;
+}
 template <>
-hid_t native_type<uint8_t>() { return H5T_NATIVE_UINT8; }
+hid_t native_type<uint8_t>() {
+  return H5T_NATIVE_UINT8;
+}
 template <>
-hid_t native_type<uint32_t>() { return H5T_NATIVE_UINT32; }
+hid_t native_type<uint32_t>() {
+  return H5T_NATIVE_UINT32;
+}
 template <>
-hid_t native_type<int32_t>() { return H5T_NATIVE_INT32; }
+hid_t native_type<int32_t>() {
+  return H5T_NATIVE_INT32;
+}
 
 // Reading: the file is bad input. Writing: the run could not do its work (exit 1), and
 // the system's reason says why (a full disk, most often).
-[[noreturn]] void fail(const std::string& path, const std::string& what) {
-  throw InputError(path + ": " + what);
-}
+[[noreturn]] void fail(const std::string& path, const std::string& what) { throw InputError(path + ": " + what); }
 [[noreturn]] void fail_write(const std::string& path, const std::string& what) {
   throw RunError(with_system_reason(path + ": " + what));
 }
@@ -217,7 +225,6 @@ void File::describe(const std::string& dataset, const std::string& units, const 
   }
   H5Dclose(d);
 }
-
 
 namespace {
 hid_t open_attr(const std::string& path, hid_t file, const std::string& name) {

@@ -54,5 +54,4 @@ class File {
   mutable std::map<std::string, uint32_t> digest_;
 };
 
-
 }  // namespace granpack::h5

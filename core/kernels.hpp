@@ -88,8 +88,13 @@ double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt,
               if (p.frozen[a]) meff = mb;
               if (p.frozen[b]) meff = ma;
             }
-            ContactInput in{del, rsq, radsum, radsum, p.velocity[a] - p.velocity[b],
-                            ra * p.angular_velocity[a] + rb * p.angular_velocity[b], meff};
+            ContactInput in{del,
+                            rsq,
+                            radsum,
+                            radsum,
+                            p.velocity[a] - p.velocity[b],
+                            ra * p.angular_velocity[a] + rb * p.angular_velocity[b],
+                            meff};
             Vec3 unused;
             Vec3& shear = kFriction ? pl.shear[k] : unused;
             const ContactForce c = law.evaluate(in, shear, dt, update_shear);
@@ -136,8 +141,7 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, const W
           }
           const Vec3 x = p.position[k];
           const double rad = 0.5 * p.diameter[k];
-          ContactInput in{Vec3{}, 0.0, rad, p.diameter[k], p.velocity[k], rad * p.angular_velocity[k],
-                          p.mass[k]};
+          ContactInput in{Vec3{}, 0.0, rad, p.diameter[k], p.velocity[k], rad * p.angular_velocity[k], p.mass[k]};
           walls.for_each_wall([&](const auto& wall, size_t i) {
             // Results are cleared on the transition only (particles far from a wall cost
             // a read), the history always (it goes with the contact).
@@ -164,27 +168,32 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, const W
 // (by partner id), then its pairs as i (summed by the pair kernel), then the walls.
 template <bool kFriction, bool kWalls>
 void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, size_t n_owned) {
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
-    for (size_t k = r.begin(); k < r.end(); ++k) {
-      Vec3 f, t;
-      for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) {
-        const ContactForce& c = pl.result[pl.j_entries[e]];
-        f -= c.force;
-        if constexpr (kFriction) t += c.n_cross_ft;
-      }
-      f += pl.partial_force[k];
-      if constexpr (kFriction) t += pl.partial_torque[k];
-      if constexpr (kWalls) {
-        for (size_t i = 0; i < w.count; ++i) {
-          f += w.result[i][k].force;
-          if constexpr (kFriction) t += w.result[i][k].n_cross_ft;
+  tbb::parallel_for(
+      tbb::blocked_range<size_t>(0, n_owned, kGrain),
+      [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t k = r.begin(); k < r.end(); ++k) {
+          Vec3 f, t;
+          for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) {
+            const ContactForce& c = pl.result[pl.j_entries[e]];
+            f -= c.force;
+            if constexpr (kFriction) t += c.n_cross_ft;
+          }
+          f += pl.partial_force[k];
+          if constexpr (kFriction) t += pl.partial_torque[k];
+          if constexpr (kWalls) {
+            for (size_t i = 0; i < w.count; ++i) {
+              f += w.result[i][k].force;
+              if constexpr (kFriction) t += w.result[i][k].n_cross_ft;
+            }
+          }
+          p.force[k] = f;
+          if constexpr (kFriction)
+            p.torque[k] = -(0.5 * p.diameter[k]) * t;
+          else
+            p.torque[k] = Vec3{};
         }
-      }
-      p.force[k] = f;
-      if constexpr (kFriction) p.torque[k] = -(0.5 * p.diameter[k]) * t;
-      else p.torque[k] = Vec3{};
-    }
-  }, tbb::static_partitioner());
+      },
+      tbb::static_partitioner());
 }
 
 // Rolling resistance, a stage of its own after the gather (only scenes with
@@ -194,30 +203,34 @@ void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, 
 // rolling history (cleared on the transition only, as the results are).
 inline void evaluate_rolling_pairs(ParticleStore& p, PairList& pl, const RollingResistance& law, double dt,
                                    bool update) {
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, p.size(), 256), [&](const tbb::blocked_range<size_t>& r) {
-    for (size_t a = r.begin(); a < r.end(); ++a) {
-      Vec3 tsum;
-      for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
-        if (!pl.touching[k]) {
-          if (norm2(pl.roll[k]) != 0.0) pl.roll[k] = Vec3{};
-          if (norm2(pl.roll_torque[k]) != 0.0) pl.roll_torque[k] = Vec3{};
-          continue;
+  tbb::parallel_for(
+      tbb::blocked_range<size_t>(0, p.size(), 256),
+      [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t a = r.begin(); a < r.end(); ++a) {
+          Vec3 tsum;
+          for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
+            if (!pl.touching[k]) {
+              if (norm2(pl.roll[k]) != 0.0) pl.roll[k] = Vec3{};
+              if (norm2(pl.roll_torque[k]) != 0.0) pl.roll_torque[k] = Vec3{};
+              continue;
+            }
+            const uint32_t b = pl.j[k];
+            const Vec3 del = p.position[a] - p.position[b];
+            const double ra = 0.5 * p.diameter[a], rb = 0.5 * p.diameter[b];
+            const double ma = p.mass[a], mb = p.mass[b];
+            double meff = ma * mb / (ma + mb);
+            if (p.is_frozen(a)) meff = mb;
+            if (p.is_frozen(b)) meff = ma;
+            const Vec3 t =
+                law.torque(del, norm2(del), norm(pl.result[k].fn), p.angular_velocity[a] - p.angular_velocity[b],
+                           ra * rb / (ra + rb), meff, pl.roll[k], dt, update);
+            pl.roll_torque[k] = t;
+            tsum += t;
+          }
+          pl.partial_roll[a] = tsum;
         }
-        const uint32_t b = pl.j[k];
-        const Vec3 del = p.position[a] - p.position[b];
-        const double ra = 0.5 * p.diameter[a], rb = 0.5 * p.diameter[b];
-        const double ma = p.mass[a], mb = p.mass[b];
-        double meff = ma * mb / (ma + mb);
-        if (p.is_frozen(a)) meff = mb;
-        if (p.is_frozen(b)) meff = ma;
-        const Vec3 t = law.torque(del, norm2(del), norm(pl.result[k].fn), p.angular_velocity[a] - p.angular_velocity[b],
-                                  ra * rb / (ra + rb), meff, pl.roll[k], dt, update);
-        pl.roll_torque[k] = t;
-        tsum += t;
-      }
-      pl.partial_roll[a] = tsum;
-    }
-  }, tbb::static_partitioner());
+      },
+      tbb::static_partitioner());
 }
 
 // Adds each owned particle's rolling torques to the gathered torque, in canonical order:
@@ -225,38 +238,45 @@ inline void evaluate_rolling_pairs(ParticleStore& p, PairList& pl, const Rolling
 template <class Walls>
 void add_rolling_torques(ParticleStore& p, const PairList& pl, const WallContacts& w, const Walls* walls,
                          const RollingResistance& law, double dt, bool update, size_t n_owned) {
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
-    for (size_t k = r.begin(); k < r.end(); ++k) {
-      Vec3 t;
-      for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) t -= pl.roll_torque[pl.j_entries[e]];
-      t += pl.partial_roll[k];
-      if (walls && !p.is_frozen(k)) {
-        const Vec3 x = p.position[k];
-        const double rad = 0.5 * p.diameter[k];
-        walls->for_each_wall([&](const auto& wall, size_t i) {
-          Vec3& xi = p.wall_roll[i][k];
-          if (!w.touching[i][k]) {
-            if (norm2(xi) != 0.0) xi = Vec3{};
-            return;
+  tbb::parallel_for(
+      tbb::blocked_range<size_t>(0, n_owned, kGrain),
+      [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t k = r.begin(); k < r.end(); ++k) {
+          Vec3 t;
+          for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) t -= pl.roll_torque[pl.j_entries[e]];
+          t += pl.partial_roll[k];
+          if (walls && !p.is_frozen(k)) {
+            const Vec3 x = p.position[k];
+            const double rad = 0.5 * p.diameter[k];
+            walls->for_each_wall([&](const auto& wall, size_t i) {
+              Vec3& xi = p.wall_roll[i][k];
+              if (!w.touching[i][k]) {
+                if (norm2(xi) != 0.0) xi = Vec3{};
+                return;
+              }
+              const WallTouch c = wall.touch(x);
+              t += law.torque(c.del, c.rsq, norm(w.result[i][k].fn), p.angular_velocity[k], rad, p.mass[k], xi, dt,
+                              update);
+            });
           }
-          const WallTouch c = wall.touch(x);
-          t += law.torque(c.del, c.rsq, norm(w.result[i][k].fn), p.angular_velocity[k], rad, p.mass[k], xi, dt, update);
-        });
-      }
-      p.torque[k] += t;
-    }
-  }, tbb::static_partitioner());
+          p.torque[k] += t;
+        }
+      },
+      tbb::static_partitioner());
 }
 
 // Gravity -m g z and Stokes drag -b v, each compiled in only when the scene has it.
 template <bool kGravity, bool kDrag>
 void apply_body_forces(ParticleStore& p, double g, double b, size_t n_owned) {
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
-    for (size_t k = r.begin(); k < r.end(); ++k) {
-      if constexpr (kGravity) p.force[k].z += p.mass[k] * -g;
-      if constexpr (kDrag) p.force[k] -= b * p.velocity[k];
-    }
-  }, tbb::static_partitioner());
+  tbb::parallel_for(
+      tbb::blocked_range<size_t>(0, n_owned, kGrain),
+      [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t k = r.begin(); k < r.end(); ++k) {
+          if constexpr (kGravity) p.force[k].z += p.mass[k] * -g;
+          if constexpr (kDrag) p.force[k] -= b * p.velocity[k];
+        }
+      },
+      tbb::static_partitioner());
 }
 
 // Velocity Verlet as LAMMPS nve/sphere: half kick of v, drift of x, half kick of w.
@@ -264,19 +284,22 @@ template <bool kFrozen>
 void integrate_first_half(ParticleStore& p, double dt, size_t n_owned) {
   const double dtf = 0.5 * dt;
   const double dtfrotate = dtf / 0.4;
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
-    for (size_t k = r.begin(); k < r.end(); ++k) {
-      if constexpr (kFrozen) {
-        if (p.frozen[k]) continue;
-      }
-      const double dtfm = dtf / p.mass[k];
-      p.velocity[k] += dtfm * p.force[k];
-      p.position[k] += dt * p.velocity[k];
-      const double rad = 0.5 * p.diameter[k];
-      const double dtirotate = dtfrotate / (rad * rad * p.mass[k]);
-      p.angular_velocity[k] += dtirotate * p.torque[k];
-    }
-  }, tbb::static_partitioner());
+  tbb::parallel_for(
+      tbb::blocked_range<size_t>(0, n_owned, kGrain),
+      [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t k = r.begin(); k < r.end(); ++k) {
+          if constexpr (kFrozen) {
+            if (p.frozen[k]) continue;
+          }
+          const double dtfm = dtf / p.mass[k];
+          p.velocity[k] += dtfm * p.force[k];
+          p.position[k] += dt * p.velocity[k];
+          const double rad = 0.5 * p.diameter[k];
+          const double dtirotate = dtfrotate / (rad * rad * p.mass[k]);
+          p.angular_velocity[k] += dtirotate * p.torque[k];
+        }
+      },
+      tbb::static_partitioner());
 }
 
 // Totals of a finished step: soundness, and the power of all forces (for the energy
@@ -288,8 +311,13 @@ struct StepTotals {
   ExactSum kinetic;                  // translational + rotational, as kinetic_energy_of
   int64_t mobile = 0;                // particles integrated (not frozen)
   StepTotals operator+(const StepTotals& o) const {
-    StepTotals t{ok && o.ok, power + o.power, gravity_power + o.gravity_power, drag_power + o.drag_power,
-                 will_move_past_skin || o.will_move_past_skin, kinetic, mobile + o.mobile};
+    StepTotals t{ok && o.ok,
+                 power + o.power,
+                 gravity_power + o.gravity_power,
+                 drag_power + o.drag_power,
+                 will_move_past_skin || o.will_move_past_skin,
+                 kinetic,
+                 mobile + o.mobile};
     t.kinetic += o.kinetic;
     return t;
   }
@@ -316,9 +344,9 @@ inline void add_power(const ParticleStore& p, size_t k, double g, double b, Step
 // sqrt(limit2) from where it was at the last rebuild: the next rebuild decision, known
 // one step early so that ranks can agree on it with the step's other totals.
 template <bool kFrozen>
-StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* box, double g, double b,
-                                 size_t n_owned, const std::vector<Vec3>* x_at_build = nullptr,
-                                 double limit2 = 0.0, bool with_kinetic = true) {
+StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* box, double g, double b, size_t n_owned,
+                                 const std::vector<Vec3>* x_at_build = nullptr, double limit2 = 0.0,
+                                 bool with_kinetic = true) {
   const Vec3* x_build = x_at_build && x_at_build->size() == p.size() ? x_at_build->data() : nullptr;
   const double dtf = 0.5 * dt;
   const double dtfrotate = dtf / 0.4;

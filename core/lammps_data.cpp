@@ -31,7 +31,8 @@ std::string strip_comment(const std::string& line) {
 
 // A whole decimal number, nothing after it ("2000", not "2000.5" or "2e3").
 bool whole_number(const std::string& text, long& out) {
-  if (text.empty() || text.size() > 18 || !std::all_of(text.begin(), text.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); }))
+  if (text.empty() || text.size() > 18 ||
+      !std::all_of(text.begin(), text.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); }))
     return false;
   out = std::stol(text);
   return true;
@@ -50,9 +51,7 @@ LammpsData read_lammps_data(const std::string& path) {
   LammpsData out;
   std::string line;
   long lineno = 0;
-  auto fail = [&](const std::string& what) {
-    throw InputError(path + ":" + std::to_string(lineno) + ": " + what);
-  };
+  auto fail = [&](const std::string& what) { throw InputError(path + ":" + std::to_string(lineno) + ": " + what); };
 
   // Header: first line is a title (write_data puts the timestep there).
   std::getline(in, line);
@@ -116,7 +115,8 @@ LammpsData read_lammps_data(const std::string& path) {
       auto it = atoms.find(id);
       if (it == atoms.end()) fail("velocity for unknown atom id " + std::to_string(id));
       if (velocity_seen.count(id)) fail("a second velocity line for atom id " + std::to_string(id));
-      if (!std::isfinite(v.x + v.y + v.z + w.x + w.y + w.z)) fail("atom " + std::to_string(id) + " has a non-finite velocity");
+      if (!std::isfinite(v.x + v.y + v.z + w.x + w.y + w.z))
+        fail("atom " + std::to_string(id) + " has a non-finite velocity");
       it->second.v = v;
       it->second.w = w;
       velocity_seen[id] = true;
@@ -127,8 +127,8 @@ LammpsData read_lammps_data(const std::string& path) {
     throw InputError(path + ": the header says " + std::to_string(natoms) + " atoms, the Atoms section has " +
                      std::to_string(atoms.size()));
   if (have_velocities && static_cast<long>(velocity_seen.size()) != natoms)
-    throw InputError(path + ": the Velocities section has " + std::to_string(velocity_seen.size()) +
-                     " lines for " + std::to_string(natoms) + " atoms");
+    throw InputError(path + ": the Velocities section has " + std::to_string(velocity_seen.size()) + " lines for " +
+                     std::to_string(natoms) + " atoms");
 
   for (const auto& [id, a] : atoms) {
     // LAMMPS: rmass = 4/3 pi r^3 density.
@@ -146,8 +146,8 @@ LammpsBox box_around(const ParticleStore& p, double container_radius) {
   for (size_t k = 0; k < p.size(); ++k) {
     const Vec3& x = p.position[k];
     dmax = std::max(dmax, p.diameter[k]);
-    b = {std::min(b.xlo, x.x), std::max(b.xhi, x.x), std::min(b.ylo, x.y), std::max(b.yhi, x.y),
-         std::min(b.zlo, x.z), std::max(b.zhi, x.z)};
+    b = {std::min(b.xlo, x.x), std::max(b.xhi, x.x), std::min(b.ylo, x.y),
+         std::max(b.yhi, x.y), std::min(b.zlo, x.z), std::max(b.zhi, x.z)};
   }
   if (p.size() == 0) b = {0, 0, 0, 0, 0, 0};
   b = {b.xlo - dmax, b.xhi + dmax, b.ylo - dmax, b.yhi + dmax, b.zlo - dmax, b.zhi + dmax};
@@ -178,8 +178,8 @@ double density_of(const ParticleStore& p, size_t k) {
 void write_lammps_data(const std::string& path, const ParticleStore& p, const LammpsBox& b, long timestep) {
   std::string t = "LAMMPS data file via granpack, timestep = " + std::to_string(timestep) + ", units = lj\n\n";
   t += std::to_string(p.size()) + " atoms\n1 atom types\n\n";
-  t += g17(b.xlo) + " " + g17(b.xhi) + " xlo xhi\n" + g17(b.ylo) + " " + g17(b.yhi) + " ylo yhi\n" + g17(b.zlo) +
-       " " + g17(b.zhi) + " zlo zhi\n\nAtoms # sphere\n\n";
+  t += g17(b.xlo) + " " + g17(b.xhi) + " xlo xhi\n" + g17(b.ylo) + " " + g17(b.yhi) + " ylo yhi\n" + g17(b.zlo) + " " +
+       g17(b.zhi) + " zlo zhi\n\nAtoms # sphere\n\n";
   for (size_t k = 0; k < p.size(); ++k) {
     const Vec3& x = p.position[k];
     t += std::to_string(p.id[k]) + " 1 " + g17(p.diameter[k]) + " " + g17(density_of(p, k)) + " " + g17(x.x) + " " +
@@ -188,16 +188,16 @@ void write_lammps_data(const std::string& path, const ParticleStore& p, const La
   t += "\nVelocities\n\n";
   for (size_t k = 0; k < p.size(); ++k) {
     const Vec3 &v = p.velocity[k], &w = p.angular_velocity[k];
-    t += std::to_string(p.id[k]) + " " + g17(v.x) + " " + g17(v.y) + " " + g17(v.z) + " " + g17(w.x) + " " +
-         g17(w.y) + " " + g17(w.z) + "\n";
+    t += std::to_string(p.id[k]) + " " + g17(v.x) + " " + g17(v.y) + " " + g17(v.z) + " " + g17(w.x) + " " + g17(w.y) +
+         " " + g17(w.z) + "\n";
   }
   write_file_atomically(path, t);
 }
 
 void write_lammps_dump(const std::string& path, const ParticleStore& p, const LammpsBox& b, long timestep) {
   std::string t = "ITEM: TIMESTEP\n" + std::to_string(timestep) + "\nITEM: NUMBER OF ATOMS\n" +
-                  std::to_string(p.size()) + "\nITEM: BOX BOUNDS ff ff ff\n" + g17(b.xlo) + " " + g17(b.xhi) +
-                  "\n" + g17(b.ylo) + " " + g17(b.yhi) + "\n" + g17(b.zlo) + " " + g17(b.zhi) +
+                  std::to_string(p.size()) + "\nITEM: BOX BOUNDS ff ff ff\n" + g17(b.xlo) + " " + g17(b.xhi) + "\n" +
+                  g17(b.ylo) + " " + g17(b.yhi) + "\n" + g17(b.zlo) + " " + g17(b.zhi) +
                   "\nITEM: ATOMS id type x y z vx vy vz omegax omegay omegaz diameter mass\n";
   for (size_t k = 0; k < p.size(); ++k) {
     const Vec3 &x = p.position[k], &v = p.velocity[k], &w = p.angular_velocity[k];
@@ -257,7 +257,8 @@ LammpsData read_lammps_dump(const std::string& path) {
     ParticleStore p;
     std::set<int64_t> ids;
     for (long a = 0; a < n; ++a) {
-      if (!std::getline(in, line)) fail("the frame ends after " + std::to_string(a) + " of " + std::to_string(n) + " atoms");
+      if (!std::getline(in, line))
+        fail("the frame ends after " + std::to_string(a) + " of " + std::to_string(n) + " atoms");
       ++lineno;
       std::istringstream ss(line);
       std::vector<double> v;
@@ -286,7 +287,8 @@ LammpsData read_lammps_dump(const std::string& path) {
   // Ascending id, as a data file gives them.
   std::vector<uint32_t> order(out.particles.size());
   std::iota(order.begin(), order.end(), 0u);
-  std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return out.particles.id[a] < out.particles.id[b]; });
+  std::sort(order.begin(), order.end(),
+            [&](uint32_t a, uint32_t b) { return out.particles.id[a] < out.particles.id[b]; });
   out.particles.permute(order);
   return out;
 }

@@ -24,8 +24,7 @@ bool NeighborFinder::needs_rebuild(const ParticleStore& p) const {
   return tbb::parallel_reduce(
       tbb::blocked_range<size_t>(0, p.size(), 4096), false,
       [&](const tbb::blocked_range<size_t>& r, bool moved) {
-        for (size_t k = r.begin(); k < r.end() && !moved; ++k)
-          moved = norm2(p.position[k] - x_at_build_[k]) > limit2;
+        for (size_t k = r.begin(); k < r.end() && !moved; ++k) moved = norm2(p.position[k] - x_at_build_[k]) > limit2;
         return moved;
       },
       [](bool a, bool b) { return a || b; });
@@ -44,8 +43,7 @@ struct CellGrid {
     return std::clamp(c, 0, n - 1);
   }
   size_t index(const Vec3& x) const {
-    return (static_cast<size_t>(coord(x.z, lo.z, nz)) * ny + coord(x.y, lo.y, ny)) * nx +
-           coord(x.x, lo.x, nx);
+    return (static_cast<size_t>(coord(x.z, lo.z, nz)) * ny + coord(x.y, lo.y, ny)) * nx + coord(x.x, lo.x, nx);
   }
 };
 
@@ -63,9 +61,7 @@ CellGrid make_grid(const ParticleStore& p, double cell) {
   // what lies beyond into its last layer of cells (coord() clamps), which keeps every
   // pair within the cut in the same or adjacent cells: the search stays exact.
   const double max_cells = std::max(8.0 * static_cast<double>(p.size()), 65536.0);
-  auto count = [&](double span) {
-    return static_cast<int>(std::clamp(span / cell, 1.0, std::min(max_cells, 1.0e9)));
-  };
+  auto count = [&](double span) { return static_cast<int>(std::clamp(span / cell, 1.0, std::min(max_cells, 1.0e9))); };
   g.nx = count(hi.x - lo.x);
   g.ny = count(hi.y - lo.y);
   g.nz = count(hi.z - lo.z);
@@ -112,7 +108,8 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
     history.reserve(pairs.size());
     for (size_t k = 0; k < pairs.size(); ++k)
       if (pairs.touching[k])
-        history.emplace(key(p.id[pairs.i[k]], p.id[pairs.j[k]]), Carried{pairs.shear[k], rolling ? pairs.roll[k] : Vec3{}});
+        history.emplace(key(p.id[pairs.i[k]], p.id[pairs.j[k]]),
+                        Carried{pairs.shear[k], rolling ? pairs.roll[k] : Vec3{}});
   }
 
   double dmax = 0.0;
@@ -206,7 +203,6 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
   } else {
     pairs.shear.clear();
   }
-
 
   build_pair_entries(p, pairs);
   x_at_build_ = p.position;

@@ -17,13 +17,13 @@ namespace granpack {
 // particle, the pairs in which it is j, listed in j_entries by the partner's id. Both
 // orders are fixed by the ids, so the sums do not depend on the thread count.
 struct PairList {
-  std::vector<uint32_t> i, j;         // storage indices; id[i] < id[j]
-  std::vector<Vec3> shear;            // tangential history per pair (friction only)
-  std::vector<ContactForce> result;   // force of the last evaluation (zero when apart)
-  std::vector<uint8_t> touching;      // contact at the last evaluation
-  std::vector<uint32_t> i_offsets;    // size()+1 of the particles
-  std::vector<uint32_t> j_offsets;    // size()+1 of the particles
-  std::vector<uint32_t> j_entries;    // pair indices
+  std::vector<uint32_t> i, j;                       // storage indices; id[i] < id[j]
+  std::vector<Vec3> shear;                          // tangential history per pair (friction only)
+  std::vector<ContactForce> result;                 // force of the last evaluation (zero when apart)
+  std::vector<uint8_t> touching;                    // contact at the last evaluation
+  std::vector<uint32_t> i_offsets;                  // size()+1 of the particles
+  std::vector<uint32_t> j_offsets;                  // size()+1 of the particles
+  std::vector<uint32_t> j_entries;                  // pair indices
   std::vector<Vec3> partial_force, partial_torque;  // per particle, its pairs as i
   // With rolling resistance only (rolling = true): the rolling history per pair, carried
   // like the tangential one, the rolling torque on i of the last evaluation, and per

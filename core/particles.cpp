@@ -59,9 +59,7 @@ void ParticleStore::filter(const std::vector<uint8_t>& keep) {
   for_each_field([&](const char*, unsigned, auto& field) { filter_vector(field, keep); });
 }
 
-int64_t ParticleStore::max_id() const {
-  return id.empty() ? 0 : *std::max_element(id.begin(), id.end());
-}
+int64_t ParticleStore::max_id() const { return id.empty() ? 0 : *std::max_element(id.begin(), id.end()); }
 
 size_t ParticleStore::mobile_count() const {
   if (!has_frozen()) return size();

@@ -77,9 +77,13 @@ struct ParticleStore {
   // Apply fn(name, role, vector&) to every present field, always in this order; the
   // generic movers (reordering, filtering, records between ranks) use it.
   template <class Fn>
-  void for_each_field(Fn&& fn) { visit_fields(*this, fn); }
+  void for_each_field(Fn&& fn) {
+    visit_fields(*this, fn);
+  }
   template <class Fn>
-  void for_each_field(Fn&& fn) const { visit_fields(*this, fn); }
+  void for_each_field(Fn&& fn) const {
+    visit_fields(*this, fn);
+  }
 
   // Records: particle k's fields of the roles in `roles`, as raw bytes in field order.
   // Both ends must have the same optional fields (every rank enables them together).

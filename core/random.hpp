@@ -17,8 +17,8 @@ class CounterRandom {
   // Four uniform numbers in [0, 1), 53 random bits each, for the counter (a, b, c).
   void uniform4(uint64_t a, uint32_t b, uint32_t c, double out[4]) const {
     r123::Philox4x32 rng;
-    const r123::Philox4x32::key_type key = {{static_cast<uint32_t>(seed_) ^ (purpose_ << 24),
-                                             static_cast<uint32_t>(seed_ >> 32) + purpose_ * 0x9E3779B9u}};
+    const r123::Philox4x32::key_type key = {
+        {static_cast<uint32_t>(seed_) ^ (purpose_ << 24), static_cast<uint32_t>(seed_ >> 32) + purpose_ * 0x9E3779B9u}};
     for (uint32_t half = 0; half < 2; ++half) {
       const r123::Philox4x32::ctr_type ctr = {
           {static_cast<uint32_t>(a), static_cast<uint32_t>(a >> 32), b, (c << 1) | half}};

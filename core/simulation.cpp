@@ -112,7 +112,8 @@ void Simulation::book_removal(const std::vector<uint8_t>& leaving) {
   if (config_.container && walls_.size() == p.size())
     config_.container->for_each_wall([&](const auto& wall, size_t i) {
       for (size_t k = 0; k < n_owned_; ++k)
-        if (leaving[k] && walls_.touching[i][k]) energy_.removed_elastic += wall_spring_energy(wall.gap(p.position[k]), k, i);
+        if (leaving[k] && walls_.touching[i][k])
+          energy_.removed_elastic += wall_spring_energy(wall.gap(p.position[k]), k, i);
     });
 }
 
@@ -151,10 +152,10 @@ void Simulation::insert(const std::vector<ParticleStore::NewParticle>& added) {
 // shared settled pack: a listed pair that does not touch costs 4.8 ns (from the change
 // with the skin: 3.4 more pairs per particle at skin 0.6 than at 0.2), a touching pair
 // about 41 ns, a particle's own stages (integration, walls, body forces) about 23 ns.
-constexpr int64_t kParticleCost = 10;       // 2 x 23 / 4.8
-constexpr int64_t kListedPairCost = 1;      // per particle of the pair
-constexpr int64_t kTouchingPairExtra = 7;   // per particle, beyond the listed cost (41 / 4.8 - 1)
-constexpr int64_t kWallContactCost = 17;    // a whole contact, one particle: 2 x 41 / 4.8
+constexpr int64_t kParticleCost = 10;      // 2 x 23 / 4.8
+constexpr int64_t kListedPairCost = 1;     // per particle of the pair
+constexpr int64_t kTouchingPairExtra = 7;  // per particle, beyond the listed cost (41 / 4.8 - 1)
+constexpr int64_t kWallContactCost = 17;   // a whole contact, one particle: 2 x 41 / 4.8
 
 // The tangential history of the touching pairs by id pair (what a rebuild carries),
 // without the pairs of particles flagged in `leaving` (indices of this rank's store).
@@ -183,7 +184,8 @@ void Simulation::refresh_decomposition(const std::vector<uint8_t>* leaving) {
   if (pairs_.i_offsets.size() == particles_.size() + 1 && pairs_.j_offsets.size() == particles_.size() + 1)
     for (size_t k = 0; k < n_owned_; ++k) {
       for (uint32_t e = pairs_.i_offsets[k]; e < pairs_.i_offsets[k + 1]; ++e) cost[k] += pair_cost(e);
-      for (uint32_t e = pairs_.j_offsets[k]; e < pairs_.j_offsets[k + 1]; ++e) cost[k] += pair_cost(pairs_.j_entries[e]);
+      for (uint32_t e = pairs_.j_offsets[k]; e < pairs_.j_offsets[k + 1]; ++e)
+        cost[k] += pair_cost(pairs_.j_entries[e]);
     }
   if (walls_.size() == particles_.size())
     for (size_t w = 0; w < walls_.count; ++w)
@@ -279,9 +281,12 @@ void Simulation::restore_contact_history(const std::vector<ContactRecord>& recor
     auto it = index.find(r.i);
     if (it == index.end()) continue;
     const size_t wall = Container::wall_slot(r.j);
-    if (wall < particles_.wall_history_walls()) particles_.wall_shear[wall][it->second] = r.shear;
-    else if (wall < kMaxWalls) continue;  // a wall this container does not have
-    else if (r.j >= 0) pair_shear[{std::min(r.i, r.j), std::max(r.i, r.j)}] = r.shear;
+    if (wall < particles_.wall_history_walls())
+      particles_.wall_shear[wall][it->second] = r.shear;
+    else if (wall < kMaxWalls)
+      continue;  // a wall this container does not have
+    else if (r.j >= 0)
+      pair_shear[{std::min(r.i, r.j), std::max(r.i, r.j)}] = r.shear;
   }
   for (size_t k = 0; k < pairs_.size(); ++k) {
     auto it = pair_shear.find({particles_.id[pairs_.i[k]], particles_.id[pairs_.j[k]]});
@@ -323,7 +328,8 @@ SimulationState Simulation::capture_parallel() const {
   for (size_t k = 0; k < n_owned_; ++k) {
     p.pack_record(k, kAllFields, records);
     WallRow row;
-    for (size_t i = 0; w && i < walls_.count; ++i) row.result[i] = walls_.result[i][k], row.touching[i] = walls_.touching[i][k];
+    for (size_t i = 0; w && i < walls_.count; ++i)
+      row.result[i] = walls_.result[i][k], row.touching[i] = walls_.touching[i][k];
     wall_rows.push_back(row);
   }
   const auto all_records = domain_->gather_to_root(records);
@@ -347,7 +353,8 @@ SimulationState Simulation::capture_parallel() const {
   if (p.has_frozen()) q.enable_frozen();
   if (p.has_wall_history()) q.enable_wall_history(p.wall_history_walls());
   if (p.wall_roll_walls() > 0) q.enable_wall_rolling(p.wall_roll_walls());
-  for (const std::byte* c = all_records.data(); c < all_records.data() + all_records.size();) q.append_record(c, kAllFields);
+  for (const std::byte* c = all_records.data(); c < all_records.data() + all_records.size();)
+    q.append_record(c, kAllFields);
   std::vector<uint32_t> order(q.size());
   std::iota(order.begin(), order.end(), 0u);
   std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return q.id[a] < q.id[b]; });
@@ -356,13 +363,13 @@ SimulationState Simulation::capture_parallel() const {
   std::unordered_map<int64_t, uint32_t> index;
   for (size_t k = 0; k < q.size(); ++k) {
     const WallRow& r = all_walls[order[k]];
-    for (size_t i = 0; i < walls_.count; ++i) s.walls.result[i][k] = r.result[i], s.walls.touching[i][k] = r.touching[i];
+    for (size_t i = 0; i < walls_.count; ++i)
+      s.walls.result[i][k] = r.result[i], s.walls.touching[i][k] = r.touching[i];
     index.emplace(q.id[k], static_cast<uint32_t>(k));
   }
   // Touching pairs by (i, partner id): a valid pair list whose history the next rebuild carries.
-  std::sort(all_pairs.begin(), all_pairs.end(), [](const PairRow& x, const PairRow& y) {
-    return x.i != y.i ? x.i < y.i : x.j < y.j;
-  });
+  std::sort(all_pairs.begin(), all_pairs.end(),
+            [](const PairRow& x, const PairRow& y) { return x.i != y.i ? x.i < y.i : x.j < y.j; });
   for (const PairRow& r : all_pairs) {
     s.pairs.i.push_back(index.at(r.i));
     s.pairs.j.push_back(index.at(r.j));
@@ -399,7 +406,8 @@ void Simulation::restore(SimulationState s) {
   pairs_ = std::move(s.pairs);
   walls_ = std::move(s.walls);
   neighbors_.set_positions_at_build(std::move(s.positions_at_build));
-  if (walls_.size() != particles_.size() || walls_.count != wall_count()) walls_.resize(particles_.size(), wall_count());
+  if (walls_.size() != particles_.size() || walls_.count != wall_count())
+    walls_.resize(particles_.size(), wall_count());
   if (parallel()) neighbors_.invalidate();  // distribute the particles at the first step
   forget_step_agreement();
   step_ = s.step;
@@ -445,29 +453,31 @@ std::function<double()> wall_stage(ParticleStore& p, WallContacts& w, Law law, C
   // One instantiation per kind of container; which one runs is decided once per step.
   if (frozen)
     return [&p, &w, law, box, dt, &update, &n] {
-      return box.visit_walls([&](const auto& walls) { return evaluate_walls<Law, kFriction, true>(p, w, law, walls, dt, update, n); });
+      return box.visit_walls(
+          [&](const auto& walls) { return evaluate_walls<Law, kFriction, true>(p, w, law, walls, dt, update, n); });
     };
   return [&p, &w, law, box, dt, &update, &n] {
-    return box.visit_walls([&](const auto& walls) { return evaluate_walls<Law, kFriction, false>(p, w, law, walls, dt, update, n); });
+    return box.visit_walls(
+        [&](const auto& walls) { return evaluate_walls<Law, kFriction, false>(p, w, law, walls, dt, update, n); });
   };
 }
 
 template <class Factor>
-void make_contact_stages(const ContactParams& c, bool friction, ParticleStore& p, PairList& pl,
-                         WallContacts& w, const std::optional<Container>& box, double dt, const bool& update,
-                         bool frozen, const size_t& n_owned, PairFn& pairs, std::function<double()>& walls) {
+void make_contact_stages(const ContactParams& c, bool friction, ParticleStore& p, PairList& pl, WallContacts& w,
+                         const std::optional<Container>& box, double dt, const bool& update, bool frozen,
+                         const size_t& n_owned, PairFn& pairs, std::function<double()>& walls) {
   if (friction) {
     using Law = SpringDashpot<Factor, true>;
     pairs = pair_stage<Law, true>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu), dt, update, frozen);
     if (box)
-      walls = wall_stage<Law, true>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu_wall), *box, dt,
-                                    update, frozen, n_owned);
+      walls = wall_stage<Law, true>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu_wall), *box, dt, update, frozen,
+                                    n_owned);
   } else {
     using Law = SpringDashpot<Factor, false>;
     pairs = pair_stage<Law, false>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), dt, update, frozen);
     if (box)
-      walls = wall_stage<Law, false>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), *box, dt, update,
-                                     frozen, n_owned);
+      walls =
+          wall_stage<Law, false>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), *box, dt, update, frozen, n_owned);
   }
 }
 
@@ -489,8 +499,10 @@ void Simulation::add_force_stages(StepGraph& g) {
            bool rebuild = neighbors_.needs_rebuild(particles_);
            if (parallel()) rebuild = agree_on_rebuild(rebuild);
            if (rebuild) {
-             if (parallel()) refresh_decomposition();
-             else neighbors_.rebuild(particles_, pairs_, friction_);
+             if (parallel())
+               refresh_decomposition();
+             else
+               neighbors_.rebuild(particles_, pairs_, friction_);
              // The rebuild reordered the particles: wall results start afresh (the wall
              // history moved with the particles; touching contacts are recomputed now).
              walls_.resize(particles_.size());
@@ -504,9 +516,13 @@ void Simulation::add_force_stages(StepGraph& g) {
   // cores lose the cache affinity of the static partition (16.1 against 13.3 M
   // particle-steps/s at 2 threads on the shared packing, docs/BENCHMARKS.md).
   if (!parallel()) {
-    g.add({"pair_forces", {"pair_list"}, {}, {"pair_contacts"}, [this, pair_fn] { pair_overlap_ = pair_fn(std::nullopt); }});
+    g.add({"pair_forces", {"pair_list"}, {}, {"pair_contacts"}, [this, pair_fn] {
+             pair_overlap_ = pair_fn(std::nullopt);
+           }});
     if (walls)
-      g.add({"wall_forces", {"pair_list"}, {"pair_contacts"}, {"wall_contacts"}, [this, wall_fn] { wall_overlap_ = wall_fn(); }});
+      g.add({"wall_forces", {"pair_list"}, {"pair_contacts"}, {"wall_contacts"}, [this, wall_fn] {
+               wall_overlap_ = wall_fn();
+             }});
   } else {
     // The ghost update travels while the pairs among owned particles and the walls are
     // evaluated; the pairs with ghosts follow once it has arrived. The split changes no
@@ -524,24 +540,31 @@ void Simulation::add_force_stages(StepGraph& g) {
              }
            }});
     if (walls)
-      g.add({"wall_forces", {"pair_list"}, {"interior_contacts"}, {"wall_contacts"}, [this, wall_fn] { wall_overlap_ = wall_fn(); }});
+      g.add({"wall_forces", {"pair_list"}, {"interior_contacts"}, {"wall_contacts"}, [this, wall_fn] {
+               wall_overlap_ = wall_fn();
+             }});
     g.add({"ghost_exchange", {"pair_list"}, {"interior_contacts", "wall_contacts"}, {"ghosts"}, [this] {
              if (!ghost_update_pending_) return;  // a rebuild step sent whole ghosts
              domain_->finish_ghost_update(particles_, n_owned_);
              ghost_update_pending_ = false;
            }});
-    g.add({"pair_forces(boundary)", {"ghosts"}, {}, {"pair_contacts"},
-           [this, pair_fn] { pair_overlap_ = pair_fn(Rows(boundary_rows_)); }});
+    g.add({"pair_forces(boundary)", {"ghosts"}, {}, {"pair_contacts"}, [this, pair_fn] {
+             pair_overlap_ = pair_fn(Rows(boundary_rows_));
+           }});
   }
 
   const bool body = config_.gravity != 0.0 || config_.drag != 0.0;
   std::vector<std::string> gather_out{"contact_forces"};
   if (!body) gather_out.push_back("forces");
   std::function<void()> gather;
-  if (friction_ && walls) gather = [this] { gather_forces<true, true>(particles_, pairs_, walls_, n_owned_); };
-  else if (friction_) gather = [this] { gather_forces<true, false>(particles_, pairs_, walls_, n_owned_); };
-  else if (walls) gather = [this] { gather_forces<false, true>(particles_, pairs_, walls_, n_owned_); };
-  else gather = [this] { gather_forces<false, false>(particles_, pairs_, walls_, n_owned_); };
+  if (friction_ && walls)
+    gather = [this] { gather_forces<true, true>(particles_, pairs_, walls_, n_owned_); };
+  else if (friction_)
+    gather = [this] { gather_forces<true, false>(particles_, pairs_, walls_, n_owned_); };
+  else if (walls)
+    gather = [this] { gather_forces<false, true>(particles_, pairs_, walls_, n_owned_); };
+  else
+    gather = [this] { gather_forces<false, false>(particles_, pairs_, walls_, n_owned_); };
   g.add({"gather", {"pair_contacts"}, {"wall_contacts"}, gather_out, [this, gather] {
            gather();
            max_overlap_ = std::max({pair_overlap_, interior_overlap_, wall_overlap_});
@@ -554,7 +577,8 @@ void Simulation::add_force_stages(StepGraph& g) {
     g.add({"rolling_resistance", {"contact_forces"}, {}, {"rolling_torques"}, [this, law] {
              evaluate_rolling_pairs(particles_, pairs_, law, config_.dt, update_shear_);
              if (!config_.container) {
-               add_rolling_torques<WallSet<>>(particles_, pairs_, walls_, nullptr, law, config_.dt, update_shear_, n_owned_);
+               add_rolling_torques<WallSet<>>(particles_, pairs_, walls_, nullptr, law, config_.dt, update_shear_,
+                                              n_owned_);
                return;
              }
              config_.container->visit_walls([&](const auto& walls) {
@@ -567,9 +591,14 @@ void Simulation::add_force_stages(StepGraph& g) {
     const double gr = config_.gravity, b = config_.drag;
     std::function<void()> fn;
     std::string name;
-    if (gr != 0.0 && b != 0.0) fn = [this, gr, b] { apply_body_forces<true, true>(particles_, gr, b, n_owned_); }, name = "body_forces(gravity,drag)";
-    else if (gr != 0.0) fn = [this, gr, b] { apply_body_forces<true, false>(particles_, gr, b, n_owned_); }, name = "body_forces(gravity)";
-    else fn = [this, gr, b] { apply_body_forces<false, true>(particles_, gr, b, n_owned_); }, name = "body_forces(drag)";
+    if (gr != 0.0 && b != 0.0)
+      fn = [this, gr, b] { apply_body_forces<true, true>(particles_, gr, b, n_owned_); },
+      name = "body_forces(gravity,drag)";
+    else if (gr != 0.0)
+      fn = [this, gr, b] { apply_body_forces<true, false>(particles_, gr, b, n_owned_); },
+      name = "body_forces(gravity)";
+    else
+      fn = [this, gr, b] { apply_body_forces<false, true>(particles_, gr, b, n_owned_); }, name = "body_forces(drag)";
     g.add({name, {"contact_forces"}, {}, {"forces"}, fn});
   }
 }
@@ -591,13 +620,27 @@ void Simulation::build_graph() {
   const double dt = config_.dt;
   const Container* box = config_.container ? &*config_.container : nullptr;
 
-  if (frozen) graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] { integrate_first_half<true>(particles_, dt, n_owned_); }});
-  else graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] { integrate_first_half<false>(particles_, dt, n_owned_); }});
+  if (frozen)
+    graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] {
+                   integrate_first_half<true>(particles_, dt, n_owned_);
+                 }});
+  else
+    graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] {
+                   integrate_first_half<false>(particles_, dt, n_owned_);
+                 }});
   add_force_stages(*graph_);
   if (frozen)
-    graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities"}, [this, dt, box] { totals_ = integrate_second_half<true>(particles_, dt, box, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2(), kinetic_each_step_ || parallel()); }});
+    graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities"}, [this, dt, box] {
+                   totals_ = integrate_second_half<true>(particles_, dt, box, config_.gravity, config_.drag, n_owned_,
+                                                         predicted_build_, rebuild_limit2(),
+                                                         kinetic_each_step_ || parallel());
+                 }});
   else
-    graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities"}, [this, dt, box] { totals_ = integrate_second_half<false>(particles_, dt, box, config_.gravity, config_.drag, n_owned_, predicted_build_, rebuild_limit2(), kinetic_each_step_ || parallel()); }});
+    graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities"}, [this, dt, box] {
+                   totals_ = integrate_second_half<false>(particles_, dt, box, config_.gravity, config_.drag, n_owned_,
+                                                          predicted_build_, rebuild_limit2(),
+                                                          kinetic_each_step_ || parallel());
+                 }});
   graph_->compile();
 
   add_force_stages(*force_graph_);
@@ -630,8 +673,8 @@ void Simulation::step(int64_t n) {
     if (parallel()) {
       // Every rank stops together, with the same message source: the overlap and the
       // soundness are agreed first, and the next step's rebuild with them (one reduction).
-      StepAgreement a{max_overlap_, totals_.ok ? 0.0 : 1.0, totals_.will_move_past_skin ? 1.0 : 0.0,
-                      totals_.kinetic, totals_.mobile};
+      StepAgreement a{max_overlap_, totals_.ok ? 0.0 : 1.0, totals_.will_move_past_skin ? 1.0 : 0.0, totals_.kinetic,
+                      totals_.mobile};
       domain_->agree(a);
       max_overlap_ = a.max_overlap;
       totals_.ok = a.unsound == 0.0;
@@ -640,8 +683,10 @@ void Simulation::step(int64_t n) {
       totals_.mobile = a.mobile;
     }
     // The kinetic energy of this step, for whoever asks before the next (relax, the log).
-    if (kinetic_each_step_ || parallel()) kinetic_ = {step_, totals_.kinetic, totals_.mobile};
-    else kinetic_.step = -1;  // summed on demand
+    if (kinetic_each_step_ || parallel())
+      kinetic_ = {step_, totals_.kinetic, totals_.mobile};
+    else
+      kinetic_.step = -1;  // summed on demand
     check_sound(totals_.ok);
     energy_.work += half_dt * (energy_.last_power + totals_.power);
     energy_.work_gravity += half_dt * (energy_.last_gravity + totals_.gravity_power);
@@ -664,13 +709,16 @@ double Simulation::spring_energy(double overlap, double d, const Vec3* shear) co
 }
 
 // The rolling spring k_r xi^2 / 2 (rolling resistance).
-double Simulation::rolling_spring_energy(const Vec3& xi) const { return 0.5 * config_.contact.rolling_stiffness * norm2(xi); }
+double Simulation::rolling_spring_energy(const Vec3& xi) const {
+  return 0.5 * config_.contact.rolling_stiffness * norm2(xi);
+}
 
 double Simulation::pair_spring_energy(size_t k) const {
   const auto& p = particles_;
   const uint32_t a = pairs_.i[k], b = pairs_.j[k];
   const double radsum = 0.5 * (p.diameter[a] + p.diameter[b]);
-  double e = spring_energy(radsum - norm(p.position[a] - p.position[b]), radsum, friction_ ? &pairs_.shear[k] : nullptr);
+  double e =
+      spring_energy(radsum - norm(p.position[a] - p.position[b]), radsum, friction_ ? &pairs_.shear[k] : nullptr);
   if (pairs_.rolling) e += rolling_spring_energy(pairs_.roll[k]);
   return e;
 }
@@ -700,8 +748,8 @@ double Simulation::elastic_energy() const {
 EnergyLedger Simulation::ledger_over_ranks() const {
   EnergyLedger l = energy_;
   if (!parallel()) return l;
-  double v[] = {l.work,       l.work_gravity, l.work_drag,         l.inserted_kinetic, l.last_power,
-                l.last_gravity, l.last_drag,  l.removed_kinetic, l.removed_elastic};
+  double v[] = {l.work,         l.work_gravity, l.work_drag,       l.inserted_kinetic, l.last_power,
+                l.last_gravity, l.last_drag,    l.removed_kinetic, l.removed_elastic};
   domain_->sum(v, 9);
   l.work = v[0], l.work_gravity = v[1], l.work_drag = v[2], l.inserted_kinetic = v[3];
   l.last_power = v[4], l.last_gravity = v[5], l.last_drag = v[6];
@@ -801,8 +849,8 @@ std::vector<ContactRecord> Simulation::contacts() const {
       for (size_t k = 0; k < n_owned_; ++k) {
         if (!walls_.touching[i][k]) continue;
         const ContactForce& c = walls_.result[i][k];
-        out.push_back({p.id[k], wall.kId, c.fn, c.ft(), wall.point(p.position[k]),
-                       friction_ ? p.wall_shear[i][k] : Vec3{}});
+        out.push_back(
+            {p.id[k], wall.kId, c.fn, c.ft(), wall.point(p.position[k]), friction_ ? p.wall_shear[i][k] : Vec3{}});
       }
     });
   }

@@ -22,12 +22,11 @@ struct SceneConfig {
   ContactParams contact;
   std::optional<Container> container;
   double gravity = 1.0;
-  double drag = 0.0;           // Stokes coefficient b of -b v
+  double drag = 0.0;  // Stokes coefficient b of -b v
   double dt = 1.0e-4;
-  double skin = 0.2;           // Verlet skin, in d
-  double max_overlap = 0.2;    // an overlap beyond this (over d) stops the run
+  double skin = 0.2;         // Verlet skin, in d
+  double max_overlap = 0.2;  // an overlap beyond this (over d) stops the run
 };
-
 
 // Energy bookkeeping since the particles were loaded or the campaign began: the work of
 // all forces integrated by the trapezoidal rule over the steps, with gravity's and
@@ -147,12 +146,12 @@ class Simulation {
   double time() const { return static_cast<double>(step_) * config_.dt; }
   bool is_set_up() const { return set_up_; }
 
-  double kinetic_energy() const;           // translational + rotational, deterministic sum
+  double kinetic_energy() const;  // translational + rotational, deterministic sum
   double kinetic_energy_per_particle() const;
   double max_overlap() const { return max_overlap_; }  // of the last force evaluation, over d
-  double elastic_energy() const;                        // springs of the current contacts
+  double elastic_energy() const;                       // springs of the current contacts
   EnergyBalance energy_balance() const;
-  std::vector<ContactRecord> contacts() const;          // sorted by (i, j)
+  std::vector<ContactRecord> contacts() const;  // sorted by (i, j)
   RunObservables observables() const;
 
   std::vector<std::string> stage_names() const { return graph_->order(); }

@@ -109,27 +109,27 @@ void describe_datasets(h5::File& f, std::initializer_list<DatasetMeaning> meanin
 // forces in m g.
 void describe_particle_datasets(h5::File& f) {
   describe_datasets(f, {
-      {"/particles/id", "1", "particle id"},
-      {"/particles/position", "d", "centre position x, y, z"},
-      {"/particles/velocity", "d/tau", "translational velocity"},
-      {"/particles/angular_velocity", "1/tau", "angular velocity"},
-      {"/particles/diameter", "d", "diameter"},
-      {"/particles/mass", "m", "mass"},
-  });
+                           {"/particles/id", "1", "particle id"},
+                           {"/particles/position", "d", "centre position x, y, z"},
+                           {"/particles/velocity", "d/tau", "translational velocity"},
+                           {"/particles/angular_velocity", "1/tau", "angular velocity"},
+                           {"/particles/diameter", "d", "diameter"},
+                           {"/particles/mass", "m", "mass"},
+                       });
 }
 
 namespace {
 void describe_snapshot_datasets(h5::File& f) {
   describe_particle_datasets(f);
   describe_datasets(f, {
-      {"/particles/frozen", "1", "1 for an immobilized particle (rough base), else 0"},
-      {"/contacts/i", "1", "id of the particle the forces act on"},
-      {"/contacts/j", "1", "id of the partner; -1 the side wall, -2 the base"},
-      {"/contacts/force_normal", "m g", "normal force on i"},
-      {"/contacts/force_tangential", "m g", "tangential (friction) force on i"},
-      {"/contacts/point", "d", "contact point"},
-      {"/contacts/shear", "d", "tangential elastic displacement s (history of the contact)"},
-  });
+                           {"/particles/frozen", "1", "1 for an immobilized particle (rough base), else 0"},
+                           {"/contacts/i", "1", "id of the particle the forces act on"},
+                           {"/contacts/j", "1", "id of the partner; -1 the side wall, -2 the base"},
+                           {"/contacts/force_normal", "m g", "normal force on i"},
+                           {"/contacts/force_tangential", "m g", "tangential (friction) force on i"},
+                           {"/contacts/point", "d", "contact point"},
+                           {"/contacts/shear", "d", "tangential elastic displacement s (history of the contact)"},
+                       });
 }
 }  // namespace
 
@@ -199,8 +199,8 @@ Snapshot read_snapshot(const std::string& path) {
   p.diameter = f.read<double>("/particles/diameter");
   p.mass = f.read<double>("/particles/mass");
   auto frozen = f.read<uint8_t>("/particles/frozen");
-  if (p.position.size() != n || p.velocity.size() != n || p.angular_velocity.size() != n ||
-      p.diameter.size() != n || p.mass.size() != n || frozen.size() != n)
+  if (p.position.size() != n || p.velocity.size() != n || p.angular_velocity.size() != n || p.diameter.size() != n ||
+      p.mass.size() != n || frozen.size() != n)
     throw InputError(path + ": particle datasets have different lengths");
   if (std::any_of(frozen.begin(), frozen.end(), [](uint8_t v) { return v != 0; })) {
     p.enable_frozen();
@@ -254,19 +254,21 @@ void write_xdmf(const std::string& h5_path, const Snapshot& s) {
   const std::string h5 = fs::path(h5_path).filename().string();
   const size_t n = s.particles.size();
   std::string x;
-  x += "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n <Domain>\n  <Grid Name=\"particles\" GridType=\"Uniform\">\n";
+  x +=
+      "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n <Domain>\n  <Grid Name=\"particles\" GridType=\"Uniform\">\n";
   x += "   <Time Value=\"" + std::to_string(s.time) + "\"/>\n";
   x += "   <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" + std::to_string(n) + "\"/>\n";
   x += "   <Geometry GeometryType=\"XYZ\">\n    <DataItem Dimensions=\"" + std::to_string(n) +
-       " 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">" + h5 + ":/particles/position</DataItem>\n   </Geometry>\n";
+       " 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">" + h5 +
+       ":/particles/position</DataItem>\n   </Geometry>\n";
   // Appended piece by piece (GCC 12 warns, wrongly, on the chained temporaries).
   auto attr = [&](const char* name, const char* type, const char* dset, const char* number, int prec, int cols) {
     for (const std::string& piece :
-         {std::string("   <Attribute Name=\""), std::string(name), std::string("\" AttributeType=\""), std::string(type),
-          std::string("\" Center=\"Node\">\n    <DataItem Dimensions=\""), std::to_string(n),
-          cols > 1 ? std::string(" ").append(std::to_string(cols)) : std::string(), std::string("\" NumberType=\""), std::string(number),
-          std::string("\" Precision=\""), std::to_string(prec), std::string("\" Format=\"HDF\">"), h5, std::string(":"),
-          std::string(dset), std::string("</DataItem>\n   </Attribute>\n")})
+         {std::string("   <Attribute Name=\""), std::string(name), std::string("\" AttributeType=\""),
+          std::string(type), std::string("\" Center=\"Node\">\n    <DataItem Dimensions=\""), std::to_string(n),
+          cols > 1 ? std::string(" ").append(std::to_string(cols)) : std::string(), std::string("\" NumberType=\""),
+          std::string(number), std::string("\" Precision=\""), std::to_string(prec), std::string("\" Format=\"HDF\">"),
+          h5, std::string(":"), std::string(dset), std::string("</DataItem>\n   </Attribute>\n")})
       x += piece;
   };
   attr("id", "Scalar", "/particles/id", "Int", 8, 1);

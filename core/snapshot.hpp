@@ -38,8 +38,7 @@ class File;
 }
 // Written to a temporary name, flushed, then renamed: a reader never sees a partial file.
 // `extra` adds datasets of its own before the file is closed (trajectory frames).
-void write_snapshot(const std::string& path, const Snapshot& s,
-                    const std::function<void(h5::File&)>& extra = {});
+void write_snapshot(const std::string& path, const Snapshot& s, const std::function<void(h5::File&)>& extra = {});
 Snapshot read_snapshot(const std::string& path);
 // An XDMF file beside the snapshot (same name, .xdmf) so ParaView opens it directly.
 void write_xdmf(const std::string& h5_path, const Snapshot& s);

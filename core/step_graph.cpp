@@ -60,7 +60,8 @@ void StepGraph::compile() {
     for (size_t t : successors[s])
       if (--indegree[t] == 0) ready.emplace(stages_[t].name, t);
   }
-  if (order_names_.size() != stages_.size()) throw std::logic_error("step graph: the stages' dependencies form a cycle");
+  if (order_names_.size() != stages_.size())
+    throw std::logic_error("step graph: the stages' dependencies form a cycle");
 
   graph_ = std::make_unique<tbb::flow::graph>();
   start_ = std::make_unique<tbb::flow::broadcast_node<tbb::flow::continue_msg>>(*graph_);
@@ -84,7 +85,8 @@ void StepGraph::compile() {
 
 std::vector<std::pair<std::string, double>> StepGraph::stage_seconds() const {
   std::vector<std::pair<std::string, double>> out;
-  for (size_t s = 0; s < stages_.size(); ++s) out.emplace_back(stages_[s].name, s < seconds_.size() ? seconds_[s] : 0.0);
+  for (size_t s = 0; s < stages_.size(); ++s)
+    out.emplace_back(stages_[s].name, s < seconds_.size() ? seconds_[s] : 0.0);
   return out;
 }
 

@@ -51,11 +51,16 @@ std::optional<MeasureSpec> last_measure(const json& campaign) {
 
 std::string status_of_exit(int code) {
   switch (code) {
-    case 0: return "completed";
-    case 4: return "relax_time_limit";
-    case 2: return "invalid";
-    case 3: return "unstable";
-    default: return "failed";
+    case 0:
+      return "completed";
+    case 4:
+      return "relax_time_limit";
+    case 2:
+      return "invalid";
+    case 3:
+      return "unstable";
+    default:
+      return "failed";
   }
 }
 
@@ -144,8 +149,8 @@ class BatchRun {
     const json previous = read_json_or_null(dir_ / "batch.json");
     for (const auto& c : s_.cases) {
       write_file_atomically((dir_ / "cases" / (c.name + ".json")).string(), c.campaign.dump(2) + "\n");
-      json entry = {{"name", c.name}, {"group", c.group}, {"axes", c.axis_values}, {"status", "pending"},
-                    {"exit_code", nullptr}, {"attempts", 0}, {"wall_seconds", 0.0}};
+      json entry = {{"name", c.name},       {"group", c.group}, {"axes", c.axis_values}, {"status", "pending"},
+                    {"exit_code", nullptr}, {"attempts", 0},    {"wall_seconds", 0.0}};
       if (previous.is_object() && previous.contains("cases") && previous["cases"].is_array())
         for (const auto& p : previous["cases"])
           if (string_or(p, "name", "") == c.name) {
@@ -167,7 +172,8 @@ class BatchRun {
       write_file_atomically((dir_ / "logs" / (s_.cases[k].name + ".status.json")).string(), e.dump(2) + "\n");
       return;
     }
-    const json doc = {{"sweep", s_.name}, {"file", s_.file}, {"jobs", o_.jobs}, {"threads", o_.threads}, {"cases", status_}};
+    const json doc = {
+        {"sweep", s_.name}, {"file", s_.file}, {"jobs", o_.jobs}, {"threads", o_.threads}, {"cases", status_}};
     write_file_atomically((dir_ / "batch.json").string(), doc.dump(2) + "\n");
   }
 
@@ -247,7 +253,8 @@ void summarize_batch(const Sweep& sweep, const BatchOptions& options) {
       const fs::path snap = case_dir / "snapshots" / (measure->name + ".h5");
       if (fs::exists(snap)) {
         analysis::Options ao;
-        if (measure->keys.contains("bottom_exclusion")) ao.bottom_exclusion = measure->keys["bottom_exclusion"].get<double>();
+        if (measure->keys.contains("bottom_exclusion"))
+          ao.bottom_exclusion = measure->keys["bottom_exclusion"].get<double>();
         std::vector<Snapshot> snaps{read_snapshot(snap.string())};
         analysis::write_report(analysis::analyze(snaps, ao), snaps, report_dir.string(), options.plots);
       }

@@ -67,7 +67,8 @@ void read_contact(ObjectReader& r, CampaignConfig& c) {
   k.rolling_friction = r.number("rolling_friction", 0.0, "a rolling friction coefficient in [0, 1]",
                                 [](double v) { return v >= 0.0 && v <= 1.0; });
   if (k.has_rolling()) {
-    if (!k.has_friction()) r.fail("rolling_friction", "0 when mu = mu_wall = 0 (rolling needs sliding friction)", "a value > 0");
+    if (!k.has_friction())
+      r.fail("rolling_friction", "0 when mu = mu_wall = 0 (rolling needs sliding friction)", "a value > 0");
     k.rolling_stiffness = r.positive("rolling_stiffness", 2.25 * k.kn * k.rolling_friction * k.rolling_friction);
     k.rolling_damping = r.non_negative("rolling_damping", k.gamma_n);
   } else {
@@ -95,9 +96,11 @@ void read_container(ObjectReader& r, CampaignConfig& c) {
                           [](double v) { return v > 0.0 && v <= 1.0e6; });
   } else {
     for (const char* key : {"hopper_half_angle", "cone_top"})
-      if (r.has(key)) r.fail(key, std::string("no ") + key + " with shape \"cylinder\" (it needs \"hopper\")", "a value");
+      if (r.has(key))
+        r.fail(key, std::string("no ") + key + " with shape \"cylinder\" (it needs \"hopper\")", "a value");
   }
-  const double bottom_radius = s.hopper ? s.radius - s.cone_top * std::tan(s.hopper_half_angle * M_PI / 180.0) : s.radius;
+  const double bottom_radius =
+      s.hopper ? s.radius - s.cone_top * std::tan(s.hopper_half_angle * M_PI / 180.0) : s.radius;
   if (s.hopper && bottom_radius < d) {
     std::ostringstream found;
     found << "the cone reaches z = 0 with radius " << bottom_radius << " d (radius - cone_top tan(angle))";
@@ -212,7 +215,8 @@ CampaignConfig parse_campaign(const json& doc, const std::string& file) {
     std::ostringstream e;
     e << "a time step that resolves the contact (dt <= t_c/10; the largest safe dt for kn = " << c.contact.kn
       << ", gamma_n = " << c.contact.gamma_n << " and mass " << c.particle_mass() << " is " << safe << ")";
-    top.fail("timestep", e.str(), doc.contains("timestep") ? describe(doc.at("timestep")) : "the default " + std::to_string(c.timestep));
+    top.fail("timestep", e.str(),
+             doc.contains("timestep") ? describe(doc.at("timestep")) : "the default " + std::to_string(c.timestep));
   }
 
   if (top.has("checkpoint")) {

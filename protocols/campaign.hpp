@@ -21,7 +21,7 @@ struct ContainerSpec {
   bool hopper = false;             // shape "hopper": a cone below cone_top
   double hopper_half_angle = 0.0;  // degrees from the axis
   double cone_top = 0.0;
-  double outlet_diameter = 0.0;    // 0: no outlet
+  double outlet_diameter = 0.0;  // 0: no outlet
 
   // The lowest height above which the whole cross-section (radius R) is free: where
   // insertion regions may start (the top of a rough base, a hopper's cone_top).

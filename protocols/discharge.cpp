@@ -94,8 +94,10 @@ class DischargePhase : public Phase {
     r.extra["rate_fit_window"] = {fit.from_time, fit.to_time};
     r.extra["csv"] = "discharge.csv";
     auto write = [&] { write_file_atomically((std::filesystem::path(ctx.out_dir) / "discharge.csv").string(), csv()); };
-    if (ctx.sim.domain()) ctx.sim.domain()->on_root(write);
-    else write();
+    if (ctx.sim.domain())
+      ctx.sim.domain()->on_root(write);
+    else
+      write();
   }
 
   std::string csv() const {
@@ -149,8 +151,9 @@ std::shared_ptr<Phase> make_discharge_phase(ObjectReader& in, const CampaignConf
   if (c.gravity <= 0.0) in.fail_here("a discharge needs gravity > 0");
   DischargePhase::Params p;
   p.time = read_duration(in, "time", std::nullopt, c);
-  p.sample_interval = in.number("sample_interval", 1.0, "a time in tau of at least 100 time steps, at most the phase's time",
-                                [&](double v) { return v >= 100.0 * c.timestep && v <= p.time; });
+  p.sample_interval =
+      in.number("sample_interval", 1.0, "a time in tau of at least 100 time steps, at most the phase's time",
+                [&](double v) { return v >= 100.0 * c.timestep && v <= p.time; });
   p.remove_below = -c.diameter;
   p.particle_mass = c.particle_mass();
   in.finish({"type"});

@@ -10,8 +10,8 @@
 namespace granpack {
 
 struct CylinderRegion {
-  double radius;     // of the centres
-  double zlo, zhi;   // of the centres
+  double radius;    // of the centres
+  double zlo, zhi;  // of the centres
   double volume() const { return 3.14159265358979323846 * radius * radius * (zhi - zlo); }
 };
 

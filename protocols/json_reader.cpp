@@ -43,12 +43,18 @@ std::string did_you_mean(const std::string& word, const std::vector<std::string>
 
 std::string describe(const json& v) {
   switch (v.type()) {
-    case json::value_t::null: return "null";
-    case json::value_t::boolean: return std::string("the boolean ") + (v.get<bool>() ? "true" : "false");
-    case json::value_t::string: return "the string " + v.dump();
-    case json::value_t::object: return "an object";
-    case json::value_t::array: return "an array";
-    default: return "the number " + v.dump();
+    case json::value_t::null:
+      return "null";
+    case json::value_t::boolean:
+      return std::string("the boolean ") + (v.get<bool>() ? "true" : "false");
+    case json::value_t::string:
+      return "the string " + v.dump();
+    case json::value_t::object:
+      return "an object";
+    case json::value_t::array:
+      return "an array";
+    default:
+      return "the number " + v.dump();
   }
 }
 
@@ -96,9 +102,10 @@ int64_t ObjectReader::integer(const std::string& key, std::optional<int64_t> fal
                               int64_t max_value) {
   known_.push_back(key);
   used_.insert(key);
-  const std::string expected = max_value == std::numeric_limits<int64_t>::max()
-                                   ? "an integer >= " + std::to_string(min_value)
-                                   : "an integer in [" + std::to_string(min_value) + ", " + std::to_string(max_value) + "]";
+  const std::string expected =
+      max_value == std::numeric_limits<int64_t>::max()
+          ? "an integer >= " + std::to_string(min_value)
+          : "an integer in [" + std::to_string(min_value) + ", " + std::to_string(max_value) + "]";
   int64_t v;
   if (!value_.contains(key)) {
     if (!fallback) fail(key, expected, "nothing (the key is required)");
@@ -107,10 +114,12 @@ int64_t ObjectReader::integer(const std::string& key, std::optional<int64_t> fal
     const json& j = value_.at(key);
     if (j.is_number_unsigned() && j.get<uint64_t>() > static_cast<uint64_t>(std::numeric_limits<int64_t>::max()))
       fail(key, expected, describe(j));
-    if (j.is_number_integer()) v = j.get<int64_t>();
+    if (j.is_number_integer())
+      v = j.get<int64_t>();
     else if (j.is_number_float() && std::floor(j.get<double>()) == j.get<double>() && std::fabs(j.get<double>()) < 9e15)
       v = static_cast<int64_t>(j.get<double>());
-    else fail(key, expected, describe(j));
+    else
+      fail(key, expected, describe(j));
     if (v < min_value || v > max_value) fail(key, expected, describe(j));
   }
   filled_[key] = v;
@@ -193,8 +202,10 @@ json parse_json_text(const std::string& text, const std::string& file) {
       case json::parse_event_t::object_start:
       case json::parse_event_t::array_start:
         if (depth >= kMaxJsonDepth) problem = "nested deeper than " + std::to_string(kMaxJsonDepth) + " levels";
-        if (event == json::parse_event_t::object_start) keys.emplace_back();
-        else keys.emplace_back(std::set<std::string>{"\x01array"});
+        if (event == json::parse_event_t::object_start)
+          keys.emplace_back();
+        else
+          keys.emplace_back(std::set<std::string>{"\x01array"});
         break;
       case json::parse_event_t::object_end:
       case json::parse_event_t::array_end:

@@ -69,11 +69,11 @@ std::string describe(const json& v);
 
 // Limits on what a JSON input file may be (docs/FORMATS.md, "Limits").
 inline constexpr size_t kMaxJsonBytes = 64u << 20;  // 64 MiB: a campaign or sweep is a few KiB
-inline constexpr int kMaxJsonDepth = 64;             // nesting of objects and arrays
+inline constexpr int kMaxJsonDepth = 64;            // nesting of objects and arrays
 
-// Parses a campaign or sweep file's text, JSON with comments (// and /* */): refuses (InputError naming the file) what is
-// larger than kMaxJsonBytes, nested deeper than kMaxJsonDepth, holds an object with the
-// same key twice, or is not JSON (numbers beyond double's range included).
+// Parses a campaign or sweep file's text, JSON with comments (// and /* */): refuses (InputError naming the file) what
+// is larger than kMaxJsonBytes, nested deeper than kMaxJsonDepth, holds an object with the same key twice, or is not
+// JSON (numbers beyond double's range included).
 json parse_json_text(const std::string& text, const std::string& file);
 
 // j[key] when j is an object holding a string there, otherwise fallback: for documents

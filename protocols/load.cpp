@@ -88,7 +88,8 @@ std::shared_ptr<Phase> make_load_phase(ObjectReader& in, const CampaignConfig& c
   std::filesystem::path resolved(file);
   if (resolved.is_relative()) resolved = std::filesystem::path(c.file).parent_path() / resolved;
   if (!std::filesystem::exists(resolved))
-    in.fail("file", "an existing LAMMPS data file or granpack snapshot", "\"" + file + "\" (no such file: " + resolved.string() + ")");
+    in.fail("file", "an existing LAMMPS data file or granpack snapshot",
+            "\"" + file + "\" (no such file: " + resolved.string() + ")");
   // The written campaign (campaign.json in the output folder) must find the file too.
   in.record("file", std::filesystem::absolute(resolved).lexically_normal().string());
   in.finish({"type"});

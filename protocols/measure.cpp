@@ -22,8 +22,10 @@ class MeasurePhase : public Phase {
     if (!ctx.sim.is_set_up()) ctx.sim.setup();
     const Snapshot snap = take_snapshot(ctx.sim, ctx.campaign.filled.dump(), name_);  // gathered to rank 0
     // Rank 0 writes and analyzes; every rank learns whether that worked.
-    if (ctx.sim.domain()) ctx.sim.domain()->on_root([&] { write_and_analyze(ctx, snap); });
-    else write_and_analyze(ctx, snap);
+    if (ctx.sim.domain())
+      ctx.sim.domain()->on_root([&] { write_and_analyze(ctx, snap); });
+    else
+      write_and_analyze(ctx, snap);
   }
   void write_and_analyze(PhaseContext& ctx, const Snapshot& snap) {
     namespace fs = std::filesystem;

@@ -47,8 +47,9 @@ class PourPhase : public Phase {
     const CylinderRegion region{p_.radius, top - p_.thickness, top};
     const CounterRandom rng(p_.seed, RandomPurpose::pour);
     const uint64_t group_key = (static_cast<uint64_t>(p_.phase_index) << 40) | static_cast<uint64_t>(group_);
-    auto spots = place_random(ctx.sim.particles_between(region.zlo - 2.0 * p_.diameter, region.zhi + 2.0 * p_.diameter), region, static_cast<size_t>(want), p_.diameter, rng, group_key,
-                              static_cast<size_t>(100 * want + 100));
+    auto spots =
+        place_random(ctx.sim.particles_between(region.zlo - 2.0 * p_.diameter, region.zhi + 2.0 * p_.diameter), region,
+                     static_cast<size_t>(want), p_.diameter, rng, group_key, static_cast<size_t>(100 * want + 100));
     std::vector<ParticleStore::NewParticle> added;
     int64_t next_id = ctx.sim.global_max_id() + 1;
     for (const Vec3& x : spots) {
@@ -102,9 +103,8 @@ class PourPhase : public Phase {
   }
 
   json save() const override {
-    return {{"start_step", start_step_}, {"group", group_},       {"inserted", inserted_},
-            {"deficit", deficit_},       {"short", short_groups_}, {"empty", empty_groups_},
-            {"stalled", stalled_}};
+    return {{"start_step", start_step_}, {"group", group_},        {"inserted", inserted_}, {"deficit", deficit_},
+            {"short", short_groups_},    {"empty", empty_groups_}, {"stalled", stalled_}};
   }
   void restore(const json& j) override {
     start_step_ = j.at("start_step");
@@ -133,7 +133,8 @@ std::shared_ptr<Phase> make_pour_phase(ObjectReader& in, const CampaignConfig& c
   p.height = in.number("height", std::nullopt, "a number in (0, 1e6]", [](double v) { return v > 0.0 && v <= 1e6; });
   p.fill_fraction = in.number("fill_fraction", 0.13, "a number in (0, 0.64) (random close packing is 0.64)",
                               [](double v) { return v > 0.0 && v < 0.64; });
-  p.thickness = in.number("thickness", 1.0, "a number >= the particle diameter", [&](double v) { return v >= c.diameter; });
+  p.thickness =
+      in.number("thickness", 1.0, "a number >= the particle diameter", [&](double v) { return v >= c.diameter; });
   p.interval = in.number("interval", std::sqrt(2.0), "a time in tau of at least one time step and at most 1e6",
                          [&](double v) { return v >= c.timestep && v <= 1e6; });
   p.rise_velocity = in.number("rise_velocity", 0.15, "a number in [0, 1000] (d/tau)",

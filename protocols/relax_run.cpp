@@ -10,7 +10,8 @@ namespace {
 
 class RelaxPhase : public Phase {
  public:
-  RelaxPhase(double threshold, double max_time, double drag) : threshold_(threshold), max_time_(max_time), drag_(drag) {}
+  RelaxPhase(double threshold, double max_time, double drag)
+      : threshold_(threshold), max_time_(max_time), drag_(drag) {}
   std::string type() const override { return "relax"; }
   double drag() const override { return drag_; }
   bool reads_kinetic_energy_each_step() const override { return true; }

@@ -12,11 +12,11 @@ namespace granpack {
 
 namespace {
 constexpr double kPi = 3.14159265358979323846;
-constexpr double kSettleDrag = 0.5;           // b: terminal speed g/b = 2 d/tau, little bouncing
-constexpr double kSettledKe = 1.0e-3;         // per particle (speeds ~0.04 d/tau): the layout is set
-constexpr double kMaxSettleTime = 10.0;       // tau; the column falls in ~5 at the terminal speed
-constexpr double kPlacedFraction = 0.35;      // of the loose column the spheres start in
-constexpr double kPackedFraction = 0.60;      // what the settled layer is expected to reach
+constexpr double kSettleDrag = 0.5;       // b: terminal speed g/b = 2 d/tau, little bouncing
+constexpr double kSettledKe = 1.0e-3;     // per particle (speeds ~0.04 d/tau): the layout is set
+constexpr double kMaxSettleTime = 10.0;   // tau; the column falls in ~5 at the terminal speed
+constexpr double kPlacedFraction = 0.35;  // of the loose column the spheres start in
+constexpr double kPackedFraction = 0.60;  // what the settled layer is expected to reach
 }  // namespace
 
 std::vector<ParticleStore::NewParticle> settle_rough_layer(const CampaignConfig& c) {

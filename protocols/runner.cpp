@@ -43,7 +43,9 @@ int64_t peak_rss_bytes() {
 class Runner {
  public:
   Runner(const CampaignConfig& c, const RunOptions& o)
-      : c_(c), o_(o), sim_(c.scene(), ParticleStore{}, o.domain),
+      : c_(c),
+        o_(o),
+        sim_(c.scene(), ParticleStore{}, o.domain),
         root_(!o.domain || o.domain->rank() == 0),
         store_((fs::path(o.out_dir) / "checkpoints").string(), static_cast<int>(c.checkpoint_keep)),
         trajectory_(o.out_dir, c.trajectory_every) {
@@ -69,10 +71,11 @@ class Runner {
       const bool found = o_.domain ? o_.domain->broadcast(ck.has_value()) : ck.has_value();
       if (found) {
         // The same campaign, even when written by a version with fewer keys (filled alike).
-        const bool foreign = root_ && ck->meta.campaign != c_.filled.dump() &&
-                             !same_campaign(json::parse(ck->meta.campaign), c_.filled);
+        const bool foreign =
+            root_ && ck->meta.campaign != c_.filled.dump() && !same_campaign(json::parse(ck->meta.campaign), c_.filled);
         if (o_.domain ? o_.domain->broadcast(foreign) : foreign)
-          throw InputError(o_.out_dir + ": its checkpoints belong to a different campaign (or one with other "
+          throw InputError(o_.out_dir +
+                           ": its checkpoints belong to a different campaign (or one with other "
                            "settings); resume with the campaign that wrote them");
         if (!root_) ck.emplace();
         if (o_.domain && o_.domain->parallel()) share_checkpoint(*ck);
@@ -103,8 +106,8 @@ class Runner {
       on_root([&] { trajectory_.start_fresh(); });
       if (c_.container && c_.container->rough) {
         sim_.insert(settle_rough_layer(c_));
-        note("rough base: " + std::to_string(sim_.global_particle_count()) + " frozen particles up to z = " +
-             std::to_string(c_.container->rough_height));
+        note("rough base: " + std::to_string(sim_.global_particle_count()) +
+             " frozen particles up to z = " + std::to_string(c_.container->rough_height));
       }
     }
     on_root([&] {
@@ -189,8 +192,10 @@ class Runner {
 
   // Rank 0's file work, its outcome agreed by every rank (a failure stops them all).
   void on_root(const std::function<void()>& f) const {
-    if (o_.domain) o_.domain->on_root(f);
-    else f();
+    if (o_.domain)
+      o_.domain->on_root(f);
+    else
+      f();
   }
 
   // Every rank takes part in gathering the frame; rank 0 writes it once the checkpoint
@@ -203,9 +208,7 @@ class Runner {
     });
   }
 
-  double wall_seconds() const {
-    return wall_before_ + std::chrono::duration<double>(Clock::now() - start_).count();
-  }
+  double wall_seconds() const { return wall_before_ + std::chrono::duration<double>(Clock::now() - start_).count(); }
 
   void note(const std::string& m) {
     notes_.push_back(m);
@@ -222,7 +225,8 @@ class Runner {
     bool outlet_open = false;  // opened by this phase or one before it
     for (size_t k = 0; k <= index; ++k) outlet_open = outlet_open || c_.phases[k]->opens_outlet();
     sim_.set_outlet_open(outlet_open);
-    if (progress) ph.restore(*progress);
+    if (progress)
+      ph.restore(*progress);
     else {
       store_.drain();  // the writer is the only thread on HDF5 while it runs
       ph.begin(ctx);
@@ -294,8 +298,7 @@ class Runner {
                        {"initial", e.initial},
                        {"removed", e.removed},
                        {"residual", e.residual}};
-    entry["errors"] = {{"max_overlap_over_d", entry["max_overlap"]},
-                       {"energy_balance_residual", e.relative_residual}};
+    entry["errors"] = {{"max_overlap_over_d", entry["max_overlap"]}, {"energy_balance_residual", e.relative_residual}};
     if (result.extra.contains("force_balance"))
       entry["errors"]["force_balance_residual"] = result.extra["force_balance"]["residual"];
     for (auto it = result.extra.begin(); it != result.extra.end(); ++it) entry[it.key()] = it.value();
@@ -328,9 +331,15 @@ class Runner {
     auto& st = ck.state;
     std::string scalars;
     if (root_)
-      scalars = json{{"step", st.step}, {"drag", st.drag}, {"max_overlap", st.max_overlap}, {"set_up", st.set_up},
-                     {"kinetic_start", st.energy.kinetic_start}, {"elastic_start", st.energy.elastic_start},
-                     {"started", st.energy.started}, {"frozen", st.particles.has_frozen()}, {"phase_index", m.phase_index}}
+      scalars = json{{"step", st.step},
+                     {"drag", st.drag},
+                     {"max_overlap", st.max_overlap},
+                     {"set_up", st.set_up},
+                     {"kinetic_start", st.energy.kinetic_start},
+                     {"elastic_start", st.energy.elastic_start},
+                     {"started", st.energy.started},
+                     {"frozen", st.particles.has_frozen()},
+                     {"phase_index", m.phase_index}}
                     .dump(-1, ' ', false, json::error_handler_t::strict);
     for (std::string* t : {&scalars, &m.phase_progress, &m.runner_state, &m.campaign}) o_.domain->broadcast(*t);
     if (root_) return;
@@ -397,7 +406,8 @@ class Runner {
     std::optional<int64_t> step = store_.newest_written_step();
     if (resumed_from_) step = std::max(step.value_or(*resumed_from_), *resumed_from_);
     if (!step) return "no checkpoint was written: a new run starts from the beginning";
-    return "the checkpoint at step " + std::to_string(*step) + " in " + store_.dir() + " is kept: `--resume` continues from it";
+    return "the checkpoint at step " + std::to_string(*step) + " in " + store_.dir() +
+           " is kept: `--resume` continues from it";
   }
 
   // Collective under MPI (every rank calls it at the same steps); rank 0 writes.
@@ -454,8 +464,8 @@ class Runner {
     const double wall = wall_seconds();
     const std::string left = time_left_text(ph, ctx, start_step);
     std::ostringstream s;
-    s << "\r[" << phase_index_ + 1 << "/" << c_.phases.size() << " " << ph.label() << "] step "
-      << sim_.step_count() << "  " << ph.progress(ctx);
+    s << "\r[" << phase_index_ + 1 << "/" << c_.phases.size() << " " << ph.label() << "] step " << sim_.step_count()
+      << "  " << ph.progress(ctx);
     const double steps_done = static_cast<double>(sim_.step_count() - start_step);
     const double rate = steps_done / std::max(1e-9, wall - phase_wall_start());
     s << "  " << static_cast<long>(rate) << " steps/s";
@@ -496,14 +506,18 @@ class Runner {
   }
 
   double phase_wall_start() const {
-    return current_entry_.is_object() && current_entry_.contains("wall_at_start") ? current_entry_["wall_at_start"].get<double>() : 0.0;
+    return current_entry_.is_object() && current_entry_.contains("wall_at_start")
+               ? current_entry_["wall_at_start"].get<double>()
+               : 0.0;
   }
 
   // Collective under MPI (every rank calls it at the same points); rank 0 writes.
   void write_summary_even_when_full(bool collective) {
     const json over_ranks = collective && sim_.parallel() ? stage_seconds_over_ranks() : json();
     // Not through on_root: the run is stopping with this error already, whatever the disk says.
-    if (root_) write_small_file_even_when_full((fs::path(o_.out_dir) / "summary.json").string(), summary_text(false, over_ranks));
+    if (root_)
+      write_small_file_even_when_full((fs::path(o_.out_dir) / "summary.json").string(),
+                                      summary_text(false, over_ranks));
   }
 
   void write_summary(bool final) {
@@ -520,7 +534,8 @@ class Runner {
     for (const auto& [name, sec] : mine) names += name + "\n";
     d.broadcast(names);
     std::vector<std::string> list;
-    for (size_t a = 0, b; (b = names.find('\n', a)) != std::string::npos; a = b + 1) list.push_back(names.substr(a, b - a));
+    for (size_t a = 0, b; (b = names.find('\n', a)) != std::string::npos; a = b + 1)
+      list.push_back(names.substr(a, b - a));
     const std::map<std::string, double> seconds(mine.begin(), mine.end());
     const int n = static_cast<int>(list.size());
     std::vector<double> hi(n, 0.0), neg_lo(n, 0.0), total(n, 0.0);
@@ -538,7 +553,8 @@ class Runner {
   }
 
   void write_summary_file(bool final, const json& stage_seconds_over_ranks) {
-    write_file_atomically((fs::path(o_.out_dir) / "summary.json").string(), summary_text(final, stage_seconds_over_ranks));
+    write_file_atomically((fs::path(o_.out_dir) / "summary.json").string(),
+                          summary_text(final, stage_seconds_over_ranks));
   }
 
   std::string summary_text(bool final, const json& stage_seconds_over_ranks) {

@@ -11,7 +11,7 @@ namespace granpack {
 struct RunOptions {
   std::string out_dir;
   bool resume = false;
-  bool progress_line = false;  // a live line on a terminal
+  bool progress_line = false;           // a live line on a terminal
   double progress_every_seconds = 0.0;  // > 0: a plain progress line this often (output not a terminal)
   int threads = 1;
   Domain* domain = nullptr;  // MPI ranks; null or one rank: this process does everything

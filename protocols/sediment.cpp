@@ -36,8 +36,9 @@ class SedimentPhase : public Phase {
     const CylinderRegion region{p_.radius, p_.bottom, cloud_top()};
     const CounterRandom place_rng(p_.seed, RandomPurpose::sediment);
     const CounterRandom vel_rng(p_.seed, RandomPurpose::velocity);
-    auto spots = place_random(ctx.sim.particles_between(region.zlo - 2.0 * p_.diameter, region.zhi + 2.0 * p_.diameter), region, static_cast<size_t>(p_.count), p_.diameter, place_rng,
-                              p_.phase_index, static_cast<size_t>(50 * p_.count + 1000));
+    auto spots = place_random(ctx.sim.particles_between(region.zlo - 2.0 * p_.diameter, region.zhi + 2.0 * p_.diameter),
+                              region, static_cast<size_t>(p_.count), p_.diameter, place_rng, p_.phase_index,
+                              static_cast<size_t>(50 * p_.count + 1000));
     std::vector<ParticleStore::NewParticle> added;
     int64_t next_id = ctx.sim.global_max_id() + 1;
     for (size_t k = 0; k < spots.size(); ++k) {
@@ -99,8 +100,8 @@ std::shared_ptr<Phase> make_sediment_phase(ObjectReader& in, const CampaignConfi
                            std::to_string(base + c.diameter) + ") and <= 1e6",
                        [&](double v) { return v > base + c.diameter && v <= 1e6; });
   p.drag = read_drag(in, "drag", 0.0, c);
-  p.spread = in.number("velocity_spread", 10.0, "a number in [0, 1e4] (d/tau)",
-                       [](double v) { return v >= 0.0 && v <= 1e4; });
+  p.spread =
+      in.number("velocity_spread", 10.0, "a number in [0, 1e4] (d/tau)", [](double v) { return v >= 0.0 && v <= 1e4; });
   p.diameter = c.diameter;
   p.mass = c.particle_mass();
   p.radius = c.container->radius - c.diameter;

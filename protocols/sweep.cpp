@@ -79,7 +79,9 @@ std::string join_name(const std::string& base, const std::vector<std::string>& p
 }
 
 // Checks one case as a campaign; the message says which case of which sweep it was.
-void check_case(const SweepCase& c, const std::string& file) { parse_campaign(c.campaign, file + " (case " + c.name + ")"); }
+void check_case(const SweepCase& c, const std::string& file) {
+  parse_campaign(c.campaign, file + " (case " + c.name + ")");
+}
 
 // "p1-r5-seed2" -> "p1-r5": the name of the group a seeded campaign of a folder belongs to.
 std::string without_seed_suffix(const std::string& name) {
@@ -94,8 +96,8 @@ void absolute_load_files(json& campaign, const fs::path& folder) {
   if (!campaign.contains("phases") || !campaign["phases"].is_array()) return;
   for (auto& ph : campaign["phases"])
     // Not yet checked as a campaign: any key may hold any type (found by fuzzing).
-    if (ph.is_object() && ph.contains("type") && ph["type"] == "load" && ph.contains("file") && ph["file"].is_string() &&
-        fs::path(ph["file"].get<std::string>()).is_relative())
+    if (ph.is_object() && ph.contains("type") && ph["type"] == "load" && ph.contains("file") &&
+        ph["file"].is_string() && fs::path(ph["file"].get<std::string>()).is_relative())
       ph["file"] = fs::absolute(folder / ph["file"].get<std::string>()).lexically_normal().string();
 }
 
@@ -103,7 +105,8 @@ void absolute_load_files(json& campaign, const fs::path& folder) {
 // (the case is checked as a campaign only after this; found by fuzzing).
 void set_output_dir(json& campaign, const std::string& dir, const std::string& file) {
   if (campaign.contains("output") && !campaign["output"].is_object())
-    throw InputError(file + ": /output: expected an object (the output settings), found " + describe(campaign["output"]));
+    throw InputError(file + ": /output: expected an object (the output settings), found " +
+                     describe(campaign["output"]));
   campaign["output"]["dir"] = dir;
 }
 
@@ -149,7 +152,7 @@ Sweep parse_sweep(const json& doc, const std::string& file, const std::string& b
   const json& b = top.raw("base");
   if (b.is_string()) {
     const fs::path p = fs::path(b.get<std::string>()).is_absolute() ? fs::path(b.get<std::string>())
-                                                                     : fs::path(base_dir) / b.get<std::string>();
+                                                                    : fs::path(base_dir) / b.get<std::string>();
     base = read_json_file(p.string());
   } else if (b.is_object()) {
     base = b;
@@ -157,14 +160,16 @@ Sweep parse_sweep(const json& doc, const std::string& file, const std::string& b
     top.fail("base", "a campaign file name or a campaign object", describe(b));
   }
   if (!base.is_object()) top.fail("base", "a campaign (a JSON object)", describe(base));
-  absolute_load_files(base, b.is_string() ? (fs::path(base_dir) / b.get<std::string>()).parent_path() : fs::path(base_dir));
-  const std::string base_name = base.contains("name") && base["name"].is_string() ? base["name"].get<std::string>()
-                                                                                 : s.name;
+  absolute_load_files(base,
+                      b.is_string() ? (fs::path(base_dir) / b.get<std::string>()).parent_path() : fs::path(base_dir));
+  const std::string base_name =
+      base.contains("name") && base["name"].is_string() ? base["name"].get<std::string>() : s.name;
 
   top.mark_used("axes");
   if (!top.has("axes")) top.fail("axes", "an object of key paths and value lists", "nothing (the key is required)");
   const json& axes = top.raw("axes");
-  if (!axes.is_object() || axes.empty()) top.fail("axes", "a non-empty object of key paths and value lists", describe(axes));
+  if (!axes.is_object() || axes.empty())
+    top.fail("axes", "a non-empty object of key paths and value lists", describe(axes));
   std::vector<const json*> values;
   size_t total = 1;
   for (const auto& [key, list] : axes.items()) {
@@ -206,8 +211,8 @@ Sweep parse_sweep(const json& doc, const std::string& file, const std::string& b
       try {
         set_by_path(c.campaign, s.axes[a], v);
       } catch (const std::invalid_argument& e) {
-        throw InputError(file + ": /axes/" + s.axes[a] + ": the key path cannot be set in the base campaign: " +
-                         e.what());
+        throw InputError(file + ": /axes/" + s.axes[a] +
+                         ": the key path cannot be set in the base campaign: " + e.what());
       }
       c.axis_values[s.axes[a]] = v;
       const std::string part = plain(labels[a] + value_label(v, pick[a]));

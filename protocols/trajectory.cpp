@@ -39,8 +39,8 @@ ContactLines contact_lines(const Snapshot& s) {
   return l;
 }
 
-std::string data_item(const std::string& file, const std::string& dataset, const std::string& dims,
-                      const char* number, int precision) {
+std::string data_item(const std::string& file, const std::string& dataset, const std::string& dims, const char* number,
+                      int precision) {
   return "<DataItem Dimensions=\"" + dims + "\" NumberType=\"" + number + "\" Precision=\"" +
          std::to_string(precision) + "\" Format=\"HDF\">" + file + ":" + dataset + "</DataItem>";
 }

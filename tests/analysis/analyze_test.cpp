@@ -110,9 +110,8 @@ TEST(Analyze, ReportHasTheInterfaceKeys) {
   o.bottom_exclusion = 5.0;
   const auto r = analyze({s}, o);
   for (const char* k : {"particles", "height", "phi_bulk", "phi_core", "phi_section", "phi_radial", "wall_decay_length",
-                        "phi_vertical",
-                        "coordination_core", "coordination_core_no_rattlers", "stress_zz", "force_balance", "fits",
-                        "force_distributions", "zeta"})
+                        "phi_vertical", "coordination_core", "coordination_core_no_rattlers", "stress_zz",
+                        "force_balance", "fits", "force_distributions", "zeta"})
     EXPECT_TRUE(r.contains(k)) << k;
   for (const char* k : {"janssen", "modified_janssen", "vanel_clement", "saturation_depth_over_R"})
     EXPECT_TRUE(r["fits"].contains(k)) << k;

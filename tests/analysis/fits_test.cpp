@@ -99,9 +99,7 @@ TEST(Fits, VanelClementDepthStaysNonNegative) {
   EXPECT_TRUE(std::isfinite(fit.l.error));
 }
 
-TEST(Fits, Chi2DefinitionOfTheSpec) {
-  EXPECT_DOUBLE_EQ(chi2({1, 2, 3}, {1, 2, 5}), 4.0 / 2.0);
-}
+TEST(Fits, Chi2DefinitionOfTheSpec) { EXPECT_DOUBLE_EQ(chi2({1, 2, 3}, {1, 2, 5}), 4.0 / 2.0); }
 
 }  // namespace
 }  // namespace granpack::analysis

@@ -31,8 +31,11 @@ TEST(SphereCylinder, AxisCentredSphereMatchesTheClosedForm) {
 TEST(SphereCylinder, OffAxisAgainstMonteCarlo) {
   std::mt19937_64 gen(11);
   std::uniform_real_distribution<double> u(-0.5, 0.5);
-  struct Case { double rho, r, z1, z2; };
-  for (const Case& c : {Case{4.7, 5.0, -1, 1}, Case{4.9, 5.0, -0.2, 0.3}, Case{0.3, 0.4, -1, 1}, Case{2.0, 2.2, 0.1, 1}}) {
+  struct Case {
+    double rho, r, z1, z2;
+  };
+  for (const Case& c :
+       {Case{4.7, 5.0, -1, 1}, Case{4.9, 5.0, -0.2, 0.3}, Case{0.3, 0.4, -1, 1}, Case{2.0, 2.2, 0.1, 1}}) {
     const int n = 2000000;
     int inside = 0, in_ball = 0;
     for (int k = 0; k < n; ++k) {
@@ -43,9 +46,9 @@ TEST(SphereCylinder, OffAxisAgainstMonteCarlo) {
     }
     const double ball = 4.0 / 3.0 * M_PI * 0.125;
     const double mc = ball * inside / in_ball;
-    const double sigma = ball * std::sqrt(std::max(1.0, static_cast<double>(inside)) * (1 - double(inside) / in_ball)) / in_ball;
-    EXPECT_NEAR(sphere_cylinder_volume(0.5, c.rho, 0.0, c.r, c.z1, c.z2), mc, 5 * sigma + 1e-12)
-        << c.rho << " " << c.r;
+    const double sigma =
+        ball * std::sqrt(std::max(1.0, static_cast<double>(inside)) * (1 - double(inside) / in_ball)) / in_ball;
+    EXPECT_NEAR(sphere_cylinder_volume(0.5, c.rho, 0.0, c.r, c.z1, c.z2), mc, 5 * sigma + 1e-12) << c.rho << " " << c.r;
   }
 }
 

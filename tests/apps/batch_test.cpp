@@ -68,14 +68,15 @@ TEST(Batch, KilledAndStartedAgainItEndsWithTheUninterruptedSnapshots) {
     std::error_code ec;
     for (const auto& e : fs::directory_iterator(cut, ec)) {
       if (!fs::exists(e.path() / "campaign.json")) continue;
-      if (fs::exists(e.path() / "snapshots" / "final.h5")) ++done;
-      else if (fs::exists(e.path() / "checkpoints" / "manifest.json")) mid_run = true;
+      if (fs::exists(e.path() / "snapshots" / "final.h5"))
+        ++done;
+      else if (fs::exists(e.path() / "checkpoints" / "manifest.json"))
+        mid_run = true;
     }
     return done >= 2 && mid_run;
   };
-  const auto killed =
-      test::run_granpack_killed_when({"batch", sweep, "--out", cut, "--jobs", "2", "--threads", "1"},
-                                     some_cases_done_and_one_mid_run);
+  const auto killed = test::run_granpack_killed_when({"batch", sweep, "--out", cut, "--jobs", "2", "--threads", "1"},
+                                                     some_cases_done_and_one_mid_run);
   ASSERT_EQ(killed.status, -SIGKILL) << killed.output;
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   EXPECT_EQ(orphans_writing_into(cut), 0) << "cases outlived their batch";

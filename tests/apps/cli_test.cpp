@@ -112,8 +112,8 @@ TEST(Cli, VersionAndSetOverridesRecordedInTheOutputs) {
   const auto c = write("set.json", R"({"name":"set","container":{"radius":3.0},"phases":[
     {"type":"pour","mode":"fixed","count":20,"height":10.0,"fill_fraction":0.3},
     {"type":"measure","name":"final","plots":"none"}],"checkpoint":{"every_steps":0}})");
-  const auto r = test::run_granpack({"run", c, "--out", out, "--set", "contact.mu_wall=2.0", "--set", "seed=3",
-                                     "--set", "phases.0.count=25"});
+  const auto r = test::run_granpack(
+      {"run", c, "--out", out, "--set", "contact.mu_wall=2.0", "--set", "seed=3", "--set", "phases.0.count=25"});
   ASSERT_EQ(r.status, 0) << r.output;
   std::ifstream in(out + "/campaign.json");
   const auto written = nlohmann::json::parse(in);
@@ -169,12 +169,11 @@ TEST(Cli, UnstableRunExitsThreeAndKeepsItsLastGoodCheckpoint) {
   const auto r = test::run_granpack({"run", c, "--out", out});
   EXPECT_EQ(r.status, 3) << r.output;
   EXPECT_NE(r.output.find("unstable"), std::string::npos) << r.output;
-  const auto ck = test::run_granpack({"info", out + "/checkpoints/" +
-                                                  [&] {
-                                                    for (auto& e : fs::directory_iterator(out + "/checkpoints"))
-                                                      if (e.path().extension() == ".h5") return e.path().filename().string();
-                                                    return std::string("none");
-                                                  }()});
+  const auto ck = test::run_granpack({"info", out + "/checkpoints/" + [&] {
+                                        for (auto& e : fs::directory_iterator(out + "/checkpoints"))
+                                          if (e.path().extension() == ".h5") return e.path().filename().string();
+                                        return std::string("none");
+                                      }()});
   EXPECT_EQ(ck.status, 0) << ck.output;  // a checkpoint that reads back
   EXPECT_NE(r.output.find("is kept: `--resume` continues from it"), std::string::npos) << r.output;
   // Without checkpoints the message promises none.
@@ -198,7 +197,8 @@ TEST(Cli, AFolderOfAnotherCampaignIsRefusedAndKeptWhole) {
   const std::string dir = temp("shared-out");
   fs::remove_all(dir);
   ASSERT_EQ(test::run_granpack({"run", a, "--out", dir}).status, 0);
-  const std::string summary = read_text(dir + "/summary.json"), manifest = read_text(dir + "/checkpoints/manifest.json");
+  const std::string summary = read_text(dir + "/summary.json"),
+                    manifest = read_text(dir + "/checkpoints/manifest.json");
   // Another campaign (another seed) into the same folder: refused before anything is written.
   for (const bool resume : {false, true}) {
     std::vector<std::string> args{"run", b, "--out", dir};

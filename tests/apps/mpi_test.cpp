@@ -24,8 +24,8 @@ bool identical(const Snapshot& a, const Snapshot& b) { return snapshots_identica
 
 test::Result mpirun(int ranks, const std::vector<std::string>& args) {
   // More ranks than cores: waiting ranks yield their core instead of spinning.
-  std::vector<std::string> all{"--oversubscribe", "--allow-run-as-root", "--mca", "mpi_yield_when_idle", "1",
-                               "-np", std::to_string(ranks), GRANPACK_EXE};
+  std::vector<std::string> all{"--oversubscribe",     "--allow-run-as-root", "--mca", "mpi_yield_when_idle", "1", "-np",
+                               std::to_string(ranks), GRANPACK_EXE};
   all.insert(all.end(), args.begin(), args.end());
   return test::run_program("mpirun", all);
 }
@@ -90,13 +90,15 @@ TEST(Mpi, HopperWithRollingAndDischargeHasTheSameBitsOnOneToThreeRanks) {
 TEST(Mpi, SettledPackOnFourRanksReportsItsImbalance) {
   const std::string campaign = temp("settled.json");
   std::ofstream(campaign) << R"({"name":"st","container":{"radius":10.0},"phases":[
-    {"type":"load","file":")" + std::string(GRANPACK_TEST_DATA) + R"(/settled-s2-n8000-r10.data"},
+    {"type":"load","file":")" + std::string(GRANPACK_TEST_DATA) +
+                                 R"(/settled-s2-n8000-r10.data"},
     {"type":"run","steps":200},{"type":"measure","name":"final","plots":"none"}],
     "checkpoint":{"every_steps":0},"output":{"log_every_steps":100}})";
   ASSERT_EQ(test::run_granpack({"run", campaign, "--out", temp("st1")}).status, 0);
   const auto r = mpirun(4, {"run", campaign, "--out", temp("st4"), "--threads", "1"});
   ASSERT_EQ(r.status, 0) << r.output;
-  EXPECT_TRUE(identical(read_snapshot(temp("st1") + "/snapshots/final.h5"), read_snapshot(temp("st4") + "/snapshots/final.h5")));
+  EXPECT_TRUE(identical(read_snapshot(temp("st1") + "/snapshots/final.h5"),
+                        read_snapshot(temp("st4") + "/snapshots/final.h5")));
   std::ifstream log(temp("st4") + "/log.jsonl");
   std::string line, last;
   while (std::getline(log, line)) last = line;
@@ -126,8 +128,9 @@ TEST(Mpi, AWriteFailureOnRankZeroEndsEveryRankWithOneMessage) {
   fs::remove_all(out);
   fs::create_directories(out);
   std::ofstream(out + "/snapshots") << "not a folder";
-  const auto r = test::run_program("mpirun", {"--oversubscribe", "--allow-run-as-root", "-np", "2", GRANPACK_EXE, "run",
-                                              campaign, "--out", out, "--threads", "1"},
+  const auto r = test::run_program("mpirun",
+                                   {"--oversubscribe", "--allow-run-as-root", "-np", "2", GRANPACK_EXE, "run", campaign,
+                                    "--out", out, "--threads", "1"},
                                    /*kill_after_ms=*/120000);
   EXPECT_EQ(r.status, 1) << r.output;  // not killed by the time limit: no rank hung
   EXPECT_NE(r.output.find("granpack: error:"), std::string::npos) << r.output;
@@ -148,7 +151,9 @@ TEST(Mpi, CheckpointsOfOneRankCountResumeOnAnother) {
   std::ofstream(campaign) << text;
   ASSERT_EQ(test::run_granpack({"run", campaign, "--out", temp("ck-ref"), "--threads", "1"}).status, 0);
   const Snapshot expect = read_snapshot(temp("ck-ref") + "/snapshots/final.h5");
-  struct Case { int write, resume; };
+  struct Case {
+    int write, resume;
+  };
   for (const Case c : {Case{2, 3}, Case{2, 1}, Case{1, 2}}) {
     const std::string out = temp("ck-" + std::to_string(c.write) + "-" + std::to_string(c.resume));
     fs::remove_all(out);

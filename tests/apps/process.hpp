@@ -16,8 +16,8 @@
 namespace granpack::test {
 
 struct Result {
-  int status = -1;      // exit status, or -signal when killed
-  std::string output;   // stdout and stderr together
+  int status = -1;     // exit status, or -signal when killed
+  std::string output;  // stdout and stderr together
 };
 
 // The whole text of a file ("" when it cannot be read).

@@ -89,8 +89,8 @@ TEST_P(KillAndResumeCampaigns, BitIdenticalAfterRandomKills) {
   for (int round = 0; round < 10 && resumed < 3; ++round) {
     const std::string dir = temp(tag + "-round" + std::to_string(round));
     fs::remove_all(dir);
-    auto first = test::run_granpack({"run", campaign, "--out", dir, "--threads", "1"},
-                                    static_cast<int>(when(gen) * total_ms));
+    auto first =
+        test::run_granpack({"run", campaign, "--out", dir, "--threads", "1"}, static_cast<int>(when(gen) * total_ms));
     if (first.status == 0) continue;  // finished before the kill
     ASSERT_EQ(first.status, -SIGKILL) << first.output;
     // Resume, with another thread count on odd rounds.
@@ -99,8 +99,10 @@ TEST_P(KillAndResumeCampaigns, BitIdenticalAfterRandomKills) {
     ++resumed;
     std::string why;
     if (file_text(dir + "/discharge.csv") != file_text(ref_dir + "/discharge.csv")) why = "discharge.csv differs";
-    if (why.empty() && same_snapshots(expect, read_snapshot(dir + "/snapshots/final.h5"), why)) ++identical;
-    else ADD_FAILURE() << "round " << round << ": " << why << "\n" << second.output;
+    if (why.empty() && same_snapshots(expect, read_snapshot(dir + "/snapshots/final.h5"), why))
+      ++identical;
+    else
+      ADD_FAILURE() << "round " << round << ": " << why << "\n" << second.output;
   }
   EXPECT_EQ(resumed, 3);
   EXPECT_EQ(identical, resumed);
@@ -189,7 +191,8 @@ const std::vector<Damage>& damages() {
            for (size_t at; (at = t.find("\"crc32\"")) != std::string::npos;) t.replace(at, 7, "\"crc_0\"");
          });
        }},
-      {"manifest not JSON", [](auto& dir, auto&, auto&) { edit_manifest(dir, [](std::string& t) { t = "{\"checkpoints\": ["; }); }},
+      {"manifest not JSON",
+       [](auto& dir, auto&, auto&) { edit_manifest(dir, [](std::string& t) { t = "{\"checkpoints\": ["; }); }},
       {"manifest names a file outside the folder",
        [](auto& dir, auto& newest, auto& outside) {
          const std::string name = newest.filename().string();
@@ -211,13 +214,17 @@ const std::vector<Damage>& damages() {
          fs::create_symlink(outside, newest);
        }},
       {"valid CRC, runner state not JSON",
-       [](auto& dir, auto& newest, auto&) { rewrite_meta(dir, newest, [](CheckpointMeta& m) { m.runner_state = "{"; }); }},
+       [](auto& dir, auto& newest, auto&) {
+         rewrite_meta(dir, newest, [](CheckpointMeta& m) { m.runner_state = "{"; });
+       }},
       {"valid CRC, runner state without its phase entry",
        [](auto& dir, auto& newest, auto&) {
          rewrite_meta(dir, newest, [](CheckpointMeta& m) { m.runner_state = R"({"phases": [], "wall_seconds": 1})"; });
        }},
       {"valid CRC, phase index past the campaign's phases",
-       [](auto& dir, auto& newest, auto&) { rewrite_meta(dir, newest, [](CheckpointMeta& m) { m.phase_index = 99; }); }},
+       [](auto& dir, auto& newest, auto&) {
+         rewrite_meta(dir, newest, [](CheckpointMeta& m) { m.phase_index = 99; });
+       }},
       {"every checkpoint truncated",
        [](auto& dir, auto&, auto&) {
          for (auto& e : fs::directory_iterator(dir / "checkpoints"))

@@ -225,8 +225,7 @@ ParticleStore pack_with_frozen_base() {
 }
 
 // 300 steps straight, against 120 steps, the state taken by capture, 180 more steps.
-void expect_continuation_identical(const std::function<SimulationState(const Simulation&)>& capture,
-                                   Domain* domain) {
+void expect_continuation_identical(const std::function<SimulationState(const Simulation&)>& capture, Domain* domain) {
   Simulation straight(scene_with_drag(), pack_with_frozen_base());
   straight.step(300);
   const auto expect = sorted_by_id(straight.particles());

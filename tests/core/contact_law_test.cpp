@@ -32,7 +32,7 @@ TEST(SpringDashpot, ShearAccumulatesInTheTangentPlane) {
   SpringDashpot<HookeFactor, true> law(2e5, 2e5 * 2 / 7, 50, 0, 0.5);
   Vec3 s{1e-5, 1e-6, 0};  // has a normal component that must be projected away
   const auto f = law.evaluate(touching(1e-3, {0, 0.01, 0}), s, 1e-4, true);
-  EXPECT_EQ(s.x, 0.0);                         // projected onto the plane normal to x
+  EXPECT_EQ(s.x, 0.0);                          // projected onto the plane normal to x
   EXPECT_NEAR(s.y, 1e-6 + 0.01 * 1e-4, 1e-18);  // s += v_t dt
   EXPECT_NEAR(f.ft().y, -(2e5 * 2 / 7) * s.y, 1e-12);
 }

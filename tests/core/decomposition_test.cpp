@@ -109,7 +109,7 @@ TEST(ParticleRecords, GhostRecordsLeaveTheRestZeroAndUpdatesTouchOnlyMotion) {
   q.enable_wall_history();
   const std::byte* c = rec.data();
   q.append_record(c, kGhostFields);
-  EXPECT_EQ(q.force[0], Vec3{});           // reduced: not sent
+  EXPECT_EQ(q.force[0], Vec3{});          // reduced: not sent
   EXPECT_EQ(q.wall_shear[0][0], Vec3{});  // history: migrants only
   EXPECT_TRUE(q.is_frozen(0));
   // A motion update from particle 0 changes x, v, w and nothing else.

@@ -47,7 +47,8 @@ TEST(RuntimeGuard, OverlapBeyondTheBoundStopsTheRun) {
   s.contact.kt = 10.0;
   s.dt = 1e-3;
   s.max_overlap = 0.2;
-  Simulation sim(s, test::store_of({test::sphere(1, {-0.6, 0, 0}, {20, 0, 0}), test::sphere(2, {0.6, 0, 0}, {-20, 0, 0})}));
+  Simulation sim(
+      s, test::store_of({test::sphere(1, {-0.6, 0, 0}, {20, 0, 0}), test::sphere(2, {0.6, 0, 0}, {-20, 0, 0})}));
   try {
     sim.step(200);
     FAIL() << "no instability reported";

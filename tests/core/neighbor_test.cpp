@@ -17,8 +17,7 @@ ParticleStore random_store(size_t n, double box, uint32_t seed, bool with_frozen
   ParticleStore s;
   for (size_t k = 0; k < n; ++k) {
     const double d = poly ? dd(gen) : 1.0;
-    s.append({static_cast<int64_t>(1000 + 7 * k), {u(gen), u(gen), u(gen)}, {}, {}, d, 1.0,
-              with_frozen && k % 3 == 0});
+    s.append({static_cast<int64_t>(1000 + 7 * k), {u(gen), u(gen), u(gen)}, {}, {}, d, 1.0, with_frozen && k % 3 == 0});
   }
   return s;
 }
@@ -46,8 +45,7 @@ TEST_P(NeighborVsBruteForce, SamePairs) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Scenes, NeighborVsBruteForce,
-                         ::testing::Combine(::testing::Bool(), ::testing::Bool()));
+INSTANTIATE_TEST_SUITE_P(Scenes, NeighborVsBruteForce, ::testing::Combine(::testing::Bool(), ::testing::Bool()));
 
 TEST(Neighbor, FarOutliersCostNoMemoryAndLoseNoPair) {
   // Spheres 1e9 d and -1e9 d away from a random box: the grid stays a few cells per

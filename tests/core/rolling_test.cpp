@@ -73,7 +73,7 @@ TEST(RollingResistance, PairTorquesAreOppositeAndCappedAtMuRReffFn) {
   EXPECT_LT(norm(t1 + t2), 1e-12 * norm(t1));
   const double fn = std::fabs(p.force[0].x);
   EXPECT_NEAR(norm(t1), 0.1 * 0.25 * fn, 1e-9 * fn);  // R_eff = 0.25
-  EXPECT_LT(dot(t1, p.angular_velocity[0]), 0.0);    // it opposes the rolling
+  EXPECT_LT(dot(t1, p.angular_velocity[0]), 0.0);     // it opposes the rolling
 }
 
 // A sphere on the base spinning about the vertical: sliding and rolling resistance leave

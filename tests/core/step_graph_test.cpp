@@ -17,7 +17,12 @@ TEST(StepGraph, OrderFollowsDataNotRegistration) {
   StepGraph g;
   std::vector<std::string> ran;
   std::mutex m;
-  auto rec = [&](const char* n) { return [&, n] { std::lock_guard l(m); ran.push_back(n); }; };
+  auto rec = [&](const char* n) {
+    return [&, n] {
+      std::lock_guard l(m);
+      ran.push_back(n);
+    };
+  };
   g.add({"c", {"b_out"}, {}, {"c_out"}, rec("c")});
   g.add({"b", {"a_out"}, {}, {"b_out"}, rec("b")});
   g.add({"a", {}, {}, {"a_out"}, rec("a")});

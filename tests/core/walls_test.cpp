@@ -37,8 +37,10 @@ double minimum_of(F f, double lo, double hi) {
   double a = std::max(lo, best_x - step), b = std::min(hi, best_x + step);
   for (int it = 0; it < 200; ++it) {
     const double c = a + 0.382 * (b - a), d = a + 0.618 * (b - a);
-    if (f(c) < f(d)) b = d;
-    else a = c;
+    if (f(c) < f(d))
+      b = d;
+    else
+      a = c;
   }
   return std::min(best, f(0.5 * (a + b)));
 }

@@ -22,11 +22,16 @@ namespace {
 
 double any_double(FuzzedDataProvider& in) {
   switch (in.ConsumeIntegralInRange<int>(0, 7)) {
-    case 0: return std::numeric_limits<double>::quiet_NaN();
-    case 1: return std::numeric_limits<double>::infinity();
-    case 2: return -1e300;
-    case 3: return 0.0;
-    default: return in.ConsumeFloatingPointInRange<double>(-20.0, 40.0);
+    case 0:
+      return std::numeric_limits<double>::quiet_NaN();
+    case 1:
+      return std::numeric_limits<double>::infinity();
+    case 2:
+      return -1e300;
+    case 3:
+      return 0.0;
+    default:
+      return in.ConsumeFloatingPointInRange<double>(-20.0, 40.0);
   }
 }
 
@@ -35,10 +40,14 @@ Vec3 any_vec(FuzzedDataProvider& in) { return {any_double(in), any_double(in), a
 // Mostly the expected length n, sometimes one more or less, or none.
 size_t length_near(FuzzedDataProvider& in, size_t n) {
   switch (in.ConsumeIntegralInRange<int>(0, 9)) {
-    case 0: return 0;
-    case 1: return n + 1;
-    case 2: return n > 0 ? n - 1 : 0;
-    default: return n;
+    case 0:
+      return 0;
+    case 1:
+      return n + 1;
+    case 2:
+      return n > 0 ? n - 1 : 0;
+    default:
+      return n;
   }
 }
 
@@ -53,7 +62,8 @@ ContactForce any_force(FuzzedDataProvider& in) { return {any_vec(in), any_vec(in
 
 ParticleStore any_particles(FuzzedDataProvider& in, size_t n) {
   ParticleStore p;
-  p.id = array_of<int64_t>(in, n, [&] { return in.ConsumeIntegralInRange<int64_t>(-3, 2 * static_cast<int64_t>(n) + 2); });
+  p.id =
+      array_of<int64_t>(in, n, [&] { return in.ConsumeIntegralInRange<int64_t>(-3, 2 * static_cast<int64_t>(n) + 2); });
   p.position = array_of<Vec3>(in, n, [&] { return any_vec(in); });
   p.velocity = array_of<Vec3>(in, n, [&] { return any_vec(in); });
   p.angular_velocity = array_of<Vec3>(in, n, [&] { return any_vec(in); });
@@ -121,8 +131,8 @@ void fuzz_snapshot(FuzzedDataProvider& in, const std::string& path) {
   const size_t m = in.ConsumeIntegralInRange<size_t>(0, 20);
   for (size_t k = 0; k < m; ++k)
     s.contacts.push_back({in.ConsumeIntegralInRange<int64_t>(-3, static_cast<int64_t>(n) + 2),
-                          in.ConsumeIntegralInRange<int64_t>(-3, static_cast<int64_t>(n) + 2), any_vec(in),
-                          any_vec(in), any_vec(in), any_vec(in)});
+                          in.ConsumeIntegralInRange<int64_t>(-3, static_cast<int64_t>(n) + 2), any_vec(in), any_vec(in),
+                          any_vec(in), any_vec(in)});
   s.step = in.ConsumeIntegral<int64_t>();
   s.time = any_double(in);
   s.container_radius = any_double(in);
@@ -151,7 +161,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   static const std::string checkpoint = granpack::fuzz::scratch_path("-checkpoint.h5");
   static const std::string snapshot = granpack::fuzz::scratch_path("-snapshot.h5");
   FuzzedDataProvider in(data, size);
-  if (in.ConsumeBool()) granpack::fuzz_checkpoint(in, checkpoint);
-  else granpack::fuzz_snapshot(in, snapshot);
+  if (in.ConsumeBool())
+    granpack::fuzz_checkpoint(in, checkpoint);
+  else
+    granpack::fuzz_snapshot(in, snapshot);
   return 0;
 }

@@ -36,7 +36,8 @@ TEST(BadCampaigns, EachIsRejectedWithItsMessage) {
       ADD_FAILURE() << c.file << " was accepted";
     } catch (const InputError& e) {
       const std::string msg = e.what();
-      EXPECT_NE(msg.find(c.expect), std::string::npos) << c.file << "\n  message: " << msg << "\n  expected: " << c.expect;
+      EXPECT_NE(msg.find(c.expect), std::string::npos)
+          << c.file << "\n  message: " << msg << "\n  expected: " << c.expect;
       EXPECT_EQ(msg.rfind(c.file, 0), 0u) << "the message starts with the file name: " << msg;
       EXPECT_EQ(msg.find('\n'), std::string::npos) << "one line: " << msg;
     }

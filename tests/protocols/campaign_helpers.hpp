@@ -20,7 +20,8 @@ struct Driver {
   PhaseContext ctx;
 
   explicit Driver(CampaignConfig c)
-      : campaign(std::move(c)), sim(campaign.scene(), ParticleStore{}),
+      : campaign(std::move(c)),
+        sim(campaign.scene(), ParticleStore{}),
         ctx{sim, campaign, (std::filesystem::temp_directory_path() / "granpack-protocol-tests").string(),
             [this](const std::string& m) { notes.push_back(m); },
             [this](ParticleStore p) { sim.replace_particles(std::move(p)); }} {}

@@ -89,7 +89,8 @@ TEST(Campaign, CommentsAreAllowed) {
     "name": "commented", /* the seed of every draw */ "seed": 2,
     "container": {"radius": 3.0},
     "phases": [{"type": "measure", "name": "final"}]  // nothing else
-  })", "commented.json");
+  })",
+                                   "commented.json");
   const CampaignConfig c = parse_campaign(doc, "commented.json");
   EXPECT_EQ(c.name, "commented");
   EXPECT_EQ(c.seed, 2u);

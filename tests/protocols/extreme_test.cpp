@@ -28,7 +28,8 @@ json run_and_summarize(const std::string& name, const std::string& text) {
 
 std::string pour_relax(const std::string& contact, double height, int count = 50, double relax_drag = 0.0) {
   return R"({"name":"x","contact":)" + contact + R"(,"container":{"radius":3.0},"phases":[
-    {"type":"pour","mode":"fixed","count":)" + std::to_string(count) + R"(,"height":)" + std::to_string(height) +
+    {"type":"pour","mode":"fixed","count":)" +
+         std::to_string(count) + R"(,"height":)" + std::to_string(height) +
          R"(,"fill_fraction":0.3},{"type":"relax","ke_per_particle":1e-6,"max_time":400,"drag":)" +
          std::to_string(relax_drag) + R"(},
     {"type":"measure","name":"final","plots":"none","bottom_exclusion":0.5}],"checkpoint":{"every_steps":0}})";
@@ -38,8 +39,10 @@ void expect_sound(const json& s, double overlap_bound) {
   EXPECT_EQ(s["status"], "completed");
   EXPECT_LT(s["totals"]["max_overlap_over_d"].get<double>(), overlap_bound);
   const auto& m = s["phases"].back();
-  EXPECT_LT(std::fabs(m["force_balance"]["residual"].get<double>()), 0.08);  // a small pack at 1e-6 is near rest, not at rest
-  for (const auto& p : s["phases"]) EXPECT_LT(std::fabs(p["errors"]["energy_balance_residual"].get<double>()), 1e-3) << p["label"];
+  EXPECT_LT(std::fabs(m["force_balance"]["residual"].get<double>()),
+            0.08);  // a small pack at 1e-6 is near rest, not at rest
+  for (const auto& p : s["phases"])
+    EXPECT_LT(std::fabs(p["errors"]["energy_balance_residual"].get<double>()), 1e-3) << p["label"];
 }
 
 TEST(Extreme, StrongWallFriction) {

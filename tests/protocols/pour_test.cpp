@@ -14,16 +14,15 @@ namespace {
 
 std::string pour_campaign(const std::string& mode, int count, double height, double extra_rise = -1) {
   std::string rise = extra_rise >= 0 ? ", \"rise_velocity\": " + std::to_string(extra_rise) : "";
-  return R"({"name":"t","container":{"radius":6.0},"phases":[{"type":"pour","mode":")" + mode +
-         R"(","count":)" + std::to_string(count) + R"(,"height":)" + std::to_string(height) +
-         R"(,"fill_fraction":0.13)" + rise + "}]}";
+  return R"({"name":"t","container":{"radius":6.0},"phases":[{"type":"pour","mode":")" + mode + R"(","count":)" +
+         std::to_string(count) + R"(,"height":)" + std::to_string(height) + R"(,"fill_fraction":0.13)" + rise + "}]}";
 }
 
 TEST(PourFixed, InsertsMPerIntervalWithTheVelocityOfAFallFromZ) {
   test::Driver d(test::campaign_from(pour_campaign("fixed", 200, 40.0)));
   const double Z = 40.0, R_ins = 5.0;
   const double M = 0.13 * M_PI * R_ins * R_ins * 1.0 / (M_PI / 6.0);  // phi_i V_region / V_particle
-  std::vector<std::pair<int64_t, size_t>> counts;  // (step, particles) at each insertion
+  std::vector<std::pair<int64_t, size_t>> counts;                     // (step, particles) at each insertion
   size_t last = 0;
   bool velocities_checked = false;
   d.run_phase(0, 100000000, [&] {

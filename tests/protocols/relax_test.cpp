@@ -94,7 +94,7 @@ TEST(RoughBase, FrozenLayerOfTheRoughHeightThatNeverMoves) {
   double top = 0;
   for (size_t k = 0; k < s0.particles.size(); ++k) {
     ASSERT_TRUE(s0.particles.is_frozen(k));
-    ASSERT_TRUE(s.particles.is_frozen(k));  // same ids come first, still frozen
+    ASSERT_TRUE(s.particles.is_frozen(k));                             // same ids come first, still frozen
     EXPECT_EQ(s.particles.position[k].z, s0.particles.position[k].z);  // never moved
     EXPECT_EQ(s.particles.position[k].x, s0.particles.position[k].x);
     EXPECT_EQ(norm(s.particles.velocity[k]), 0.0);

@@ -30,8 +30,8 @@ std::string error_of(const json& doc) {
 }
 
 TEST(Sweep, TheProductOfTheAxesWithReadableNamesAndSeedlessGroups) {
-  const auto s = parse_sweep(sweep_doc({{"contact.mu_wall", {0.0, 0.5, 2.0}}, {"seed", {1, 2}}}), "sweep.json", ".",
-                             "/tmp/out");
+  const auto s =
+      parse_sweep(sweep_doc({{"contact.mu_wall", {0.0, 0.5, 2.0}}, {"seed", {1, 2}}}), "sweep.json", ".", "/tmp/out");
   ASSERT_EQ(s.cases.size(), 6u);
   EXPECT_EQ(s.cases[0].name, "tiny-mu_wall0-seed1");
   EXPECT_EQ(s.cases[1].name, "tiny-mu_wall0-seed2");  // the last axis varies fastest

@@ -23,9 +23,11 @@ def cases(batch):
         by_type = {p["type"]: p for p in s["phases"]}
         if s.get("status") != "completed" or "discharge" not in by_type:
             continue  # still running
+        camp = json.loads((summary.parent / "campaign.json").read_text())
+        if camp.get("container", {}).get("shape", "cylinder") != "cylinder" or "measure" not in by_type:
+            continue  # Beverloo's law is for flat-bottomed silos (a hopper case is reported apart)
         d = by_type["discharge"]
         m = by_type["measure"]
-        camp = json.loads((summary.parent / "campaign.json").read_text())
         yield {
             "D": d["outlet_diameter"],
             "W": d["mass_flow_rate"],

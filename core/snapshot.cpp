@@ -124,7 +124,7 @@ void describe_snapshot_datasets(h5::File& f) {
   describe_datasets(f, {
                            {"/particles/frozen", "1", "1 for an immobilized particle (rough base), else 0"},
                            {"/contacts/i", "1", "id of the particle the forces act on"},
-                           {"/contacts/j", "1", "id of the partner; -1 the side wall, -2 the base"},
+                           {"/contacts/j", "1", "id of the partner; -1 the side wall, -2 the base, -3 a hopper's cone"},
                            {"/contacts/force_normal", "m g", "normal force on i"},
                            {"/contacts/force_tangential", "m g", "tangential (friction) force on i"},
                            {"/contacts/point", "d", "contact point"},

@@ -214,6 +214,8 @@ Checkpoint read_checkpoint_file(const std::string& path) {
     throw InputError(path + ": pair datasets have different lengths");
   for (size_t k = 0; k < m; ++k)
     if (s.pairs.i[k] >= n || s.pairs.j[k] >= n) throw InputError(path + ": pair index out of range");
+  for (size_t k = 1; k < m; ++k)  // what build_pair_entries requires (found by fuzz_stored_state)
+    if (s.pairs.i[k] < s.pairs.i[k - 1]) throw InputError(path + ": the pairs are not sorted by their first particle");
   build_pair_entries(p, s.pairs);
   for (size_t w = 0; w < s.walls.count; ++w) {
     s.walls.result[w] = unflatten_forces(f.read<double>(wall_result_name(w), 9));

@@ -13,6 +13,7 @@ endif()
 option(GRANPACK_NATIVE "Optimize for the build machine's processor (-march=native)" ON)
 option(GRANPACK_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(GRANPACK_WERROR "Treat compiler warnings as errors (CI builds with it)" OFF)
+option(GRANPACK_SIMD "Vector pair kernel where the target has AVX-512 (off: the scalar kernel only)" ON)
 option(GRANPACK_FUZZ "Build the libFuzzer targets of tests/fuzz (clang; scripts/fuzz.sh)" OFF)
 
 # -O3 for Release; no -ffast-math: results must be bit-reproducible across thread counts.
@@ -28,6 +29,10 @@ if(GRANPACK_NATIVE)
     # -ffp-contract=off keeps FMA contraction from changing results between builds.
     add_compile_options(-march=native -ffp-contract=off)
   endif()
+endif()
+
+if(NOT GRANPACK_SIMD)
+  add_compile_definitions(GRANPACK_NO_SIMD)
 endif()
 
 if(GRANPACK_FUZZ)

@@ -67,6 +67,10 @@ class SpringDashpot {
       : kn_(kn), kt_(kt), gamma_n_(gamma_n), gamma_t_(gamma_t), mu_(mu) {}
 
   double mu() const { return mu_; }
+  double kn() const { return kn_; }
+  double kt() const { return kt_; }
+  double gamma_n() const { return gamma_n_; }
+  double gamma_t() const { return gamma_t_; }
 
   // shear: the elastic tangential displacement s, advanced by v_t dt when update_shear.
   ContactForce evaluate(const ContactInput& in, Vec3& shear, double dt, bool update_shear) const {

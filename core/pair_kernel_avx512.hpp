@@ -1,0 +1,234 @@
+#pragma once
+// The frictional pair kernel with AVX-512: eight consecutive pairs of the list per vector.
+// Every lane does the scalar law's operations in the scalar law's order (SpringDashpot::
+// evaluate; IEEE add, multiply, divide and square root round alike in vector and scalar
+// form, and the build forbids FMA contraction), so the results are the scalar kernel's to
+// the bit: tests/core/simd_pairs_test.cpp checks it. Built only when the compiler targets
+// AVX-512 (GRANPACK_NATIVE on such a machine); evaluate_pairs is the reference and the
+// fallback (frozen particles, the MPI rows, frictionless scenes).
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_reduce.h>
+
+#include <algorithm>
+
+#include "core/contact_law.hpp"
+#include "core/neighbor.hpp"
+#include "core/particles.hpp"
+
+#if defined(__AVX512F__) && defined(__AVX512VL__) && defined(__AVX512BW__) && !defined(GRANPACK_NO_SIMD)
+#define GRANPACK_SIMD_PAIRS 1
+#include <immintrin.h>
+#endif
+
+namespace granpack {
+
+#ifdef GRANPACK_SIMD_PAIRS
+constexpr bool kSimdPairs = true;
+
+namespace simd {
+
+using V = __m512d;
+inline V add(V a, V b) { return _mm512_add_pd(a, b); }
+inline V sub(V a, V b) { return _mm512_sub_pd(a, b); }
+inline V mul(V a, V b) { return _mm512_mul_pd(a, b); }
+inline V div(V a, V b) { return _mm512_div_pd(a, b); }
+inline V splat(double x) { return _mm512_set1_pd(x); }
+// Through the masked form: GCC 12's _mm512_sqrt_pd trips -Wmaybe-uninitialized.
+inline V sqrt(V x) { return _mm512_mask_sqrt_pd(x, 0xFF, x); }
+// x*x + y*y + z*z in Vec3's dot order.
+inline V dot(V ax, V ay, V az, V bx, V by, V bz) { return add(add(mul(ax, bx), mul(ay, by)), mul(az, bz)); }
+inline V fabs(V x) {
+  return _mm512_castsi512_pd(_mm512_and_si512(_mm512_castpd_si512(x), _mm512_set1_epi64(0x7fffffffffffffffLL)));
+}
+
+// The law's scale factor sqrt(overlap / d) per lane: none for Hooke, Hertz's for Hertz.
+template <class Factor>
+struct VectorFactor;
+template <>
+struct VectorFactor<HookeFactor> {
+  static constexpr bool kScales = false;
+  static V scale(V, V) { return splat(1.0); }
+};
+template <>
+struct VectorFactor<HertzFactor> {
+  static constexpr bool kScales = true;
+  static V scale(V overlap, V d) { return simd::sqrt(div(overlap, d)); }
+};
+
+// Lanes [k, k + 8) of the list, all live lanes computed; `touch` says which are in contact.
+template <class Factor, bool kUpdate>
+inline void pair_block(const ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
+                       uint32_t k, __mmask8 live, __mmask8& touch_out, V& best) {
+  using VF = VectorFactor<Factor>;
+  const V zero = _mm512_setzero_pd();
+  const double* X = &p.position[0].x;
+  const double* Vel = &p.velocity[0].x;
+  const double* W = &p.angular_velocity[0].x;
+  const __m256i ii = _mm256_maskz_loadu_epi32(live, pl.i.data() + k);
+  const __m256i jj = _mm256_maskz_loadu_epi32(live, pl.j.data() + k);
+  const __m256i i3 = _mm256_add_epi32(ii, _mm256_add_epi32(ii, ii));
+  const __m256i j3 = _mm256_add_epi32(jj, _mm256_add_epi32(jj, jj));
+  auto g = [&](const double* base, __m256i idx) { return _mm512_mask_i32gather_pd(zero, live, idx, base, 8); };
+
+  const V dx = sub(g(X, i3), g(X, j3)), dy = sub(g(X + 1, i3), g(X + 1, j3)), dz = sub(g(X + 2, i3), g(X + 2, j3));
+  const V rsq = dot(dx, dy, dz, dx, dy, dz);
+  const V half = splat(0.5);
+  const V ra = mul(half, g(p.diameter.data(), ii)), rb = mul(half, g(p.diameter.data(), jj));
+  const V radsum = add(ra, rb);
+  const V rs2 = mul(radsum, radsum);
+  // Touching unless rsq >= radsum^2, as the scalar test (a NaN distance counts as touching).
+  const __mmask8 touch = _mm512_mask_cmp_pd_mask(live, rsq, rs2, _CMP_NGE_UQ);
+  touch_out = touch;
+  if (!touch) return;
+
+  const V ma = g(p.mass.data(), ii), mb = g(p.mass.data(), jj);
+  const V meff = div(mul(ma, mb), add(ma, mb));
+  const V vrx = sub(g(Vel, i3), g(Vel, j3)), vry = sub(g(Vel + 1, i3), g(Vel + 1, j3)),
+          vrz = sub(g(Vel + 2, i3), g(Vel + 2, j3));
+  const V wsx = add(mul(ra, g(W, i3)), mul(rb, g(W, j3)));
+  const V wsy = add(mul(ra, g(W + 1, i3)), mul(rb, g(W + 1, j3)));
+  const V wsz = add(mul(ra, g(W + 2, i3)), mul(rb, g(W + 2, j3)));
+
+  const V r = simd::sqrt(rsq);
+  const V one = splat(1.0);
+  const V rinv = div(one, r), rsqinv = div(one, rsq);
+  const V vnnr = dot(vrx, vry, vrz, dx, dy, dz);
+  const V damp = mul(mul(mul(meff, splat(law.gamma_n())), vnnr), rsqinv);
+  const V overlap = sub(radsum, r);
+  V ccel = sub(mul(mul(splat(law.kn()), overlap), rinv), damp);
+  V poly;
+  if constexpr (VF::kScales) {
+    poly = VF::scale(overlap, radsum);
+    ccel = mul(ccel, poly);
+  }
+  const V fnx = mul(dx, ccel), fny = mul(dy, ccel), fnz = mul(dz, ccel);
+  const V vs = mul(vnnr, rsqinv);
+  const V vtx = sub(vrx, mul(dx, vs)), vty = sub(vry, mul(dy, vs)), vtz = sub(vrz, mul(dz, vs));
+  const V wrx = mul(wsx, rinv), wry = mul(wsy, rinv), wrz = mul(wsz, rinv);
+  const V vtrx = sub(vtx, sub(mul(dz, wry), mul(dy, wrz)));
+  const V vtry = sub(vty, sub(mul(dx, wrz), mul(dz, wrx)));
+  const V vtrz = sub(vtz, sub(mul(dy, wrx), mul(dx, wry)));
+
+  // The history of the eight pairs: 24 consecutive doubles.
+  const __m512i k3 = _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 18, 21);
+  const double* S = &pl.shear[k].x;
+  V sx = _mm512_mask_i64gather_pd(zero, live, k3, S, 8);
+  V sy = _mm512_mask_i64gather_pd(zero, live, k3, S + 1, 8);
+  V sz = _mm512_mask_i64gather_pd(zero, live, k3, S + 2, 8);
+  const V vdt = splat(dt);
+  if constexpr (kUpdate) {
+    sx = add(sx, mul(vtrx, vdt));
+    sy = add(sy, mul(vtry, vdt));
+    sz = add(sz, mul(vtrz, vdt));
+  }
+  // The scalar law tests |s| != 0; sqrt is zero exactly at zero, so |s|^2 != 0 says the same.
+  const V shr2 = dot(sx, sy, sz, sx, sy, sz);
+  if constexpr (kUpdate) {
+    const V sd = mul(dot(sx, sy, sz, dx, dy, dz), rsqinv);
+    sx = sub(sx, mul(dx, sd));
+    sy = sub(sy, mul(dy, sd));
+    sz = sub(sz, mul(dz, sd));
+  }
+  const V kt = splat(law.kt());
+  const V mg = mul(meff, splat(law.gamma_t()));
+  const V npoly = VF::kScales ? mul(splat(-1.0), poly) : splat(-1.0);
+  V fsx = mul(npoly, add(mul(kt, sx), mul(mg, vtrx)));
+  V fsy = mul(npoly, add(mul(kt, sy), mul(mg, vtry)));
+  V fsz = mul(npoly, add(mul(kt, sz), mul(mg, vtrz)));
+  const V fs_mag = simd::sqrt(dot(fsx, fsy, fsz, fsx, fsy, fsz));
+  const V fn_cap = mul(splat(law.mu()), fabs(mul(ccel, r)));
+  const __mmask8 slip = _mm512_mask_cmp_pd_mask(touch, fs_mag, fn_cap, _CMP_GT_OQ);
+  if (slip) {
+    const __mmask8 rescale = _mm512_mask_cmp_pd_mask(slip, shr2, zero, _CMP_NEQ_UQ);
+    const V ratio = div(fn_cap, fs_mag);
+    const V c = div(mg, kt);
+    auto back = [&](V s, V v) { return sub(mul(ratio, add(s, mul(c, v))), mul(c, v)); };
+    sx = _mm512_mask_blend_pd(rescale, sx, back(sx, vtrx));
+    sy = _mm512_mask_blend_pd(rescale, sy, back(sy, vtry));
+    sz = _mm512_mask_blend_pd(rescale, sz, back(sz, vtrz));
+    const __mmask8 stuck = slip & static_cast<__mmask8>(~rescale);
+    fsx = _mm512_mask_blend_pd(stuck, _mm512_mask_mul_pd(fsx, rescale, fsx, ratio), zero);
+    fsy = _mm512_mask_blend_pd(stuck, _mm512_mask_mul_pd(fsy, rescale, fsy, ratio), zero);
+    fsz = _mm512_mask_blend_pd(stuck, _mm512_mask_mul_pd(fsz, rescale, fsz, ratio), zero);
+  }
+  best = _mm512_mask_min_pd(best, touch, div(rsq, rs2), best);
+
+  // Lanes out through a buffer into the pair arrays (a scatter is slower here).
+  alignas(64) double out[12][8];
+  _mm512_store_pd(out[0], add(fnx, fsx));
+  _mm512_store_pd(out[1], add(fny, fsy));
+  _mm512_store_pd(out[2], add(fnz, fsz));
+  _mm512_store_pd(out[3], mul(rinv, sub(mul(dy, fsz), mul(dz, fsy))));
+  _mm512_store_pd(out[4], mul(rinv, sub(mul(dz, fsx), mul(dx, fsz))));
+  _mm512_store_pd(out[5], mul(rinv, sub(mul(dx, fsy), mul(dy, fsx))));
+  _mm512_store_pd(out[6], fnx);
+  _mm512_store_pd(out[7], fny);
+  _mm512_store_pd(out[8], fnz);
+  _mm512_store_pd(out[9], sx);
+  _mm512_store_pd(out[10], sy);
+  _mm512_store_pd(out[11], sz);
+  for (unsigned m = touch; m; m &= m - 1) {
+    const unsigned l = static_cast<unsigned>(__builtin_ctz(m));
+    ContactForce& c = pl.result[k + l];
+    c.force = {out[0][l], out[1][l], out[2][l]};
+    c.n_cross_ft = {out[3][l], out[4][l], out[5][l]};
+    c.fn = {out[6][l], out[7][l], out[8][l]};
+    pl.shear[k + l] = {out[9][l], out[10][l], out[11][l]};
+  }
+}
+
+}  // namespace simd
+
+// evaluate_pairs<Law, true, false> over every particle's pairs, eight pairs at a time.
+template <class Factor>
+double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
+                           bool update_shear) {
+  const double closest = tbb::parallel_reduce(
+      tbb::blocked_range<size_t>(0, p.size(), 256), 1.0,
+      [&](const tbb::blocked_range<size_t>& rows, double best) {
+        const uint32_t k0 = pl.i_offsets[rows.begin()], k1 = pl.i_offsets[rows.end()];
+        simd::V vbest = simd::splat(1.0);
+        for (uint32_t k = k0; k < k1; k += 8) {
+          const unsigned lanes = std::min<uint32_t>(8, k1 - k);
+          const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
+          __mmask8 touch = 0;
+          if (update_shear)
+            simd::pair_block<Factor, true>(p, pl, law, dt, k, live, touch, vbest);
+          else
+            simd::pair_block<Factor, false>(p, pl, law, dt, k, live, touch, vbest);
+          // touching flags: set where in contact; cleared with result and history on opening.
+          const __m128i was = _mm_maskz_loadu_epi8(live, pl.touching.data() + k);
+          const unsigned had = _mm_mask_cmpneq_epi8_mask(live, was, _mm_setzero_si128());
+          _mm_mask_storeu_epi8(pl.touching.data() + k, live, _mm_maskz_set1_epi8(touch, 1));
+          for (unsigned opened = had & ~static_cast<unsigned>(touch) & live; opened; opened &= opened - 1) {
+            const unsigned l = static_cast<unsigned>(__builtin_ctz(opened));
+            pl.result[k + l] = ContactForce{};
+            pl.shear[k + l] = Vec3{};
+          }
+        }
+        // Each particle's pairs as i, summed in the list's order as evaluate_pairs does.
+        // Without its test of `touching`: a pair apart has a zero result, and adding +0
+        // leaves a sum that starts at +0 unchanged (it is never -0), so the bits are those
+        // of skipping it, without a branch the processor cannot predict.
+        for (size_t a = rows.begin(); a < rows.end(); ++a) {
+          Vec3 fsum, tsum;
+          for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
+            fsum += pl.result[k].force;
+            tsum += pl.result[k].n_cross_ft;
+          }
+          pl.partial_force[a] = fsum;
+          pl.partial_torque[a] = tsum;
+        }
+        alignas(64) double lane_best[8];
+        _mm512_store_pd(lane_best, vbest);
+        for (double x : lane_best) best = std::min(best, x);
+        return best;
+      },
+      [](double x, double y) { return std::min(x, y); }, tbb::static_partitioner());
+  return 1.0 - std::sqrt(closest);
+}
+#else
+constexpr bool kSimdPairs = false;
+#endif
+
+}  // namespace granpack

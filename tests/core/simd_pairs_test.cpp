@@ -1,0 +1,91 @@
+// The AVX-512 pair kernel against the scalar one: the same bits in every output (results,
+// touching flags, histories, per-particle sums, the overlap), for Hooke and Hertz, with
+// and without the history update, through sticking, sliding, opening and closing contacts.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <random>
+
+#include "core/kernels.hpp"
+#include "core/lammps_data.hpp"
+#include "core/pair_kernel_avx512.hpp"
+
+namespace granpack {
+namespace {
+
+bool same_bits(const Vec3& a, const Vec3& b) { return std::memcmp(&a, &b, sizeof(Vec3)) == 0; }
+
+// The shared settled pack, shaken so that contacts slide, open and close (velocities of
+// `shake` d/tau, spins alike), with its pair list.
+struct Shaken {
+  ParticleStore p;
+  PairList pl;
+};
+Shaken shaken_pack(double shake) {
+  auto data = read_lammps_data(std::string(GRANPACK_TEST_DATA) + "/settled-s2-n8000-r10.data");
+  Shaken s{std::move(data.particles), {}};
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> nd(0.0, shake);
+  for (size_t k = 0; k < s.p.size(); ++k) {
+    s.p.velocity[k] += Vec3{nd(rng), nd(rng), nd(rng)};
+    s.p.angular_velocity[k] += Vec3{nd(rng), nd(rng), nd(rng)};
+  }
+  NeighborFinder nf(0.3);
+  nf.rebuild(s.p, s.pl, true);
+  return s;
+}
+
+template <class Factor>
+void expect_same_as_scalar(double shake, double gamma_t, double mu) {
+  if constexpr (!kSimdPairs) {
+    GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
+  } else {
+    using Law = SpringDashpot<Factor, true>;
+    const Law law(2.0e5, 2.0e5 * 2.0 / 7.0, 50.0, gamma_t, mu);
+    Shaken a = shaken_pack(shake);
+    Shaken b = a;
+    const double dt = 1e-4;
+    size_t touching = 0, opened = 0, closed = 0, sliding = 0;
+    std::vector<uint8_t> was = a.pl.touching;
+    for (int step = 0; step < 60; ++step) {
+      const bool update = step % 7 != 3;  // the first force evaluation of a run does not update
+      const double oa = evaluate_pairs<Law, true, false>(a.p, a.pl, law, dt, update);
+      const double ob = evaluate_pairs_simd(b.p, b.pl, law, dt, update);
+      ASSERT_EQ(std::memcmp(&oa, &ob, sizeof(double)), 0) << "step " << step;
+      for (size_t k = 0; k < a.pl.size(); ++k) {
+        ASSERT_EQ(a.pl.touching[k], b.pl.touching[k]) << "pair " << k << " step " << step;
+        ASSERT_TRUE(same_bits(a.pl.shear[k], b.pl.shear[k])) << "pair " << k << " step " << step;
+        ASSERT_TRUE(same_bits(a.pl.result[k].force, b.pl.result[k].force)) << "pair " << k;
+        ASSERT_TRUE(same_bits(a.pl.result[k].n_cross_ft, b.pl.result[k].n_cross_ft)) << "pair " << k;
+        ASSERT_TRUE(same_bits(a.pl.result[k].fn, b.pl.result[k].fn)) << "pair " << k;
+        touching += a.pl.touching[k];
+        opened += was[k] && !a.pl.touching[k];
+        closed += !was[k] && a.pl.touching[k];
+        const Vec3 ft = a.pl.result[k].ft();
+        if (a.pl.touching[k] && norm(ft) >= mu * norm(a.pl.result[k].fn) * (1 - 1e-12)) ++sliding;
+      }
+      for (size_t q = 0; q < a.p.size(); ++q) {
+        ASSERT_TRUE(same_bits(a.pl.partial_force[q], b.pl.partial_force[q])) << "particle " << q;
+        ASSERT_TRUE(same_bits(a.pl.partial_torque[q], b.pl.partial_torque[q])) << "particle " << q;
+      }
+      was = a.pl.touching;
+      // Move both packs alike: contacts open and close between evaluations.
+      for (Shaken* s : {&a, &b})
+        for (size_t q = 0; q < s->p.size(); ++q) s->p.position[q] += 20.0 * dt * s->p.velocity[q];
+    }
+    // The comparison covered what it claims: contacts in every state.
+    EXPECT_GT(touching, 60u * 8000u);
+    EXPECT_GT(sliding, 1000u);
+    EXPECT_GT(opened, 100u);
+    EXPECT_GT(closed, 100u);
+  }
+}
+
+TEST(SimdPairs, HookeMatchesTheScalarKernelBitForBit) { expect_same_as_scalar<HookeFactor>(0.02, 0.0, 0.5); }
+TEST(SimdPairs, HookeWithTangentialDampingMatchesTheScalarKernel) {
+  expect_same_as_scalar<HookeFactor>(0.05, 25.0, 0.3);
+}
+TEST(SimdPairs, HertzMatchesTheScalarKernelBitForBit) { expect_same_as_scalar<HertzFactor>(0.02, 10.0, 0.5); }
+
+}  // namespace
+}  // namespace granpack

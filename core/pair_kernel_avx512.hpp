@@ -10,8 +10,10 @@
 #include <tbb/parallel_reduce.h>
 
 #include <algorithm>
+#include <optional>
 
 #include "core/contact_law.hpp"
+#include "core/kernels.hpp"
 #include "core/neighbor.hpp"
 #include "core/particles.hpp"
 
@@ -179,50 +181,76 @@ inline void pair_block(const ParticleStore& p, PairList& pl, const SpringDashpot
 
 }  // namespace simd
 
-// evaluate_pairs<Law, true, false> over every particle's pairs, eight pairs at a time.
+namespace simd {
+
+// The pairs [k0, k1) of the list, eight at a time.
+template <class Factor>
+void pair_range(const ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
+                bool update_shear, uint32_t k0, uint32_t k1, V& best) {
+  for (uint32_t k = k0; k < k1; k += 8) {
+    const unsigned lanes = std::min<uint32_t>(8, k1 - k);
+    const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
+    __mmask8 touch = 0;
+    if (update_shear)
+      pair_block<Factor, true>(p, pl, law, dt, k, live, touch, best);
+    else
+      pair_block<Factor, false>(p, pl, law, dt, k, live, touch, best);
+    // touching flags: set where in contact; cleared with result and history on opening.
+    const __m128i was = _mm_maskz_loadu_epi8(live, pl.touching.data() + k);
+    const unsigned had = _mm_mask_cmpneq_epi8_mask(live, was, _mm_setzero_si128());
+    _mm_mask_storeu_epi8(pl.touching.data() + k, live, _mm_maskz_set1_epi8(touch, 1));
+    for (unsigned opened = had & ~static_cast<unsigned>(touch) & live; opened; opened &= opened - 1) {
+      const unsigned l = static_cast<unsigned>(__builtin_ctz(opened));
+      pl.result[k + l] = ContactForce{};
+      pl.shear[k + l] = Vec3{};
+    }
+  }
+}
+
+// Particle a's pairs as i, summed in the list's order as evaluate_pairs does. Without its
+// test of `touching`: a pair apart has a zero result, and adding +0 leaves a sum that
+// starts at +0 unchanged (it is never -0), so the bits are those of skipping it, without
+// a branch the processor cannot predict.
+inline void sum_row(PairList& pl, size_t a) {
+  Vec3 fsum, tsum;
+  for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
+    fsum += pl.result[k].force;
+    tsum += pl.result[k].n_cross_ft;
+  }
+  pl.partial_force[a] = fsum;
+  pl.partial_torque[a] = tsum;
+}
+
+inline double lowest_lane(V v) {
+  alignas(64) double lanes[8];
+  _mm512_store_pd(lanes, v);
+  double x = 1.0;
+  for (double l : lanes) x = std::min(x, l);
+  return x;
+}
+
+}  // namespace simd
+
+// evaluate_pairs<Law, true, false> over every particle's pairs, or over those of `rows`
+// (ascending storage indices, as the MPI split makes them): rows whose pairs follow one
+// another in the list make one range of pairs for the vector loop.
 template <class Factor>
 double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
-                           bool update_shear) {
+                           bool update_shear, std::optional<Rows> rows = std::nullopt) {
+  const size_t n_rows = rows ? rows->size() : p.size();
+  auto row = [&](size_t q) -> size_t { return rows ? (*rows)[q] : q; };
   const double closest = tbb::parallel_reduce(
-      tbb::blocked_range<size_t>(0, p.size(), 256), 1.0,
-      [&](const tbb::blocked_range<size_t>& rows, double best) {
-        const uint32_t k0 = pl.i_offsets[rows.begin()], k1 = pl.i_offsets[rows.end()];
+      tbb::blocked_range<size_t>(0, n_rows, 256), 1.0,
+      [&](const tbb::blocked_range<size_t>& r, double best) {
         simd::V vbest = simd::splat(1.0);
-        for (uint32_t k = k0; k < k1; k += 8) {
-          const unsigned lanes = std::min<uint32_t>(8, k1 - k);
-          const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
-          __mmask8 touch = 0;
-          if (update_shear)
-            simd::pair_block<Factor, true>(p, pl, law, dt, k, live, touch, vbest);
-          else
-            simd::pair_block<Factor, false>(p, pl, law, dt, k, live, touch, vbest);
-          // touching flags: set where in contact; cleared with result and history on opening.
-          const __m128i was = _mm_maskz_loadu_epi8(live, pl.touching.data() + k);
-          const unsigned had = _mm_mask_cmpneq_epi8_mask(live, was, _mm_setzero_si128());
-          _mm_mask_storeu_epi8(pl.touching.data() + k, live, _mm_maskz_set1_epi8(touch, 1));
-          for (unsigned opened = had & ~static_cast<unsigned>(touch) & live; opened; opened &= opened - 1) {
-            const unsigned l = static_cast<unsigned>(__builtin_ctz(opened));
-            pl.result[k + l] = ContactForce{};
-            pl.shear[k + l] = Vec3{};
-          }
+        for (size_t q = r.begin(); q < r.end();) {
+          size_t last = q;  // the run [q, last] of rows with adjacent pair ranges
+          while (last + 1 < r.end() && pl.i_offsets[row(last) + 1] == pl.i_offsets[row(last + 1)]) ++last;
+          simd::pair_range(p, pl, law, dt, update_shear, pl.i_offsets[row(q)], pl.i_offsets[row(last) + 1], vbest);
+          for (size_t u = q; u <= last; ++u) simd::sum_row(pl, row(u));
+          q = last + 1;
         }
-        // Each particle's pairs as i, summed in the list's order as evaluate_pairs does.
-        // Without its test of `touching`: a pair apart has a zero result, and adding +0
-        // leaves a sum that starts at +0 unchanged (it is never -0), so the bits are those
-        // of skipping it, without a branch the processor cannot predict.
-        for (size_t a = rows.begin(); a < rows.end(); ++a) {
-          Vec3 fsum, tsum;
-          for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
-            fsum += pl.result[k].force;
-            tsum += pl.result[k].n_cross_ft;
-          }
-          pl.partial_force[a] = fsum;
-          pl.partial_torque[a] = tsum;
-        }
-        alignas(64) double lane_best[8];
-        _mm512_store_pd(lane_best, vbest);
-        for (double x : lane_best) best = std::min(best, x);
-        return best;
+        return std::min(best, simd::lowest_lane(vbest));
       },
       [](double x, double y) { return std::min(x, y); }, tbb::static_partitioner());
   return 1.0 - std::sqrt(closest);

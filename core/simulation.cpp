@@ -444,10 +444,10 @@ PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, const bool
       return evaluate_pairs<Law, kFriction, true>(p, pl, law, dt, update, rows);
     };
   return [&p, &pl, law, dt, &update](std::optional<Rows> rows) {
-    // The vector kernel covers the whole list of a frictional scene; rows (the MPI
-    // split) take the scalar one, whose results it reproduces to the bit.
+    // A frictional scene's pairs take the vector kernel where the build has one; it
+    // reproduces the scalar kernel's results to the bit.
     if constexpr (kSimdPairs && kFriction) {
-      if (!rows && pl.shear.size() == pl.size()) return evaluate_pairs_simd(p, pl, law, dt, update);
+      if (pl.shear.size() == pl.size()) return evaluate_pairs_simd(p, pl, law, dt, update, rows);
     }
     return evaluate_pairs<Law, kFriction, false>(p, pl, law, dt, update, rows);
   };

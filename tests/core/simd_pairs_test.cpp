@@ -35,8 +35,10 @@ Shaken shaken_pack(double shake) {
   return s;
 }
 
+// rows_split: evaluate in two calls over row subsets (as the MPI split does), alternating
+// runs of rows so that the vector kernel's ranges break.
 template <class Factor>
-void expect_same_as_scalar(double shake, double gamma_t, double mu) {
+void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_split = false) {
   if constexpr (!kSimdPairs) {
     GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
   } else {
@@ -49,8 +51,18 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu) {
     std::vector<uint8_t> was = a.pl.touching;
     for (int step = 0; step < 60; ++step) {
       const bool update = step % 7 != 3;  // the first force evaluation of a run does not update
-      const double oa = evaluate_pairs<Law, true, false>(a.p, a.pl, law, dt, update);
-      const double ob = evaluate_pairs_simd(b.p, b.pl, law, dt, update);
+      double oa, ob;
+      if (rows_split) {
+        std::vector<uint32_t> first, second;
+        for (uint32_t q = 0; q < a.p.size(); ++q) ((q / 37) % 3 == 1 ? second : first).push_back(q);
+        oa = std::max(evaluate_pairs<Law, true, false>(a.p, a.pl, law, dt, update, Rows(first)),
+                      evaluate_pairs<Law, true, false>(a.p, a.pl, law, dt, update, Rows(second)));
+        ob = std::max(evaluate_pairs_simd(b.p, b.pl, law, dt, update, Rows(first)),
+                      evaluate_pairs_simd(b.p, b.pl, law, dt, update, Rows(second)));
+      } else {
+        oa = evaluate_pairs<Law, true, false>(a.p, a.pl, law, dt, update);
+        ob = evaluate_pairs_simd(b.p, b.pl, law, dt, update);
+      }
       ASSERT_EQ(std::memcmp(&oa, &ob, sizeof(double)), 0) << "step " << step;
       for (size_t k = 0; k < a.pl.size(); ++k) {
         ASSERT_EQ(a.pl.touching[k], b.pl.touching[k]) << "pair " << k << " step " << step;
@@ -86,6 +98,9 @@ TEST(SimdPairs, HookeWithTangentialDampingMatchesTheScalarKernel) {
   expect_same_as_scalar<HookeFactor>(0.05, 25.0, 0.3);
 }
 TEST(SimdPairs, HertzMatchesTheScalarKernelBitForBit) { expect_same_as_scalar<HertzFactor>(0.02, 10.0, 0.5); }
+TEST(SimdPairs, RowSubsetsAsTheMpiSplitMakesThemMatchTheScalarKernel) {
+  expect_same_as_scalar<HookeFactor>(0.02, 10.0, 0.5, true);
+}
 
 }  // namespace
 }  // namespace granpack

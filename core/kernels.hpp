@@ -38,6 +38,19 @@ struct WallContacts {
     count = walls;
     resize(n);
   }
+  // After the particles were reordered, filtered or given a history: results start afresh,
+  // and a contact is marked touching where the particle holds a history against the wall,
+  // so that "a history only where touching" holds and open_wall_contact need not read the
+  // history of particles away from the wall (the walls' evaluation corrects the flags).
+  void reset_from_history(const ParticleStore& p) {
+    resize(p.size());
+    for (size_t w = 0; w < count; ++w) {
+      const bool shear = w < p.wall_history_walls(), roll = w < p.wall_roll_walls();
+      if (!shear && !roll) continue;
+      for (size_t k = 0; k < p.size(); ++k)
+        touching[w][k] = (shear && norm2(p.wall_shear[w][k]) != 0.0) || (roll && norm2(p.wall_roll[w][k]) != 0.0);
+    }
+  }
   size_t size() const { return result[0].size(); }
 };
 
@@ -113,17 +126,16 @@ double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt,
   return 1.0 - std::sqrt(closest);
 }
 
-// A wall contact that is open: its result is cleared on the transition only (particles
-// far from the wall then cost a read), its history always (the history goes with the
-// contact, whatever the results array says: that is reset at rebuilds).
+// A wall contact that is open: its result and history are cleared on the transition
+// only, so particles far from the wall cost a read of one flag. A particle holds a
+// history against a wall only where the flag says touching (WallContacts::
+// reset_from_history keeps that true when the flags are rebuilt).
 template <bool kFriction>
 inline void open_wall_contact(ContactForce& result, uint8_t& touching, std::vector<Vec3>& shear, size_t k) {
   if (touching) {
     result = ContactForce{};
     touching = 0;
-  }
-  if constexpr (kFriction) {
-    if (norm2(shear[k]) != 0.0) shear[k] = Vec3{};
+    if constexpr (kFriction) shear[k] = Vec3{};
   }
 }
 

@@ -87,7 +87,7 @@ int64_t Simulation::remove_particles_below(double z_cut) {
     n_owned_ = particles_.size();
     neighbors_.rebuild(particles_, pairs_, friction_, SIZE_MAX, &history);
   }
-  walls_.resize(particles_.size());
+  walls_.reset_from_history(particles_);
   return removed;
 }
 
@@ -296,6 +296,7 @@ void Simulation::restore_contact_history(const std::vector<ContactRecord>& recor
       pairs_.touching[k] = 1;
     }
   }
+  if (config_.container) walls_.reset_from_history(particles_);  // the loaded wall histories touch
   // Under MPI this rank's list holds all its particles without ghosts: the next step
   // distributes them, carrying this history.
   if (parallel()) {
@@ -407,8 +408,10 @@ void Simulation::restore(SimulationState s) {
   pairs_ = std::move(s.pairs);
   walls_ = std::move(s.walls);
   neighbors_.set_positions_at_build(std::move(s.positions_at_build));
-  if (walls_.size() != particles_.size() || walls_.count != wall_count())
-    walls_.resize(particles_.size(), wall_count());
+  if (walls_.size() != particles_.size() || walls_.count != wall_count()) {
+    walls_.count = wall_count();
+    walls_.reset_from_history(particles_);
+  }
   if (parallel()) neighbors_.invalidate();  // distribute the particles at the first step
   forget_step_agreement();
   step_ = s.step;
@@ -511,12 +514,12 @@ void Simulation::add_force_stages(StepGraph& g) {
                neighbors_.rebuild(particles_, pairs_, friction_);
              // The rebuild reordered the particles: wall results start afresh (the wall
              // history moved with the particles; touching contacts are recomputed now).
-             walls_.resize(particles_.size());
+             walls_.reset_from_history(particles_);
            } else if (parallel()) {
              domain_->begin_ghost_update(particles_);  // finished by ghost_exchange
              ghost_update_pending_ = true;
            }
-           if (walls_.size() != particles_.size()) walls_.resize(particles_.size());
+           if (walls_.size() != particles_.size()) walls_.reset_from_history(particles_);
          }});
   // Walls after the pairs (optional need) rather than beside them: two loops sharing the
   // cores lose the cache affinity of the static partition (16.1 against 13.3 M

@@ -75,8 +75,8 @@ CampaignConfig campaign_with_overrides(const std::string& file, const std::vecto
   return parse_campaign(doc, file + " (with --set)");
 }
 
-int cmd_run(const std::string& file, std::string out, int threads, bool resume, const std::vector<std::string>& sets,
-            double progress_seconds) {
+int cmd_run(const std::string& file, std::string out, int threads, int64_t threads_from, bool resume,
+            const std::vector<std::string>& sets, double progress_seconds) {
   const CampaignConfig c = campaign_with_overrides(file, sets);
   Domain domain(MPI_COMM_WORLD);
   RunOptions o;
@@ -88,6 +88,7 @@ int cmd_run(const std::string& file, std::string out, int threads, bool resume, 
   o.domain = &domain;
   const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   o.threads = threads > 0 ? threads : std::max(1, cores / domain.size());
+  o.threads_from_particles = static_cast<size_t>(threads_from);
   // Compute in an arena of o.threads; one more slot for the checkpoint writer beside it.
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(o.threads) + 1);
   tbb::task_arena compute(o.threads);
@@ -262,6 +263,10 @@ int run_main(int argc, char** argv) {
   run->add_option("campaign", campaign, "campaign JSON file")->required();
   run->add_option("--out", out, "output directory (default: the campaign's output.dir)");
   run->add_option("--threads", threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
+  int64_t threads_from = static_cast<int64_t>(SceneConfig{}.threads_from_particles);
+  run->add_option("--threads-from", threads_from,
+                  "a rank with fewer particles steps on one thread (default 2500; 0: always all threads)")
+      ->check(CLI::Range(int64_t{0}, int64_t{1000000000000}));
   run->add_flag("--resume", resume, "continue from the newest valid checkpoint in the output directory");
   double progress_seconds = 60.0;
   run->add_option("--progress-every", progress_seconds,
@@ -309,7 +314,7 @@ int run_main(int argc, char** argv) {
     return rc == 0 ? 0 : 2;
   }
   try {
-    if (*run) return cmd_run(campaign, out, threads, resume, sets, progress_seconds);
+    if (*run) return cmd_run(campaign, out, threads, threads_from, resume, sets, progress_seconds);
     if (*validate) return cmd_validate(campaign);
     if (*batch) return cmd_batch(sweep, out, jobs, threads, only, summary_only, reanalyze, slurm);
     if (*analyze) return cmd_analyze(snapshots, out);

@@ -677,7 +677,17 @@ void Simulation::step(int64_t n) {
   if (!set_up_) setup();
   const double half_dt = 0.5 * config_.dt;
   for (int64_t s = 0; s < n; ++s) {
-    graph_->run();
+    // A small scene steps on this thread alone (SceneConfig::threads_from_particles: on the
+    // shared pack cut to its lowest 1,000 / 2,000 / 3,000 spheres, 2 threads ran at 0.58 /
+    // 0.74 / 1.25 of 1 thread's rate, docs/BENCHMARKS.md); no bit depends on the choice.
+    if (particles_.size() < config_.threads_from_particles && tbb::this_task_arena::max_concurrency() > 1) {
+      // The calling thread takes the arena's one slot (reserved for it: no worker joins),
+      // so the stages and any MPI call in them stay on the thread that made the step.
+      if (!serial_) serial_ = std::make_unique<tbb::task_arena>(1, 1);
+      serial_->execute([this] { graph_->run(); });
+    } else {
+      graph_->run();
+    }
     ++step_;
     if (parallel()) {
       // Every rank stops together, with the same message source: the overlap and the

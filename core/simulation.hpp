@@ -1,6 +1,8 @@
 #pragma once
 // A simulation of one rank: the particles, the scene (contact law, walls, body forces),
 // the pair list and the step graph assembled for exactly the features the scene has.
+#include <tbb/task_arena.h>
+
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -26,6 +28,9 @@ struct SceneConfig {
   double dt = 1.0e-4;
   double skin = 0.2;         // Verlet skin, in d
   double max_overlap = 0.2;  // an overlap beyond this (over d) stops the run
+  // A rank with fewer particles steps on one thread (its stages are too short to pay for
+  // waking another); 0: always on all of the arena's threads. No result depends on it.
+  size_t threads_from_particles = 2500;
 };
 
 // Energy bookkeeping since the particles were loaded or the campaign began: the work of
@@ -170,8 +175,9 @@ class Simulation {
   PairList pairs_;
   WallContacts walls_;
   NeighborFinder neighbors_;
-  std::unique_ptr<StepGraph> graph_;        // one full time step
-  std::unique_ptr<StepGraph> force_graph_;  // force evaluation only (setup)
+  std::unique_ptr<StepGraph> graph_;         // one full time step
+  std::unique_ptr<StepGraph> force_graph_;   // force evaluation only (setup)
+  std::unique_ptr<tbb::task_arena> serial_;  // one slot, for the steps of a small scene
   bool friction_ = false;
   bool update_shear_ = true;
   bool set_up_ = false;

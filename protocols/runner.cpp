@@ -40,12 +40,18 @@ int64_t peak_rss_bytes() {
   return static_cast<int64_t>(u.ru_maxrss) * 1024;
 }
 
+SceneConfig scene_of(const CampaignConfig& c, const RunOptions& o) {
+  SceneConfig s = c.scene();
+  s.threads_from_particles = o.threads_from_particles;
+  return s;
+}
+
 class Runner {
  public:
   Runner(const CampaignConfig& c, const RunOptions& o)
       : c_(c),
         o_(o),
-        sim_(c.scene(), ParticleStore{}, o.domain),
+        sim_(scene_of(c, o), ParticleStore{}, o.domain),
         root_(!o.domain || o.domain->rank() == 0),
         store_((fs::path(o.out_dir) / "checkpoints").string(), static_cast<int>(c.checkpoint_keep)),
         trajectory_(o.out_dir, c.trajectory_every) {

@@ -60,6 +60,9 @@ TEST(Cli, BadArgumentsAndFilesExitTwo) {
   EXPECT_EQ(r.status, 2) << r.output;
   EXPECT_NE(r.output.find("cannot open as an HDF5 file"), std::string::npos) << r.output;
   EXPECT_EQ(test::run_granpack({"info", temp("nothing.h5")}).status, 2);
+  const auto negative = test::run_granpack({"run", temp("missing.json"), "--threads-from", "-3"});
+  EXPECT_EQ(negative.status, 2);
+  EXPECT_NE(negative.output.find("--threads-from"), std::string::npos) << negative.output;
 }
 
 TEST(Cli, RunWritesTheInterfaceOutputsAndInfoReadsThem) {

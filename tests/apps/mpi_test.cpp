@@ -49,7 +49,8 @@ TEST(Mpi, SameBitsOnOneToFourRanksWithOneOrTwoThreads) {
   for (int ranks : {1, 2, 3, 4})
     for (const char* threads : {"1", "2"}) {
       const std::string out = temp("r" + std::to_string(ranks) + "t" + threads);
-      const auto r = mpirun(ranks, {"run", campaign, "--out", out, "--threads", threads});
+      // --threads-from 0: the threads step this small scene too
+      const auto r = mpirun(ranks, {"run", campaign, "--out", out, "--threads", threads, "--threads-from", "0"});
       ASSERT_EQ(r.status, 0) << ranks << " ranks: " << r.output;
       EXPECT_TRUE(identical(expect, read_snapshot(out + "/snapshots/final.h5")))
           << ranks << " ranks, " << threads << " threads";
@@ -71,7 +72,8 @@ const char* kHopperCampaign = R"({"name":"mh","seed":6,"timestep":4e-4,
 TEST(Mpi, HopperWithRollingAndDischargeHasTheSameBitsOnOneToThreeRanks) {
   const std::string campaign = temp("mh.json");
   std::ofstream(campaign) << kHopperCampaign;
-  const auto ref = test::run_granpack({"run", campaign, "--out", temp("mh-serial"), "--threads", "2"});
+  const auto ref =
+      test::run_granpack({"run", campaign, "--out", temp("mh-serial"), "--threads", "2", "--threads-from", "0"});
   ASSERT_EQ(ref.status, 0) << ref.output;
   const Snapshot expect = read_snapshot(temp("mh-serial") + "/snapshots/final.h5");
   std::ifstream csv(temp("mh-serial") + "/discharge.csv");

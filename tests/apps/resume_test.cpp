@@ -94,7 +94,8 @@ TEST_P(KillAndResumeCampaigns, BitIdenticalAfterRandomKills) {
     if (first.status == 0) continue;  // finished before the kill
     ASSERT_EQ(first.status, -SIGKILL) << first.output;
     // Resume, with another thread count on odd rounds.
-    auto second = test::run_granpack({"run", campaign, "--out", dir, "--resume", "--threads", round % 2 ? "2" : "1"});
+    auto second = test::run_granpack(
+        {"run", campaign, "--out", dir, "--resume", "--threads", round % 2 ? "2" : "1", "--threads-from", "0"});
     ASSERT_EQ(second.status, 0) << second.output;
     ++resumed;
     std::string why;

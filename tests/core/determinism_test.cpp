@@ -19,15 +19,22 @@ SceneConfig settled_scene() {
   return s;
 }
 
-ParticleStore run_with_threads(int threads, int steps) {
+// below_z: only the particles under that height (a small scene); threads_from: the
+// scene's SceneConfig::threads_from_particles.
+ParticleStore run_with_threads(int threads, int steps, double below_z = INFINITY, size_t threads_from = 2500) {
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
   tbb::task_arena arena(threads);
   ParticleStore out;
   arena.execute([&] {
     auto data = read_lammps_data(std::string(GRANPACK_TEST_DATA) + "/settled-s2-n8000-r10.data");
+    std::vector<uint8_t> keep(data.particles.size());
+    for (size_t k = 0; k < keep.size(); ++k) keep[k] = data.particles.position[k].z < below_z;
+    data.particles.filter(keep);
     // Stir it so that contacts open, close and slide during the run.
     for (auto& v : data.particles.velocity) v.z += 0.05;
-    Simulation sim(settled_scene(), std::move(data.particles));
+    SceneConfig scene = settled_scene();
+    scene.threads_from_particles = threads_from;
+    Simulation sim(scene, std::move(data.particles));
     sim.step(steps);
     out = sorted_by_id(sim.particles());
   });
@@ -45,6 +52,19 @@ TEST(Determinism, BitwiseIdenticalForOneTwoAndFourThreads) {
     EXPECT_TRUE(same_bits(one.position, other.position)) << t << " threads";
     EXPECT_TRUE(same_bits(one.velocity, other.velocity)) << t << " threads";
     EXPECT_TRUE(same_bits(one.angular_velocity, other.angular_velocity)) << t << " threads";
+  }
+}
+
+// A scene below SceneConfig::threads_from_particles steps on one thread of the arena's
+// two, a larger one on both: either way the bits of one thread.
+TEST(Determinism, ASmallSceneSteppedOnOneOfTwoThreadsHasTheSameBits) {
+  const auto one = run_with_threads(1, 200, 6.0);
+  ASSERT_GT(one.size(), 1000u);
+  ASSERT_LT(one.size(), 2500u);
+  for (size_t threads_from : {size_t{2500}, size_t{0}}) {
+    const auto two = run_with_threads(2, 200, 6.0, threads_from);
+    EXPECT_TRUE(same_bits(one.position, two.position)) << threads_from;
+    EXPECT_TRUE(same_bits(one.angular_velocity, two.angular_velocity)) << threads_from;
   }
 }
 

@@ -13,6 +13,12 @@ inline CampaignConfig campaign_from(const std::string& text, const std::string& 
   return parse_campaign(json::parse(text), file);
 }
 
+// Tests step on every thread they are given, whatever the scene's size.
+inline SceneConfig all_threads(SceneConfig s) {
+  s.threads_from_particles = 0;
+  return s;
+}
+
 struct Driver {
   CampaignConfig campaign;
   Simulation sim;
@@ -21,7 +27,7 @@ struct Driver {
 
   explicit Driver(CampaignConfig c)
       : campaign(std::move(c)),
-        sim(campaign.scene(), ParticleStore{}),
+        sim(all_threads(campaign.scene()), ParticleStore{}),
         ctx{sim, campaign, (std::filesystem::temp_directory_path() / "granpack-protocol-tests").string(),
             [this](const std::string& m) { notes.push_back(m); },
             [this](ParticleStore p) { sim.replace_particles(std::move(p)); }} {}

@@ -1,11 +1,14 @@
 #pragma once
-// The frictional pair kernel with AVX-512: eight consecutive pairs of the list per vector.
+// The frictional pair kernel with AVX-512, in two passes over each stretch of 64 listed
+// pairs: the contact test on eight consecutive pairs per vector, which packs the touching
+// ones; then the law on those, eight per vector (pairs merely near cost only the test, and
+// the law's vectors are full whatever the share that touch).
 // Every lane does the scalar law's operations in the scalar law's order (SpringDashpot::
 // evaluate; IEEE add, multiply, divide and square root round alike in vector and scalar
 // form, and the build forbids FMA contraction), so the results are the scalar kernel's to
 // the bit: tests/core/simd_pairs_test.cpp checks it. Built only when the compiler targets
-// AVX-512 (GRANPACK_NATIVE on such a machine); evaluate_pairs is the reference and the
-// fallback (frozen particles, the MPI rows, frictionless scenes).
+// AVX-512 (GRANPACK_NATIVE on such a machine, GRANPACK_SIMD on); evaluate_pairs is the
+// reference and the fallback (frozen particles, frictionless scenes, other processors).
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_reduce.h>
 
@@ -57,31 +60,81 @@ struct VectorFactor<HertzFactor> {
   static V scale(V overlap, V d) { return simd::sqrt(div(overlap, d)); }
 };
 
-// Lanes [k, k + 8) of the list, all live lanes computed; `touch` says which are in contact.
-template <class Factor, bool kUpdate>
-inline void pair_block(const ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
-                       uint32_t k, __mmask8 live, __mmask8& touch_out, V& best) {
-  using VF = VectorFactor<Factor>;
+// The pairs in contact of a stretch of the list, packed: the law then runs on full
+// vectors whatever the share of the listed pairs that touch. Each array has room for a
+// whole vector stored past the last entry (the packing stores whole registers: the
+// compress-to-memory form is slow on some processors).
+struct Touching {
+  static constexpr unsigned kStretch = 64;
+  alignas(64) double dx[kStretch + 8], dy[kStretch + 8], dz[kStretch + 8], rsq[kStretch + 8], ra[kStretch + 8],
+      rb[kStretch + 8];
+  alignas(64) uint32_t k[kStretch + 16], i[kStretch + 16], j[kStretch + 16];
+  unsigned n = 0;
+};
+
+// Lanes [k, k + 8) of the list: the contact test, the touching flags (and the clearing of
+// contacts that opened), and the touching lanes appended to `t`.
+inline void test_block(const ParticleStore& p, PairList& pl, uint32_t k, __mmask8 live, Touching& t) {
   const V zero = _mm512_setzero_pd();
   const double* X = &p.position[0].x;
-  const double* Vel = &p.velocity[0].x;
-  const double* W = &p.angular_velocity[0].x;
   const __m256i ii = _mm256_maskz_loadu_epi32(live, pl.i.data() + k);
   const __m256i jj = _mm256_maskz_loadu_epi32(live, pl.j.data() + k);
   const __m256i i3 = _mm256_add_epi32(ii, _mm256_add_epi32(ii, ii));
   const __m256i j3 = _mm256_add_epi32(jj, _mm256_add_epi32(jj, jj));
   auto g = [&](const double* base, __m256i idx) { return _mm512_mask_i32gather_pd(zero, live, idx, base, 8); };
-
   const V dx = sub(g(X, i3), g(X, j3)), dy = sub(g(X + 1, i3), g(X + 1, j3)), dz = sub(g(X + 2, i3), g(X + 2, j3));
   const V rsq = dot(dx, dy, dz, dx, dy, dz);
   const V half = splat(0.5);
   const V ra = mul(half, g(p.diameter.data(), ii)), rb = mul(half, g(p.diameter.data(), jj));
   const V radsum = add(ra, rb);
-  const V rs2 = mul(radsum, radsum);
   // Touching unless rsq >= radsum^2, as the scalar test (a NaN distance counts as touching).
-  const __mmask8 touch = _mm512_mask_cmp_pd_mask(live, rsq, rs2, _CMP_NGE_UQ);
-  touch_out = touch;
+  const __mmask8 touch = _mm512_mask_cmp_pd_mask(live, rsq, mul(radsum, radsum), _CMP_NGE_UQ);
+
+  const __m128i was = _mm_maskz_loadu_epi8(live, pl.touching.data() + k);
+  const unsigned had = _mm_mask_cmpneq_epi8_mask(live, was, _mm_setzero_si128());
+  _mm_mask_storeu_epi8(pl.touching.data() + k, live, _mm_maskz_set1_epi8(touch, 1));
+  for (unsigned opened = had & ~static_cast<unsigned>(touch) & live; opened; opened &= opened - 1) {
+    const unsigned l = static_cast<unsigned>(__builtin_ctz(opened));
+    pl.result[k + l] = ContactForce{};
+    pl.shear[k + l] = Vec3{};
+  }
   if (!touch) return;
+  const unsigned n = t.n;
+  _mm512_storeu_pd(t.dx + n, _mm512_maskz_compress_pd(touch, dx));
+  _mm512_storeu_pd(t.dy + n, _mm512_maskz_compress_pd(touch, dy));
+  _mm512_storeu_pd(t.dz + n, _mm512_maskz_compress_pd(touch, dz));
+  _mm512_storeu_pd(t.rsq + n, _mm512_maskz_compress_pd(touch, rsq));
+  _mm512_storeu_pd(t.ra + n, _mm512_maskz_compress_pd(touch, ra));
+  _mm512_storeu_pd(t.rb + n, _mm512_maskz_compress_pd(touch, rb));
+  const __m256i kk =
+      _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(k)), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.k + n), _mm256_maskz_compress_epi32(touch, kk));
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.i + n), _mm256_maskz_compress_epi32(touch, ii));
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.j + n), _mm256_maskz_compress_epi32(touch, jj));
+  t.n = n + static_cast<unsigned>(__builtin_popcount(touch));
+}
+
+// The law on touching entries [q, q + 8) of `t` (`live` of them): forces, torques and
+// histories into the pair arrays.
+template <class Factor, bool kUpdate>
+inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
+                      const Touching& t, unsigned q, unsigned lanes, __mmask8 live, V& best) {
+  using VF = VectorFactor<Factor>;
+  const V zero = _mm512_setzero_pd();
+  const double* Vel = &p.velocity[0].x;
+  const double* W = &p.angular_velocity[0].x;
+  const __m256i ii = _mm256_maskz_loadu_epi32(live, t.i + q);
+  const __m256i jj = _mm256_maskz_loadu_epi32(live, t.j + q);
+  const __m256i kk = _mm256_maskz_loadu_epi32(live, t.k + q);
+  const __m256i i3 = _mm256_add_epi32(ii, _mm256_add_epi32(ii, ii));
+  const __m256i j3 = _mm256_add_epi32(jj, _mm256_add_epi32(jj, jj));
+  const __m256i k3 = _mm256_add_epi32(kk, _mm256_add_epi32(kk, kk));
+  auto g = [&](const double* base, __m256i idx) { return _mm512_mask_i32gather_pd(zero, live, idx, base, 8); };
+  auto ld = [&](const double* a) { return _mm512_maskz_loadu_pd(live, a + q); };
+  const V dx = ld(t.dx), dy = ld(t.dy), dz = ld(t.dz), rsq = ld(t.rsq), ra = ld(t.ra), rb = ld(t.rb);
+  const V radsum = add(ra, rb);
+  const V rs2 = mul(radsum, radsum);
+  const __mmask8 touch = live;
 
   const V ma = g(p.mass.data(), ii), mb = g(p.mass.data(), jj);
   const V meff = div(mul(ma, mb), add(ma, mb));
@@ -111,12 +164,8 @@ inline void pair_block(const ParticleStore& p, PairList& pl, const SpringDashpot
   const V vtry = sub(vty, sub(mul(dx, wrz), mul(dz, wrx)));
   const V vtrz = sub(vtz, sub(mul(dy, wrx), mul(dx, wry)));
 
-  // The history of the eight pairs: 24 consecutive doubles.
-  const __m512i k3 = _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 18, 21);
-  const double* S = &pl.shear[k].x;
-  V sx = _mm512_mask_i64gather_pd(zero, live, k3, S, 8);
-  V sy = _mm512_mask_i64gather_pd(zero, live, k3, S + 1, 8);
-  V sz = _mm512_mask_i64gather_pd(zero, live, k3, S + 2, 8);
+  const double* S = &pl.shear[0].x;
+  V sx = g(S, k3), sy = g(S + 1, k3), sz = g(S + 2, k3);
   const V vdt = splat(dt);
   if constexpr (kUpdate) {
     sx = add(sx, mul(vtrx, vdt));
@@ -169,13 +218,13 @@ inline void pair_block(const ParticleStore& p, PairList& pl, const SpringDashpot
   _mm512_store_pd(out[9], sx);
   _mm512_store_pd(out[10], sy);
   _mm512_store_pd(out[11], sz);
-  for (unsigned m = touch; m; m &= m - 1) {
-    const unsigned l = static_cast<unsigned>(__builtin_ctz(m));
-    ContactForce& c = pl.result[k + l];
+  for (unsigned l = 0; l < lanes; ++l) {
+    const uint32_t k = t.k[q + l];
+    ContactForce& c = pl.result[k];
     c.force = {out[0][l], out[1][l], out[2][l]};
     c.n_cross_ft = {out[3][l], out[4][l], out[5][l]};
     c.fn = {out[6][l], out[7][l], out[8][l]};
-    pl.shear[k + l] = {out[9][l], out[10][l], out[11][l]};
+    pl.shear[k] = {out[9][l], out[10][l], out[11][l]};
   }
 }
 
@@ -183,26 +232,26 @@ inline void pair_block(const ParticleStore& p, PairList& pl, const SpringDashpot
 
 namespace simd {
 
-// The pairs [k0, k1) of the list, eight at a time.
+// The pairs [k0, k1) of the list, in stretches: the contact test eight pairs at a time,
+// then the law on the touching ones, packed eight at a time.
 template <class Factor>
 void pair_range(const ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
                 bool update_shear, uint32_t k0, uint32_t k1, V& best) {
-  for (uint32_t k = k0; k < k1; k += 8) {
-    const unsigned lanes = std::min<uint32_t>(8, k1 - k);
-    const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
-    __mmask8 touch = 0;
-    if (update_shear)
-      pair_block<Factor, true>(p, pl, law, dt, k, live, touch, best);
-    else
-      pair_block<Factor, false>(p, pl, law, dt, k, live, touch, best);
-    // touching flags: set where in contact; cleared with result and history on opening.
-    const __m128i was = _mm_maskz_loadu_epi8(live, pl.touching.data() + k);
-    const unsigned had = _mm_mask_cmpneq_epi8_mask(live, was, _mm_setzero_si128());
-    _mm_mask_storeu_epi8(pl.touching.data() + k, live, _mm_maskz_set1_epi8(touch, 1));
-    for (unsigned opened = had & ~static_cast<unsigned>(touch) & live; opened; opened &= opened - 1) {
-      const unsigned l = static_cast<unsigned>(__builtin_ctz(opened));
-      pl.result[k + l] = ContactForce{};
-      pl.shear[k + l] = Vec3{};
+  Touching t;
+  for (uint32_t c = k0; c < k1; c += Touching::kStretch) {
+    const uint32_t c1 = std::min<uint32_t>(k1, c + Touching::kStretch);
+    t.n = 0;
+    for (uint32_t k = c; k < c1; k += 8) {
+      const unsigned lanes = std::min<uint32_t>(8, c1 - k);
+      test_block(p, pl, k, static_cast<__mmask8>((1u << lanes) - 1u), t);
+    }
+    for (unsigned q = 0; q < t.n; q += 8) {
+      const unsigned lanes = std::min(8u, t.n - q);
+      const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
+      if (update_shear)
+        law_block<Factor, true>(p, pl, law, dt, t, q, lanes, live, best);
+      else
+        law_block<Factor, false>(p, pl, law, dt, t, q, lanes, live, best);
     }
   }
 }

@@ -41,7 +41,8 @@ json case_of(const Snapshot& s) {
 constexpr double kMaxAnalysisRadius = 1.0e4;
 constexpr double kMaxAnalysisHeight = 1.0e7;
 
-// Refuses what cannot be measured: non-finite positions or velocities, diameters or
+// Refuses what cannot be measured: non-finite positions, velocities or contact forces,
+// wall contact points off the walls, diameters or
 // masses that are not positive, snapshots of different cases pooled together.
 void check_snapshots(const std::vector<Snapshot>& snaps) {
   const json first = case_of(snaps[0]);
@@ -65,6 +66,21 @@ void check_snapshots(const std::vector<Snapshot>& snaps) {
                          " at (" + std::to_string(x.x) + ", " + std::to_string(x.y) + ", " + std::to_string(x.z) +
                          ") lies outside the container (radius " + std::to_string(R) + ", base z = 0, heights up to " +
                          std::to_string(kMaxAnalysisHeight) + ")");
+    }
+    // Contacts: finite forces, and a wall's contact point (the branch vector's end in the
+    // stress) on the container's walls, as the particles are.
+    double dmax = 0.0;
+    for (double d : p.diameter) dmax = std::max(dmax, d);
+    for (const auto& c : snaps[n].contacts) {
+      const Vec3 f = c.force_normal + c.force_tangential, x = c.point;
+      const bool finite = std::isfinite(f.x) && std::isfinite(f.y) && std::isfinite(f.z);
+      const bool on_walls = c.j >= 0 || (std::isfinite(x.x) && std::isfinite(x.y) && std::isfinite(x.z) &&
+                                         std::hypot(x.x, x.y) <= snaps[n].container_radius + dmax && x.z >= -dmax &&
+                                         x.z <= kMaxAnalysisHeight);
+      if (!finite || !on_walls)
+        throw InputError("analysis: snapshot " + std::to_string(n + 1) + ": the contact of particle id " +
+                         std::to_string(c.i) + " with " + std::to_string(c.j) +
+                         (finite ? " has its wall contact point outside the container" : " has a non-finite force"));
     }
     if (n > 0 && !first.is_null() && case_of(snaps[n]) != first)
       throw InputError("analysis: snapshot " + std::to_string(n + 1) +

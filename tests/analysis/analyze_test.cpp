@@ -245,6 +245,21 @@ TEST(Analyze, RefusesWhatCannotBeMeasured) {
   bad = cubic_lattice(4.0, 3.0, 5);
   bad.container_radius = 1e300;
   EXPECT_THROW(analyze({bad}, o), InputError);
+  // A wall contact whose point lies far off the walls (the stress profile bins its branch
+  // vector: found by tests/fuzz/fuzz_stored_state), or a contact with a non-finite force.
+  const auto lattice = cubic_lattice(4.0, 3.0, 5);
+  const int64_t first = lattice.particles.id[0];
+  for (const Vec3 point : {Vec3{0.0, 0.0, 1e300}, Vec3{0.0, 0.0, -5.0}, Vec3{40.0, 0.0, 1.0}}) {
+    bad = lattice;
+    bad.contacts.push_back({first, kBaseId, {0.0, 0.0, 1.0}, {}, point, {}});
+    EXPECT_THROW(analyze({bad}, o), InputError) << point.x << " " << point.z;
+  }
+  bad = lattice;
+  bad.contacts.push_back({first, kBaseId, {0.0, 0.0, INFINITY}, {}, {0.0, 0.0, 0.0}, {}});
+  EXPECT_THROW(analyze({bad}, o), InputError);
+  bad = lattice;
+  bad.contacts.push_back({first, kBaseId, {0.0, 0.0, 1.0}, {}, {0.0, 0.0, 0.0}, {}});
+  EXPECT_NO_THROW(analyze({bad}, o));
   // Snapshots of two different campaigns (not just two seeds) are not averaged.
   auto a = cubic_lattice(4.0, 3.0, 5), b = a;
   a.campaign = R"({"name":"x","seed":1,"contact":{"mu":0.5}})";

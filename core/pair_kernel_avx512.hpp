@@ -134,7 +134,6 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
   const V dx = ld(t.dx), dy = ld(t.dy), dz = ld(t.dz), rsq = ld(t.rsq), ra = ld(t.ra), rb = ld(t.rb);
   const V radsum = add(ra, rb);
   const V rs2 = mul(radsum, radsum);
-  const __mmask8 touch = live;
 
   const V ma = g(p.mass.data(), ii), mb = g(p.mass.data(), jj);
   const V meff = div(mul(ma, mb), add(ma, mb));
@@ -188,7 +187,7 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
   V fsz = mul(npoly, add(mul(kt, sz), mul(mg, vtrz)));
   const V fs_mag = simd::sqrt(dot(fsx, fsy, fsz, fsx, fsy, fsz));
   const V fn_cap = mul(splat(law.mu()), fabs(mul(ccel, r)));
-  const __mmask8 slip = _mm512_mask_cmp_pd_mask(touch, fs_mag, fn_cap, _CMP_GT_OQ);
+  const __mmask8 slip = _mm512_mask_cmp_pd_mask(live, fs_mag, fn_cap, _CMP_GT_OQ);
   if (slip) {
     const __mmask8 rescale = _mm512_mask_cmp_pd_mask(slip, shr2, zero, _CMP_NEQ_UQ);
     const V ratio = div(fn_cap, fs_mag);
@@ -202,7 +201,7 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
     fsy = _mm512_mask_blend_pd(stuck, _mm512_mask_mul_pd(fsy, rescale, fsy, ratio), zero);
     fsz = _mm512_mask_blend_pd(stuck, _mm512_mask_mul_pd(fsz, rescale, fsz, ratio), zero);
   }
-  best = _mm512_mask_min_pd(best, touch, div(rsq, rs2), best);
+  best = _mm512_mask_min_pd(best, live, div(rsq, rs2), best);
 
   // Lanes out through a buffer into the pair arrays (a scatter is slower here).
   alignas(64) double out[12][8];
@@ -227,10 +226,6 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
     pl.shear[k] = {out[9][l], out[10][l], out[11][l]};
   }
 }
-
-}  // namespace simd
-
-namespace simd {
 
 // The pairs [k0, k1) of the list, in stretches: the contact test eight pairs at a time,
 // then the law on the touching ones, packed eight at a time.

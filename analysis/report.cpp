@@ -138,15 +138,18 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
         "unset logscale y\nset yrange [0:1.05]\nset output 'zeta.png'\nset xrange [0:1.02]\nset xlabel '{/Symbol z} = "
         "F_t / ({/Symbol m} F_n)'\n"
         "set ylabel 'P({/Symbol z}) / max'\nset key right top\n";
-    // A pack with no hydrostatic or depth-independent region has no P(zeta) to draw: say
-    // so on the figure instead of leaving empty axes.
+    // Without a trusted stress fit no region is placed (the hydrostatic one lies above the
+    // Vanel-Clement crossover, the depth-independent one below saturation): no P(zeta) to
+    // draw. Say so on the figure, and why, instead of leaving empty axes (an unsaturated
+    // pack is hydrostatic throughout, yet has no crossover to measure from).
     bool any_zeta = false;
     for (const char* reg : {"saturated", "hydrostatic"})
       for (const char* pop : {"bulk", "side_wall"}) any_zeta = any_zeta || !zt[reg][pop]["x"].empty();
     if (!any_zeta)
       gp +=
-          "set label 1 'no P({/Symbol z}): the pack has neither a hydrostatic' at graph 0.5, 0.55 center tc rgb 'red'\n"
-          "set label 2 'nor a depth-independent region (report.json: zeta.*.reason)' at graph 0.5, 0.48 center "
+          "set label 1 'no P({/Symbol z}): no trusted stress fit places a hydrostatic' at graph 0.5, 0.55 center "
+          "tc rgb 'red'\n"
+          "set label 2 'or a depth-independent region (report.json: zeta.regions)' at graph 0.5, 0.48 center "
           "tc rgb 'red'\n";
     gp +=
         "plot 'zeta_saturated_bulk.dat' w l lw 2 t 'bulk, depth-independent', "

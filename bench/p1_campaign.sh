@@ -27,10 +27,6 @@ campaign() {  # seed
   "checkpoint": { "every_steps": 0 }, "output": { "log_every_steps": 100000 } }
 JSON
 }
-seconds() { python3 -c "import sys; print(float(sys.argv[2]) - float(sys.argv[1]))" "$@"; }
-stats() {  # report.json -> "phi_core phi_section height"
-  python3 -c "import json,sys; r=json.load(open(sys.argv[1])); print(r['phi_core'], r['phi_section'], r['height'])" "$1"
-}
 
 declare -A T S
 for rep in $(seq 1 "$REPS"); do
@@ -62,13 +58,5 @@ echo
 echo "| run | wall seconds, median | runs | phi_core (mean +- sd) | phi_section | height (d) |"
 echo "| --- | --- | --- | --- | --- | --- |"
 for k in granpack-2r granpack-2t lammps-2r; do
-  python3 - "$k" "${T[$k]}" "${S[$k]}" <<'PY'
-import statistics, sys
-name, times, stats = sys.argv[1], [float(x) for x in sys.argv[2].split()], sys.argv[3]
-rows = [[float(v) for v in r.split()] for r in stats.split(";") if r.strip()]
-def ms(i):
-    v = [r[i] for r in rows]
-    return f"{statistics.mean(v):.4f} +- {statistics.stdev(v):.4f}" if len(v) > 1 else f"{v[0]:.4f}"
-print(f"| {name} | {statistics.median(times):.1f} | {', '.join(f'{t:.1f}' for t in times)} | {ms(0)} | {ms(1)} | {ms(2)} |")
-PY
+  python3 bench/campaign_table.py "$k" "${T[$k]}" "${S[$k]}"
 done

@@ -3,12 +3,13 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
+#include <tbb/parallel_sort.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <numeric>
 #include <stdexcept>
-#include <unordered_map>
 
 namespace granpack {
 
@@ -49,11 +50,21 @@ struct CellGrid {
 
 CellGrid make_grid(const ParticleStore& p, double cell) {
   CellGrid g;
-  Vec3 lo{INFINITY, INFINITY, INFINITY}, hi{-INFINITY, -INFINITY, -INFINITY};
-  for (const Vec3& x : p.position) {
-    lo = {std::min(lo.x, x.x), std::min(lo.y, x.y), std::min(lo.z, x.z)};
-    hi = {std::max(hi.x, x.x), std::max(hi.y, x.y), std::max(hi.z, x.z)};
-  }
+  using Box = std::pair<Vec3, Vec3>;
+  const Box none{Vec3{INFINITY, INFINITY, INFINITY}, Vec3{-INFINITY, -INFINITY, -INFINITY}};
+  auto join = [](const Box& a, const Box& b) {
+    return Box{
+        Vec3{std::min(a.first.x, b.first.x), std::min(a.first.y, b.first.y), std::min(a.first.z, b.first.z)},
+        Vec3{std::max(a.second.x, b.second.x), std::max(a.second.y, b.second.y), std::max(a.second.z, b.second.z)}};
+  };
+  // Minima and maxima are exact: the box does not depend on how the range is split.
+  const auto [lo, hi] = tbb::parallel_reduce(
+      tbb::blocked_range<size_t>(0, p.size(), 4096), none,
+      [&](const tbb::blocked_range<size_t>& r, Box b) {
+        for (size_t k = r.begin(); k < r.end(); ++k) b = join(b, Box{p.position[k], p.position[k]});
+        return b;
+      },
+      join);
   g.lo = lo;
   g.cell = cell;
   // Cells of the bounding box, but never more than a few per particle: a sphere thrown
@@ -71,6 +82,48 @@ CellGrid make_grid(const ParticleStore& p, double cell) {
   }
   return g;
 }
+
+// A carried history: tangential and rolling.
+struct Carried {
+  bool found = false;
+  Vec3 shear, roll;
+};
+
+// Histories by id pair (lower id first), sorted for binary search: the lookups run in
+// parallel. Where an id pair comes twice the first in `h` counts.
+class HistoryByIds {
+ public:
+  HistoryByIds() = default;
+  explicit HistoryByIds(const std::vector<PairHistory>& h) : h_(&h), keys_(h.size()) {
+    for (size_t e = 0; e < h.size(); ++e) keys_[e] = {key(h[e].i, h[e].j), static_cast<uint32_t>(e)};
+    tbb::parallel_sort(keys_.begin(), keys_.end());  // keys with their index: all distinct
+  }
+  Carried find(int64_t a, int64_t b) const {
+    const auto it = std::lower_bound(keys_.begin(), keys_.end(), std::pair<uint64_t, uint32_t>{key(a, b), 0});
+    if (it == keys_.end() || it->first != key(a, b)) return {};
+    const PairHistory& e = (*h_)[it->second];
+    return {true, e.shear, e.roll};
+  }
+
+ private:
+  static uint64_t key(int64_t a, int64_t b) { return (static_cast<uint64_t>(a) << 32) | static_cast<uint64_t>(b); }
+  const std::vector<PairHistory>* h_ = nullptr;
+  std::vector<std::pair<uint64_t, uint32_t>> keys_;
+};
+
+// The pair list before a rebuild, by the storage indices of then: the history of pair
+// (a, b), lower id first, is in a's row (a handful of pairs) if it touched.
+struct OldList {
+  std::vector<uint32_t> offsets, j;
+  std::vector<uint8_t> touching;
+  std::vector<Vec3> shear, roll;
+  Carried find(uint32_t a, uint32_t b) const {
+    if (a + 1 >= offsets.size()) return {};  // inserted since: no pairs then
+    for (uint32_t e = offsets[a]; e < offsets[a + 1]; ++e)
+      if (j[e] == b) return touching[e] ? Carried{true, shear[e], roll.empty() ? Vec3{} : roll[e]} : Carried{};
+    return {};
+  }
+};
 
 }  // namespace
 
@@ -94,22 +147,21 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
   n_owned = std::min(n_owned, n);
   const bool ghosts = n_owned < n;
 
-  // Tangential history of the old list, keyed by (lower id, higher id).
-  struct Carried {
-    Vec3 shear, roll;
-  };
-  std::unordered_map<uint64_t, Carried> history;
-  auto key = [](int64_t a, int64_t b) { return (static_cast<uint64_t>(a) << 32) | static_cast<uint64_t>(b); };
+  // The histories to carry: from `carried` (by id pair, after a migration or a removal),
+  // else from the old list itself, whose indices are those of the store before this
+  // rebuild reorders it (particles inserted since are appended behind: they have none).
   const bool rolling = pairs.rolling;
+  HistoryByIds by_ids;
+  OldList old;
   if (with_history && carried) {
-    history.reserve(carried->size());
-    for (const auto& h : *carried) history.emplace(key(h.i, h.j), Carried{h.shear, h.roll});
-  } else if (with_history) {
-    history.reserve(pairs.size());
-    for (size_t k = 0; k < pairs.size(); ++k)
-      if (pairs.touching[k])
-        history.emplace(key(p.id[pairs.i[k]], p.id[pairs.j[k]]),
-                        Carried{pairs.shear[k], rolling ? pairs.roll[k] : Vec3{}});
+    by_ids = HistoryByIds(*carried);
+  } else if (with_history && !pairs.i_offsets.empty() && pairs.i_offsets.size() - 1 <= n &&
+             pairs.shear.size() == pairs.size() && pairs.touching.size() == pairs.size()) {
+    old.offsets = std::move(pairs.i_offsets);
+    old.j = std::move(pairs.j);
+    old.touching = std::move(pairs.touching);
+    old.shear = std::move(pairs.shear);
+    if (rolling && pairs.roll.size() == old.j.size()) old.roll = std::move(pairs.roll);
   }
 
   double dmax = 0.0;
@@ -125,7 +177,7 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
   grid.start.assign(ncells + 1, 0);
   for (uint32_t c : cell_of) ++grid.start[c + 1];
   std::partial_sum(grid.start.begin(), grid.start.end(), grid.start.begin());
-  std::vector<uint32_t> order(n);
+  std::vector<uint32_t> order(n);  // sorted position -> storage index before the rebuild
   if (!ghosts) {
     std::vector<uint32_t> fill(grid.start.begin(), grid.start.end() - 1);
     for (size_t k = 0; k < n; ++k) order[fill[cell_of[k]]++] = static_cast<uint32_t>(k);
@@ -174,32 +226,35 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
       return x.first != y.first ? x.first < y.first : p.id[x.second] < p.id[y.second];
     });
   });
-  size_t total = 0;
-  for (const auto& f : found) total += f.size();
+  std::vector<size_t> start(nchunks + 1, 0);
+  for (size_t c = 0; c < nchunks; ++c) start[c + 1] = start[c] + found[c].size();
+  const size_t total = start[nchunks];
   pairs.i.resize(total);
   pairs.j.resize(total);
-  {
-    size_t w = 0;
-    for (const auto& f : found)
-      for (const auto& [a, b] : f) {
-        pairs.i[w] = a;
-        pairs.j[w] = b;
-        ++w;
-      }
-  }
+  tbb::parallel_for(size_t{0}, nchunks, [&](size_t c) {
+    for (size_t w = start[c]; const auto& [a, b] : found[c]) {
+      pairs.i[w] = a;
+      pairs.j[w] = b;
+      ++w;
+    }
+  });
   pairs.result.assign(total, ContactForce{});
   pairs.touching.assign(total, 0);
   if (with_history) {
     pairs.shear.assign(total, Vec3{});
     if (rolling) pairs.roll.assign(total, Vec3{});
-    for (size_t k = 0; k < total; ++k) {
-      auto it = history.find(key(p.id[pairs.i[k]], p.id[pairs.j[k]]));
-      if (it != history.end()) {
-        pairs.shear[k] = it->second.shear;
-        if (rolling) pairs.roll[k] = it->second.roll;
+    // The index before the rebuild of the particle now at storage index s.
+    auto before = [&](uint32_t s) { return ghosts ? s : order[s]; };
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, total, 4096), [&](const tbb::blocked_range<size_t>& r) {
+      for (size_t k = r.begin(); k < r.end(); ++k) {
+        const uint32_t a = pairs.i[k], b = pairs.j[k];
+        const Carried h = carried ? by_ids.find(p.id[a], p.id[b]) : old.find(before(a), before(b));
+        if (!h.found) continue;
+        pairs.shear[k] = h.shear;
+        if (rolling) pairs.roll[k] = h.roll;
         pairs.touching[k] = 1;
       }
-    }
+    });
   } else {
     pairs.shear.clear();
   }
@@ -215,16 +270,23 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs) {
     if (pairs.i[k] < pairs.i[k - 1]) throw std::invalid_argument("pair list not sorted by i");
   pairs.i_offsets.assign(n + 1, 0);
   pairs.j_offsets.assign(n + 1, 0);
-  for (size_t k = 0; k < total; ++k) {
-    ++pairs.i_offsets[pairs.i[k] + 1];
-    ++pairs.j_offsets[pairs.j[k] + 1];
-  }
+  // Counted and filled in parallel: each particle's j entries arrive in any order, and
+  // the sort below by partner id (unique within a particle's entries) fixes it.
+  auto bump = [](uint32_t& c) { return std::atomic_ref<uint32_t>(c).fetch_add(1, std::memory_order_relaxed); };
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, total, 8192), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t k = r.begin(); k < r.end(); ++k) {
+      bump(pairs.i_offsets[pairs.i[k] + 1]);
+      bump(pairs.j_offsets[pairs.j[k] + 1]);
+    }
+  });
   std::partial_sum(pairs.i_offsets.begin(), pairs.i_offsets.end(), pairs.i_offsets.begin());
   std::partial_sum(pairs.j_offsets.begin(), pairs.j_offsets.end(), pairs.j_offsets.begin());
   pairs.j_entries.resize(total);
   {
     std::vector<uint32_t> fill(pairs.j_offsets.begin(), pairs.j_offsets.end() - 1);
-    for (size_t k = 0; k < total; ++k) pairs.j_entries[fill[pairs.j[k]]++] = static_cast<uint32_t>(k);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, total, 8192), [&](const tbb::blocked_range<size_t>& r) {
+      for (size_t k = r.begin(); k < r.end(); ++k) pairs.j_entries[bump(fill[pairs.j[k]])] = static_cast<uint32_t>(k);
+    });
   }
   tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 1024), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t a = r.begin(); a < r.end(); ++a)

@@ -1,5 +1,8 @@
 #include "core/particles.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <cstring>
 
@@ -39,7 +42,9 @@ namespace {
 template <class T>
 void permute_vector(std::vector<T>& v, const std::vector<uint32_t>& order) {
   std::vector<T> out(order.size());
-  for (size_t k = 0; k < order.size(); ++k) out[k] = v[order[k]];
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, order.size(), 8192), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t k = r.begin(); k < r.end(); ++k) out[k] = v[order[k]];
+  });
   v.swap(out);
 }
 template <class T>

@@ -1,8 +1,9 @@
 // Cell lists and Verlet lists against brute force.
 #include <gtest/gtest.h>
 
-#include <random>
+#include <cstring>
 #include <map>
+#include <random>
 #include <set>
 
 #include "core/neighbor.hpp"
@@ -120,6 +121,67 @@ TEST(Neighbor, HistoryIsCarriedAcrossRebuildsByPairKey) {
     ++carried;
   }
   EXPECT_EQ(carried, given.size());
+}
+
+// The rebuild carries the history from the old list by the storage indices of before the
+// rebuild, or from a list of id pairs after a migration: both against a map by id pair,
+// with particles jumbled (the reorder moves most of them), some pairs apart (no history to
+// carry), rolling histories, and particles appended since the last rebuild (none).
+std::map<std::pair<int64_t, int64_t>, std::pair<Vec3, Vec3>> touching_history(const ParticleStore& p, PairList& l,
+                                                                              std::mt19937& gen) {
+  std::map<std::pair<int64_t, int64_t>, std::pair<Vec3, Vec3>> given;
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (size_t k = 0; k < l.size(); ++k) {
+    l.touching[k] = k % 3 != 1;
+    l.shear[k] = l.touching[k] ? Vec3{u(gen), u(gen), u(gen)} : Vec3{};
+    l.roll[k] = l.touching[k] ? Vec3{u(gen), u(gen), u(gen)} : Vec3{};
+    if (l.touching[k]) given[{p.id[l.i[k]], p.id[l.j[k]]}] = {l.shear[k], l.roll[k]};
+  }
+  return given;
+}
+
+void expect_carried(const ParticleStore& p, const PairList& l,
+                    const std::map<std::pair<int64_t, int64_t>, std::pair<Vec3, Vec3>>& given) {
+  size_t carried = 0;
+  for (size_t k = 0; k < l.size(); ++k) {
+    auto it = given.find({p.id[l.i[k]], p.id[l.j[k]]});
+    if (it == given.end()) {
+      EXPECT_EQ(l.touching[k], 0) << "pair " << p.id[l.i[k]] << "-" << p.id[l.j[k]];
+      EXPECT_EQ(norm2(l.shear[k]) + norm2(l.roll[k]), 0.0);
+      continue;
+    }
+    EXPECT_EQ(l.touching[k], 1);
+    EXPECT_EQ(std::memcmp(&l.shear[k], &it->second.first, sizeof(Vec3)), 0);
+    EXPECT_EQ(std::memcmp(&l.roll[k], &it->second.second, sizeof(Vec3)), 0);
+    ++carried;
+  }
+  EXPECT_GT(carried, given.size() / 2);  // the jumble keeps most pairs within the skin
+}
+
+TEST(Neighbor, HistoryOfJumbledParticlesIsCarriedFromTheOldListAndFromIdPairs) {
+  for (bool by_ids : {false, true}) {
+    std::mt19937 gen(11);
+    ParticleStore p = random_store(3000, 14.0, 9, false, true);
+    NeighborFinder f(0.3);
+    PairList l;
+    l.rolling = true;
+    f.rebuild(p, l, true);
+    const auto given = touching_history(p, l, gen);
+    std::vector<PairHistory> carried;
+    for (size_t k = 0; k < l.size(); ++k)
+      if (l.touching[k]) carried.push_back({p.id[l.i[k]], p.id[l.j[k]], l.shear[k], 0.0, 0.0, l.roll[k]});
+    std::normal_distribution<double> jitter(0.0, 0.1);
+    for (auto& x : p.position) x += Vec3{jitter(gen), jitter(gen), jitter(gen)};
+    // Appended after the last rebuild, near the others: in the new list, with no history.
+    for (int k = 0; k < 200; ++k) {
+      const Vec3 x = p.position[static_cast<size_t>(k) * 7] + Vec3{0.9, 0.0, 0.0};
+      p.append({100000 + k, x, {}, {}, 1.0, 1.0, false});
+    }
+    const std::vector<int64_t> ids_before = p.id;
+    f.rebuild(p, l, true, SIZE_MAX, by_ids ? &carried : nullptr);
+    EXPECT_NE(p.id, ids_before) << "the rebuild reorders the particles";
+    expect_carried(p, l, given);
+  }
 }
 
 }  // namespace

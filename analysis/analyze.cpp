@@ -12,6 +12,7 @@
 
 #include "analysis/fits.hpp"
 #include "analysis/geometry.hpp"
+#include "core/container.hpp"
 #include "core/errors.hpp"
 
 namespace granpack::analysis {
@@ -24,8 +25,23 @@ struct Scene {
   double R = 0;
   double g = 1;
   double mu = 0.5, mu_wall = 0.5;
-  double base = 0.0;   // top of the frozen layer, 0 on a flat base
+  // Where the measured pack begins: the top of the frozen layer (rough base), a hopper's
+  // cone top (the profiles, fits and shells are those of the cylinder above it), or 0.
+  double base = 0.0;
   double density = 0;  // particle material density
+  Container box;       // the shape, for the volumes of slabs that reach into a cone
+
+  // The container's interior between heights z1 and z1 + dz (a cylinder's, or a cone's
+  // frustum below cone_top).
+  double interior_volume(double z1, double dz) const {
+    if (!box.is_hopper() || z1 >= box.cone_top) return kPi * R * R * dz;
+    const double z2 = z1 + dz, split = std::min(box.cone_top, z2);
+    auto frustum = [&](double a, double b) {
+      const double ra = std::max(0.0, box.radius_at(a)), rb = std::max(0.0, box.radius_at(b));
+      return kPi * (b - a) * (ra * ra + ra * rb + rb * rb) / 3.0;
+    };
+    return frustum(z1, split) + kPi * R * R * (z2 - split);
+  }
 };
 
 // The campaign of a snapshot without what differs between the seeds of one case.
@@ -94,11 +110,19 @@ Scene scene_of(const std::vector<Snapshot>& snaps) {
   Scene sc;
   sc.R = snaps[0].container_radius;
   if (!(sc.R > 0.0)) throw InputError("analysis: the snapshot has no container (container_radius = 0)");
-  // The profiles, shells and the stress balance are those of a cylinder on a flat base.
-  if (snaps[0].hopper)
-    throw InputError(
-        "analysis: the snapshot is of a hopper; the measurements assume a cylinder on a flat base "
-        "(a discharge reports its flow in discharge.csv)");
+  sc.box.radius = sc.R;
+  if (snaps[0].hopper) {
+    sc.box.shape = ContainerShape::hopper;
+    sc.box.hopper_half_angle = snaps[0].hopper_half_angle;
+    sc.box.cone_top = snaps[0].cone_top;
+    sc.box.outlet_diameter = snaps[0].outlet_diameter;
+    if (!(sc.box.hopper_half_angle > 0.0 && sc.box.hopper_half_angle < 90.0) || !(sc.box.cone_top > 0.0) ||
+        !(sc.box.cone_top <= kMaxAnalysisHeight))
+      throw InputError("analysis: the snapshot's hopper has half-angle " + std::to_string(sc.box.hopper_half_angle) +
+                       " and cone top " + std::to_string(sc.box.cone_top) +
+                       " (expected an angle in (0, 90) degrees and a cone top in (0, 1e7] d)");
+    sc.base = sc.box.cone_top;  // the pack is measured in the cylinder above the cone
+  }
   if (!(sc.R <= kMaxAnalysisRadius))
     throw InputError("analysis: container_radius " + std::to_string(sc.R) + " is beyond any campaign's (at most " +
                      std::to_string(kMaxAnalysisRadius) + ")");
@@ -106,8 +130,9 @@ Scene scene_of(const std::vector<Snapshot>& snaps) {
   sc.mu = snaps[0].mu;
   sc.mu_wall = snaps[0].mu_wall;
   for (const auto& s : snaps)
-    if (s.container_radius != sc.R)
-      throw InputError("analysis: snapshots of different container radii cannot be averaged");
+    if (s.container_radius != sc.R || s.hopper != snaps[0].hopper || s.cone_top != snaps[0].cone_top ||
+        s.hopper_half_angle != snaps[0].hopper_half_angle)
+      throw InputError("analysis: snapshots of different containers cannot be averaged");
   check_snapshots(snaps);
   // Base height: the top of the frozen layer (rough base) or 0.
   for (const auto& s : snaps)
@@ -137,8 +162,8 @@ std::vector<double> vertical_profile(const std::vector<Snapshot>& snaps, const S
         vol[b] += sphere_slab_volume(a, zc, b * dz, (b + 1) * dz);
     }
   }
-  const double slab_volume = kPi * sc.R * sc.R * dz * static_cast<double>(snaps.size());
-  for (auto& v : vol) v /= slab_volume;
+  for (size_t b = 0; b < nslab; ++b)
+    vol[b] /= sc.interior_volume(static_cast<double>(b) * dz, dz) * static_cast<double>(snaps.size());
   return vol;
 }
 
@@ -425,8 +450,8 @@ Coordination core_coordination(const std::vector<Snapshot>& snaps, double r_core
 }
 
 struct ForceBalance {
-  double weight = 0, base = 0, wall = 0;
-  double residual() const { return weight > 0 ? (weight - base - wall) / weight : 0.0; }
+  double weight = 0, base = 0, wall = 0, cone = 0;  // cone: a hopper's
+  double residual() const { return weight > 0 ? (weight - base - wall - cone) / weight : 0.0; }
 };
 
 ForceBalance force_balance(const std::vector<Snapshot>& snaps) {
@@ -446,6 +471,8 @@ ForceBalance force_balance(const std::vector<Snapshot>& snaps) {
         fb.base += fz;
       else if (c.j == kSideWallId)
         fb.wall += fz;
+      else if (c.j == kConeId)
+        fb.cone += fz;
       else if (c.j >= 0) {
         const auto jj = index.find(c.j);
         if (jj == index.end()) continue;
@@ -458,7 +485,7 @@ ForceBalance force_balance(const std::vector<Snapshot>& snaps) {
     }
   }
   const double n = static_cast<double>(snaps.size());
-  fb.weight /= n, fb.base /= n, fb.wall /= n;
+  fb.weight /= n, fb.base /= n, fb.wall /= n, fb.cone /= n;
   return fb;
 }
 
@@ -880,6 +907,17 @@ json analyze(const std::vector<Snapshot>& snaps, const Options& opt) {
                         {"wall", balance.wall},
                         {"wall_fraction", balance.weight > 0 ? balance.wall / balance.weight : 0.0},
                         {"residual", balance.residual()}};
+  if (sc.box.is_hopper()) {
+    r["force_balance"]["cone"] = balance.cone;
+    r["force_balance"]["cone_fraction"] = balance.weight > 0 ? balance.cone / balance.weight : 0.0;
+    r["container_shape"] = "hopper";
+    r["hopper"] = {{"half_angle", sc.box.hopper_half_angle},
+                   {"cone_top", sc.box.cone_top},
+                   {"outlet_diameter", sc.box.outlet_diameter},
+                   {"measured_from", sc.base}};
+  } else {
+    r["container_shape"] = "cylinder";
+  }
   r["fits"] = fits_report;
   const json contacts = contact_statistics(snaps, sc, pack.height, regions);
   r["force_distributions"] = contacts["force_distributions"];

@@ -6,7 +6,9 @@
 #include <fstream>
 #include <sstream>
 
+#include "analysis/analyze.hpp"
 #include "campaign_helpers.hpp"
+#include "core/snapshot.hpp"
 #include "protocols/discharge.hpp"
 
 namespace granpack {
@@ -73,6 +75,47 @@ TEST(Discharge, EmptiesASiloAndAccountsForEveryParticleAndTheEnergy) {
   const EnergyBalance b = d.sim.energy_balance();
   EXPECT_GT(b.removed, 0.0);
   EXPECT_LT(std::fabs(b.relative_residual), 1e-6);
+}
+
+// A hopper's pack is measured in the cylinder above its cone, the cone's share of the
+// weight with the other walls': a pack at rest carries its weight on the walls (static
+// equilibrium), and the slabs that reach into the cone are divided by the cone's volume,
+// not the cylinder's (which would put phi near the outlet at 0.4 of the pack's).
+TEST(HopperPack, IsAnalyzedAboveItsConeWithTheConesShareOfTheWeight) {
+  test::Driver d(test::campaign_from(R"({"name":"hp","seed":2,"timestep":2e-4,
+    "container":{"radius":4.0,"shape":"hopper","hopper_half_angle":30,"cone_top":3.0},"phases":[
+    {"type":"sediment","count":300,"bottom":4.5,"velocity_spread":1.0,"time":6.0},
+    {"type":"relax","ke_per_particle":1e-7,"max_time":60.0}]})"));
+  d.run_phase(0);
+  d.run_phase(1);
+  ASSERT_LT(d.sim.kinetic_energy_per_particle(), 1e-7);
+  const Snapshot snap = take_snapshot(d.sim, d.campaign.filled.dump(), "final");
+  const json r = analysis::analyze({snap}, analysis::Options{});
+  EXPECT_EQ(r["container_shape"], "hopper");
+  EXPECT_EQ(r["base_height"].get<double>(), 3.0);
+  EXPECT_EQ(r["hopper"]["half_angle"].get<double>(), 30.0);
+  const json& fb = r["force_balance"];
+  // Near rest, not at rest (KE 1e-7 per sphere leaves 0.4 % of the weight accelerating);
+  // without the cone's share the residual would be the cone fraction, above 20 %.
+  EXPECT_GT(fb["cone_fraction"].get<double>(), 0.2);
+  EXPECT_LT(std::fabs(fb["residual"].get<double>()), 0.02);
+  EXPECT_NEAR(fb["base"].get<double>() + fb["wall"].get<double>() + fb["cone"].get<double>(),
+              fb["weight"].get<double>(), 0.02 * fb["weight"].get<double>());
+  // The pack's height is measured from the base up; phi in the cone's slabs (below the
+  // cone top, above the first layer) is that of a pack, as in the cylinder above.
+  const auto z = r["phi_vertical"]["z"].get<std::vector<double>>();
+  const auto phi = r["phi_vertical"]["phi"].get<std::vector<double>>();
+  double cone_sum = 0.0, cyl_sum = 0.0;
+  int cone_n = 0, cyl_n = 0;
+  for (size_t b = 0; b < z.size(); ++b) {
+    if (z[b] > 1.0 && z[b] < 2.5) cone_sum += phi[b], ++cone_n;
+    if (z[b] > 4.0 && z[b] < r["height"].get<double>() - 2.0) cyl_sum += phi[b], ++cyl_n;
+  }
+  ASSERT_GT(cone_n, 0);
+  ASSERT_GT(cyl_n, 0);
+  EXPECT_GT(cone_sum / cone_n, 0.45);
+  EXPECT_NEAR(cone_sum / cone_n, cyl_sum / cyl_n, 0.1);
+  EXPECT_GT(r["phi_core"].get<double>(), 0.5);
 }
 
 }  // namespace

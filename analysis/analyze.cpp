@@ -117,10 +117,11 @@ Scene scene_of(const std::vector<Snapshot>& snaps) {
     sc.box.cone_top = snaps[0].cone_top;
     sc.box.outlet_diameter = snaps[0].outlet_diameter;
     if (!(sc.box.hopper_half_angle > 0.0 && sc.box.hopper_half_angle < 90.0) || !(sc.box.cone_top > 0.0) ||
-        !(sc.box.cone_top <= kMaxAnalysisHeight))
+        !(sc.box.cone_top <= kMaxAnalysisHeight) || !(sc.box.radius_at(0.0) > 0.0))
       throw InputError("analysis: the snapshot's hopper has half-angle " + std::to_string(sc.box.hopper_half_angle) +
                        " and cone top " + std::to_string(sc.box.cone_top) +
-                       " (expected an angle in (0, 90) degrees and a cone top in (0, 1e7] d)");
+                       " (expected an angle in (0, 90) degrees and a cone top in (0, 1e7] d whose cone still has a "
+                       "radius at the base)");
     sc.base = sc.box.cone_top;  // the pack is measured in the cylinder above the cone
   }
   if (!(sc.R <= kMaxAnalysisRadius))

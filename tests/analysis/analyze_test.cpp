@@ -260,6 +260,17 @@ TEST(Analyze, RefusesWhatCannotBeMeasured) {
   bad = lattice;
   bad.contacts.push_back({first, kBaseId, {0.0, 0.0, 1.0}, {}, {0.0, 0.0, 0.0}, {}});
   EXPECT_NO_THROW(analyze({bad}, o));
+  // A hopper whose cone closes above the base, or has no angle (its slabs there would
+  // have no volume); a sound one is measured, and not averaged with a cylinder.
+  for (const auto& [angle, top] : {std::pair{80.0, 100.0}, std::pair{0.0, 1.0}, std::pair{30.0, -1.0}}) {
+    bad = lattice;
+    bad.hopper = true, bad.hopper_half_angle = angle, bad.cone_top = top;
+    EXPECT_THROW(analyze({bad}, o), InputError) << angle << " " << top;
+  }
+  auto hopper = lattice;
+  hopper.hopper = true, hopper.hopper_half_angle = 30.0, hopper.cone_top = 1.0;
+  EXPECT_NO_THROW(analyze({hopper}, o));
+  EXPECT_THROW(analyze({hopper, lattice}, o), InputError);
   // Snapshots of two different campaigns (not just two seeds) are not averaged.
   auto a = cubic_lattice(4.0, 3.0, 5), b = a;
   a.campaign = R"({"name":"x","seed":1,"contact":{"mu":0.5}})";

@@ -13,6 +13,7 @@ namespace granpack {
 struct ContactRecord {
   int64_t i, j;
   Vec3 force_normal, force_tangential, point, shear;
+  Vec3 roll{};  // rolling history (rolling resistance only; zero otherwise)
 };
 
 constexpr int64_t kSideWallId = -1;

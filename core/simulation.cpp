@@ -277,22 +277,26 @@ void Simulation::restore_contact_history(const std::vector<ContactRecord>& recor
   if (neighbors_.needs_rebuild(particles_)) neighbors_.rebuild(particles_, pairs_, friction_);
   std::unordered_map<int64_t, size_t> index;
   for (size_t k = 0; k < particles_.size(); ++k) index.emplace(particles_.id[k], k);
-  std::map<std::pair<int64_t, int64_t>, Vec3> pair_shear;
+  // The histories of a contact: tangential, and rolling where the scene has it.
+  std::map<std::pair<int64_t, int64_t>, const ContactRecord*> pair_history;
   for (const auto& r : records) {
     auto it = index.find(r.i);
     if (it == index.end()) continue;
     const size_t wall = Container::wall_slot(r.j);
-    if (wall < particles_.wall_history_walls())
+    if (wall < particles_.wall_history_walls()) {
       particles_.wall_shear[wall][it->second] = r.shear;
-    else if (wall < kMaxWalls)
+      if (wall < particles_.wall_roll_walls()) particles_.wall_roll[wall][it->second] = r.roll;
+    } else if (wall < kMaxWalls) {
       continue;  // a wall this container does not have
-    else if (r.j >= 0)
-      pair_shear[{std::min(r.i, r.j), std::max(r.i, r.j)}] = r.shear;
+    } else if (r.j >= 0) {
+      pair_history[{std::min(r.i, r.j), std::max(r.i, r.j)}] = &r;
+    }
   }
   for (size_t k = 0; k < pairs_.size(); ++k) {
-    auto it = pair_shear.find({particles_.id[pairs_.i[k]], particles_.id[pairs_.j[k]]});
-    if (it != pair_shear.end()) {
-      pairs_.shear[k] = it->second;
+    auto it = pair_history.find({particles_.id[pairs_.i[k]], particles_.id[pairs_.j[k]]});
+    if (it != pair_history.end()) {
+      pairs_.shear[k] = it->second->shear;
+      if (pairs_.rolling) pairs_.roll[k] = it->second->roll;
       pairs_.touching[k] = 1;
     }
   }
@@ -641,14 +645,12 @@ void Simulation::build_graph() {
   if (frozen)
     graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities"}, [this, dt, box] {
                    totals_ = integrate_second_half<true>(particles_, dt, box, config_.gravity, config_.drag, n_owned_,
-                                                         predicted_build_, rebuild_limit2(),
-                                                         kinetic_each_step_ || parallel());
+                                                         predicted_build_, rebuild_limit2(), kinetic_each_step_);
                  }});
   else
     graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities"}, [this, dt, box] {
                    totals_ = integrate_second_half<false>(particles_, dt, box, config_.gravity, config_.drag, n_owned_,
-                                                          predicted_build_, rebuild_limit2(),
-                                                          kinetic_each_step_ || parallel());
+                                                          predicted_build_, rebuild_limit2(), kinetic_each_step_);
                  }});
   graph_->compile();
 
@@ -702,7 +704,7 @@ void Simulation::step(int64_t n) {
       totals_.mobile = a.mobile;
     }
     // The kinetic energy of this step, for whoever asks before the next (relax, the log).
-    if (kinetic_each_step_ || parallel())
+    if (kinetic_each_step_)
       kinetic_ = {step_, totals_.kinetic, totals_.mobile};
     else
       kinetic_.step = -1;  // summed on demand
@@ -861,15 +863,16 @@ std::vector<ContactRecord> Simulation::contacts() const {
     const double overlap = 0.5 * (p.diameter[a] + p.diameter[b]) - r;
     const Vec3 point = p.position[a] - (0.5 * p.diameter[a] - 0.5 * overlap) * n;
     const auto& c = pairs_.result[k];
-    out.push_back({p.id[a], p.id[b], c.fn, c.ft(), point, friction_ ? pairs_.shear[k] : Vec3{}});
+    out.push_back({p.id[a], p.id[b], c.fn, c.ft(), point, friction_ ? pairs_.shear[k] : Vec3{},
+                   pairs_.rolling ? pairs_.roll[k] : Vec3{}});
   }
   if (config_.container && walls_.size() == p.size()) {
     config_.container->for_each_wall([&](const auto& wall, size_t i) {
       for (size_t k = 0; k < n_owned_; ++k) {
         if (!walls_.touching[i][k]) continue;
         const ContactForce& c = walls_.result[i][k];
-        out.push_back(
-            {p.id[k], wall.kId, c.fn, c.ft(), wall.point(p.position[k]), friction_ ? p.wall_shear[i][k] : Vec3{}});
+        out.push_back({p.id[k], wall.kId, c.fn, c.ft(), wall.point(p.position[k]),
+                       friction_ ? p.wall_shear[i][k] : Vec3{}, p.wall_roll_walls() > i ? p.wall_roll[i][k] : Vec3{}});
       }
     });
   }

@@ -126,8 +126,9 @@ class Simulation {
   void set_drag(double b);
   // Whether each step sums the kinetic energy as it integrates (a relax asks for it every
   // step; other phases only at their log lines). Off, kinetic_energy() sums on demand:
-  // the exact sum gives the same bits either way. A run of several ranks always sums it,
-  // with the step's agreement (an on-demand sum there would be a collective).
+  // the exact sum gives the same bits either way. Under MPI the sum each step travels with
+  // the step's agreement, and the on-demand one is a collective: every caller under MPI
+  // is one (the log line, the energy balance; the progress lines leave it out there).
   void set_kinetic_each_step(bool on) { kinetic_each_step_ = on; }
 
   // Force evaluation that does not advance time and leaves the history unchanged.

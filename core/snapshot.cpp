@@ -131,6 +131,7 @@ void describe_snapshot_datasets(h5::File& f) {
                            {"/contacts/shear", "d", "tangential elastic displacement s (history of the contact)"},
                        });
 }
+constexpr const char* kRollingHistory = "/contacts/rolling_history";
 }  // namespace
 
 void write_snapshot(const std::string& path, const Snapshot& s, const std::function<void(h5::File&)>& extra) {
@@ -143,7 +144,8 @@ void write_snapshot(const std::string& path, const Snapshot& s, const std::funct
 
     const size_t m = s.contacts.size();
     std::vector<int64_t> ci(m), cj(m);
-    std::vector<Vec3> fn(m), ft(m), pt(m), sh(m);
+    std::vector<Vec3> fn(m), ft(m), pt(m), sh(m), rh(m);
+    bool rolling = false;
     for (size_t k = 0; k < m; ++k) {
       const auto& c = s.contacts[k];
       ci[k] = c.i;
@@ -152,6 +154,8 @@ void write_snapshot(const std::string& path, const Snapshot& s, const std::funct
       ft[k] = c.force_tangential;
       pt[k] = c.point;
       sh[k] = c.shear;
+      rh[k] = c.roll;
+      rolling = rolling || norm2(c.roll) != 0.0;
     }
     f.write("/contacts/i", ci);
     f.write("/contacts/j", cj);
@@ -159,6 +163,12 @@ void write_snapshot(const std::string& path, const Snapshot& s, const std::funct
     f.write("/contacts/force_tangential", flatten(ft), 3);
     f.write("/contacts/point", flatten(pt), 3);
     f.write("/contacts/shear", flatten(sh), 3);
+    // Only where some contact has one (rolling resistance): other snapshots are unchanged.
+    if (rolling) {
+      f.write(kRollingHistory, flatten(rh), 3);
+      describe_datasets(f,
+                        {{kRollingHistory, "d", "rolling displacement xi (history of the contact's rolling spring)"}});
+    }
 
     f.set_attr("step", s.step);
     f.set_attr("time", s.time);
@@ -216,10 +226,11 @@ Snapshot read_snapshot(const std::string& path) {
   auto pt = unflatten(f.read<double>("/contacts/point", 3));
   auto sh = unflatten(f.read<double>("/contacts/shear", 3));
   const size_t m = ci.size();
-  if (cj.size() != m || fn.size() != m || ft.size() != m || pt.size() != m || sh.size() != m)
+  const auto rh = f.exists(kRollingHistory) ? unflatten(f.read<double>(kRollingHistory, 3)) : std::vector<Vec3>(m);
+  if (cj.size() != m || fn.size() != m || ft.size() != m || pt.size() != m || sh.size() != m || rh.size() != m)
     throw InputError(path + ": contact datasets have different lengths");
   s.contacts.resize(m);
-  for (size_t k = 0; k < m; ++k) s.contacts[k] = {ci[k], cj[k], fn[k], ft[k], pt[k], sh[k]};
+  for (size_t k = 0; k < m; ++k) s.contacts[k] = {ci[k], cj[k], fn[k], ft[k], pt[k], sh[k], rh[k]};
 
   s.step = f.attr_int("step");
   s.time = f.attr_double("time");

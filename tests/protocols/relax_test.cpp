@@ -2,8 +2,10 @@
 // layer that covers the floor.
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include "analysis/geometry.hpp"
 #include "campaign_helpers.hpp"
@@ -127,6 +129,54 @@ TEST(RoughBase, FrozenLayerOfTheRoughHeightThatNeverMoves) {
   const double phi = volume / (M_PI * 16.0 * 1.5);
   EXPECT_GT(phi, 0.50) << "phi of the frozen layer over 0-1.5 d";
   EXPECT_LT(phi, 0.66);
+}
+
+// A snapshot of a scene with rolling resistance keeps each contact's rolling history
+// beside the tangential one, and a load restores both: the loaded scene's pairs and
+// walls hold what the records say (a load used to start the rolling springs at rest).
+TEST(LoadedSnapshot, RestoresTheRollingHistoryWithTheTangentialOne) {
+  const std::string dir = (fs::temp_directory_path() / "granpack-rolling-load-test").string();
+  fs::remove_all(dir);
+  const std::string scene = R"("seed":3,"timestep":2e-4,"contact":{"rolling_friction":0.1},
+    "container":{"radius":3.0},"checkpoint":{"every_steps":0})";
+  auto c = test::campaign_from(R"({"name":"rl",)" + scene + R"(,"phases":[
+    {"type":"sediment","count":80,"bottom":2.0,"velocity_spread":1.0,"time":12.0},
+    {"type":"measure","name":"m","plots":"none"}]})");
+  RunOptions o;
+  o.out_dir = dir;
+  ASSERT_EQ(run_campaign(c, o), 0);
+  const std::string file = dir + "/snapshots/m.h5";
+  const auto snap = read_snapshot(file);
+  size_t pair_rolls = 0, wall_rolls = 0;
+  for (const auto& r : snap.contacts)
+    if (norm2(r.roll) != 0.0) ++(r.j >= 0 ? pair_rolls : wall_rolls);
+  ASSERT_GT(pair_rolls, 20u);
+  ASSERT_GT(wall_rolls, 5u);
+
+  test::Driver d(test::campaign_from(R"({"name":"rl2",)" + scene + R"(,"phases":[
+    {"type":"load","file":")" + file +
+                                     R"("}]})"));
+  d.run_phase(0);
+  const auto& p = d.sim.particles();
+  const auto& pl = d.sim.pairs();
+  std::map<int64_t, size_t> at;
+  for (size_t k = 0; k < p.size(); ++k) at[p.id[k]] = k;
+  std::map<std::pair<int64_t, int64_t>, Vec3> pair_roll;
+  for (size_t k = 0; k < pl.size(); ++k) pair_roll[{p.id[pl.i[k]], p.id[pl.j[k]]}] = pl.roll[k];
+  size_t checked = 0;
+  for (const auto& r : snap.contacts) {
+    Vec3 loaded;
+    if (r.j >= 0) {
+      const auto it = pair_roll.find({std::min(r.i, r.j), std::max(r.i, r.j)});
+      ASSERT_NE(it, pair_roll.end());
+      loaded = it->second;
+    } else {
+      loaded = p.wall_roll[Container::wall_slot(r.j)][at.at(r.i)];
+    }
+    EXPECT_EQ(std::memcmp(&loaded, &r.roll, sizeof(Vec3)), 0) << r.i << "-" << r.j;
+    ++checked;
+  }
+  EXPECT_EQ(checked, snap.contacts.size());
 }
 
 }  // namespace

@@ -14,8 +14,7 @@ shift $(( $# >= 2 ? 2 : $# )) || true
 COPIES=("$@")
 ((${#COPIES[@]})) || COPIES=(1 8 25)
 source bench/bench_env.sh
-LMP=$PWD/bench/lammps-build/build/lmp
-[[ -x $LMP ]] || { echo "no same-flags LAMMPS: run bench/build_lammps.sh first" >&2; exit 2; }
+require_lammps
 LMP_IN=$PWD/bench/lammps/in.settled
 
 for k in "${COPIES[@]}"; do

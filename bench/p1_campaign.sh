@@ -12,9 +12,8 @@ cd "$(dirname "$0")/.."
 REPS=${1:-3}
 COUNT=${2:-2000}
 source bench/bench_env.sh
-LMP=$PWD/bench/lammps-build/build/lmp
 LMP_IN=$PWD/bench/lammps/in.p1
-[[ -x $LMP ]] || { echo "no same-flags LAMMPS: run bench/build_lammps.sh first" >&2; exit 2; }
+require_lammps
 
 campaign() {  # seed
   cat <<JSON
@@ -28,35 +27,15 @@ campaign() {  # seed
 JSON
 }
 
-declare -A T S
 for rep in $(seq 1 "$REPS"); do
   campaign "$rep" > "$WORK/p1-$rep.json"
-  for mode in 2r 2t; do
-    out=$WORK/g-$rep-$mode
-    t0=$(date +%s.%N)
-    if [[ $mode == 2r ]]; then
-      # exit 4 (the relax reached its 60 tau limit) still measures: the outputs are written
-      mpirun --oversubscribe -np 2 "$EXE" run "$WORK/p1-$rep.json" --out "$out" --threads 1 >/dev/null 2>&1 || true
-    else
-      "$EXE" run "$WORK/p1-$rep.json" --out "$out" --threads 2 >/dev/null 2>&1 || true
-    fi
-    T[granpack-$mode]+=" $(seconds "$t0" "$(date +%s.%N)")"
-    S[granpack-$mode]+="$(stats "$out/report/final/report.json");"
-  done
+  run_granpack_modes "$WORK/p1-$rep.json" "$rep"
   pour=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['phases'][0]['steps'])" "$WORK/g-$rep-2r/summary.json")
   t0=$(date +%s.%N)
   (cd "$WORK" && mpirun --oversubscribe -np 2 "$LMP" -in "$LMP_IN" -var pour "$pour" -var count "$COUNT" \
      -var seed $((4767 + 2 * rep)) -var dump "$WORK/l-$rep.dump" -log none -screen "$WORK/lmp-$rep.out" >/dev/null 2>&1)
   T[lammps-2r]+=" $(seconds "$t0" "$(date +%s.%N)")"
-  "$EXE" convert "$WORK/l-$rep.dump" "$WORK/l-$rep.h5" --radius 5 >/dev/null
-  "$EXE" analyze "$WORK/l-$rep.h5" --out "$WORK/l-$rep-report" >/dev/null 2>&1 || true
-  S[lammps-2r]+="$(stats "$WORK/l-$rep-report/report.json");"
+  lammps_pack_stats "$rep" 5
 done
 
-echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); P1 of $COUNT, $REPS alternated rounds; $(date -u +%F)"
-echo
-echo "| run | wall seconds, median | runs | phi_core (mean +- sd) | phi_section | height (d) |"
-echo "| --- | --- | --- | --- | --- | --- |"
-for k in granpack-2r granpack-2t lammps-2r; do
-  python3 bench/campaign_table.py "$k" "${T[$k]}" "${S[$k]}"
-done
+campaign_table "P1 of $COUNT, $REPS alternated rounds"

@@ -11,12 +11,11 @@
 #   bench/s2_campaign.sh [REPS] [COUNT]       # defaults 3 8000
 set -euo pipefail
 cd "$(dirname "$0")/.."
+source bench/bench_env.sh
+require_lammps
+LMP_IN=$PWD/bench/lammps/in.s2
 REPS=${1:-3}
 COUNT=${2:-8000}
-source bench/bench_env.sh
-LMP=$PWD/bench/lammps-build/build/lmp
-LMP_IN=$PWD/bench/lammps/in.s2
-[[ -x $LMP ]] || { echo "no same-flags LAMMPS: run bench/build_lammps.sh first" >&2; exit 2; }
 
 campaign() {  # seed phases
   cat <<JSON
@@ -29,23 +28,11 @@ JSON
 }
 SEDIMENT="{ \"type\": \"sediment\", \"count\": $COUNT, \"fill_fraction\": 0.13, \"drag\": 0.2"
 
-declare -A T S
 for rep in $(seq 1 "$REPS"); do
   campaign "$rep" "$SEDIMENT },
     { \"type\": \"relax\", \"ke_per_particle\": 1.0e-8, \"max_time\": 100.0, \"drag\": 0.2 },
     { \"type\": \"measure\", \"name\": \"final\", \"plots\": \"none\" }" > "$WORK/s2-$rep.json"
-  for mode in 2r 2t; do
-    out=$WORK/g-$rep-$mode
-    t0=$(date +%s.%N)
-    if [[ $mode == 2r ]]; then
-      # exit 4 (the relax reached its time limit) still measures: the outputs are written
-      mpirun --oversubscribe -np 2 "$EXE" run "$WORK/s2-$rep.json" --out "$out" --threads 1 >/dev/null 2>&1 || true
-    else
-      "$EXE" run "$WORK/s2-$rep.json" --out "$out" --threads 2 >/dev/null 2>&1 || true
-    fi
-    T[granpack-$mode]+=" $(seconds "$t0" "$(date +%s.%N)")"
-    S[granpack-$mode]+="$(stats "$out/report/final/report.json");"
-  done
+  run_granpack_modes "$WORK/s2-$rep.json" "$rep"
   # The same cloud for LAMMPS: the sediment phase of this seed, one step long.
   campaign "$rep" "$SEDIMENT, \"time\": 1.0e-4 },
     { \"type\": \"measure\", \"name\": \"cloud\", \"plots\": \"none\" }" > "$WORK/cloud-$rep.json"
@@ -56,15 +43,7 @@ for rep in $(seq 1 "$REPS"); do
   (cd "$WORK" && mpirun --oversubscribe -np 2 "$LMP" -in "$LMP_IN" -var sediment "$sediment" \
      -var data "$WORK/cloud-$rep.data" -var dump "$WORK/l-$rep.dump" -log none -screen "$WORK/lmp-$rep.out" >/dev/null 2>&1)
   T[lammps-2r]+=" $(seconds "$t0" "$(date +%s.%N)")"
-  "$EXE" convert "$WORK/l-$rep.dump" "$WORK/l-$rep.h5" --radius 10 >/dev/null
-  "$EXE" analyze "$WORK/l-$rep.h5" --out "$WORK/l-$rep-report" >/dev/null 2>&1 || true
-  S[lammps-2r]+="$(stats "$WORK/l-$rep-report/report.json");"
+  lammps_pack_stats "$rep" 10
 done
 
-echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); S2 of $COUNT, $REPS alternated rounds; $(date -u +%F)"
-echo
-echo "| run | wall seconds, median | runs | phi_core (mean +- sd) | phi_section | height (d) |"
-echo "| --- | --- | --- | --- | --- | --- |"
-for k in granpack-2r granpack-2t lammps-2r; do
-  python3 bench/campaign_table.py "$k" "${T[$k]}" "${S[$k]}"
-done
+campaign_table "S2 of $COUNT, $REPS alternated rounds"

@@ -856,6 +856,11 @@ json analyze(const std::vector<Snapshot>& snaps, const Options& opt) {
   const Scene sc = scene_of(snaps);
   const double nsnap = static_cast<double>(snaps.size());
   const PackShape pack = pack_shape(snaps, sc, opt);
+  // A hopper's pack is measured in the cylinder above the cone: it must reach into it.
+  if (sc.box.is_hopper() && !(pack.height >= sc.base + 2.0))
+    throw InputError("analysis: the pack reaches z = " + std::to_string(pack.height) +
+                     " d, less than 2 d above the hopper's cone top (" + std::to_string(sc.base) +
+                     " d): a hopper's pack is measured in the cylinder above its cone");
   const double r_core = core_radius(sc, opt);
 
   double phi_section = 0.0, phi_core = 0.0;

@@ -271,6 +271,8 @@ TEST(Analyze, RefusesWhatCannotBeMeasured) {
   hopper.hopper = true, hopper.hopper_half_angle = 30.0, hopper.cone_top = 1.0;
   EXPECT_NO_THROW(analyze({hopper}, o));
   EXPECT_THROW(analyze({hopper, lattice}, o), InputError);
+  hopper.cone_top = 4.0;  // the lattice's 5 layers end below 2 d above it: nothing to measure
+  EXPECT_THROW(analyze({hopper}, o), InputError);
   // Snapshots of two different campaigns (not just two seeds) are not averaged.
   auto a = cubic_lattice(4.0, 3.0, 5), b = a;
   a.campaign = R"({"name":"x","seed":1,"contact":{"mu":0.5}})";

@@ -135,7 +135,7 @@ Scene scene_of(const std::vector<Snapshot>& snaps) {
         s.hopper_half_angle != snaps[0].hopper_half_angle)
       throw InputError("analysis: snapshots of different containers cannot be averaged");
   check_snapshots(snaps);
-  // Base height: the top of the frozen layer (rough base) or 0.
+  // Base height: the top of the frozen layer (rough base) where it is higher.
   for (const auto& s : snaps)
     for (size_t k = 0; k < s.particles.size(); ++k)
       if (s.particles.is_frozen(k))

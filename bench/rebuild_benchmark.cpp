@@ -29,10 +29,11 @@ int main(int argc, char** argv) {
   ParticleStore p = read_lammps_data(argv[1]).particles;
   NeighborFinder finder(0.2);
   PairList pairs;
-  finder.rebuild(p, pairs, true);
+  pairs.channels = history_bit(kSliding);
+  finder.rebuild(p, pairs);
   for (size_t k = 0; k < pairs.size(); ++k) {
     pairs.touching[k] = 1;
-    pairs.shear[k] = Vec3{1e-3, 2e-3, 3e-3};
+    pairs.shear()[k] = Vec3{1e-3, 2e-3, 3e-3};
   }
   std::mt19937 gen(5);
   std::normal_distribution<double> jitter(0.0, 0.05);
@@ -40,7 +41,7 @@ int main(int argc, char** argv) {
   for (int r = 0; r < reps; ++r) {
     for (auto& x : p.position) x += Vec3{jitter(gen), jitter(gen), jitter(gen)};
     const auto t0 = std::chrono::steady_clock::now();
-    finder.rebuild(p, pairs, true);
+    finder.rebuild(p, pairs);
     ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
     std::fill(pairs.touching.begin(), pairs.touching.end(), uint8_t{1});
   }

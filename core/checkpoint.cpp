@@ -22,12 +22,13 @@ namespace granpack {
 namespace fs = std::filesystem;
 
 namespace {
-// Datasets named after the container's walls (Container::wall_name): the history of each
-// particle against a wall, the wall contacts' results and touching flags.
-std::string wall_history_name(size_t w) { return std::string("/particles/wall_shear_") + Container::wall_name(w); }
+// Datasets named after the history channels and the container's walls
+// (Container::wall_name): each channel's history of the pairs and of each particle
+// against a wall, the wall contacts' results and touching flags.
+std::string wall_history_name(size_t c, size_t w) { return std::string("/particles/") + wall_history_field(c, w); }
+std::string pair_history_name(size_t c) { return std::string("/pairs/") + kHistoryNames[c].name; }
 std::string wall_result_name(size_t w) { return std::string("/walls/") + Container::wall_name(w); }
 std::string wall_touching_name(size_t w) { return wall_result_name(w) + "_touching"; }
-std::string wall_roll_name(size_t w) { return std::string("/particles/wall_roll_") + Container::wall_name(w); }
 }  // namespace
 
 namespace {
@@ -103,15 +104,13 @@ void describe_checkpoint_datasets(h5::File& f, const SimulationState& s) {
               "energy bookkeeping (kinetic and elastic at the start, works, last powers, removed)"},
          });
   if (s.particles.has_frozen()) describe_datasets(f, {{"/particles/frozen", "1", "1 for an immobilized particle"}});
-  if (!s.pairs.shear.empty())
-    describe_datasets(f, {{"/pairs/shear", "d", "tangential elastic displacement of the pair"}});
-  if (s.pairs.rolling)
-    describe_datasets(f, {{"/pairs/roll", "d", "rolling displacement of the pair (rolling resistance)"}});
-  for (size_t w = 0; w < s.particles.wall_roll_walls(); ++w)
-    f.describe(wall_roll_name(w), "d", "rolling displacement against the wall (rolling resistance)");
+  for (size_t c = 0; c < kHistoryChannels; ++c) {
+    const std::string what = kHistoryNames[c].what;
+    if (s.pairs.keeps(static_cast<HistoryChannel>(c))) f.describe(pair_history_name(c), "d", what + " of the pair");
+    for (size_t w = 0; w < s.particles.wall_history_walls(c); ++w)
+      f.describe(wall_history_name(c, w), "d", what + " against the wall");
+  }
   for (size_t w = 0; w < s.walls.count; ++w) {
-    if (s.particles.has_wall_history())
-      f.describe(wall_history_name(w), "d", "tangential elastic displacement against the wall");
     f.describe(wall_result_name(w), "m g", "force (3), n x F_t (3) and normal force (3) of the wall contact");
     f.describe(wall_touching_name(w), "1", "1 when the particle touched the wall at the last evaluation");
   }
@@ -127,15 +126,15 @@ void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
     f.write("/particles/force", flatten(p.force), 3);
     f.write("/particles/torque", flatten(p.torque), 3);
     if (p.has_frozen()) f.write("/particles/frozen", p.frozen);
-    if (p.has_wall_history())
-      for (size_t w = 0; w < p.wall_history_walls(); ++w) f.write(wall_history_name(w), flatten(p.wall_shear[w]), 3);
-    for (size_t w = 0; w < p.wall_roll_walls(); ++w) f.write(wall_roll_name(w), flatten(p.wall_roll[w]), 3);
+    for (size_t c = 0; c < kHistoryChannels; ++c)
+      for (size_t w = 0; w < p.wall_history_walls(c); ++w)
+        f.write(wall_history_name(c, w), flatten(p.wall_history[c][w]), 3);
     f.write("/pairs/i", s.pairs.i);
     f.write("/pairs/j", s.pairs.j);
     f.write("/pairs/touching", s.pairs.touching);
     f.write("/pairs/result", flatten_forces(s.pairs.result), 9);
-    if (!s.pairs.shear.empty()) f.write("/pairs/shear", flatten(s.pairs.shear), 3);
-    if (s.pairs.rolling) f.write("/pairs/roll", flatten(s.pairs.roll), 3);
+    for (size_t c = 0; c < kHistoryChannels; ++c)
+      if (s.pairs.keeps(static_cast<HistoryChannel>(c))) f.write(pair_history_name(c), flatten(s.pairs.history[c]), 3);
     for (size_t w = 0; w < s.walls.count; ++w) {
       f.write(wall_result_name(w), flatten_forces(s.walls.result[w]), 9);
       f.write(wall_touching_name(w), s.walls.touching[w]);
@@ -187,13 +186,11 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   }
   // Side and base always; the cone where the file has it.
   s.walls.count = f.exists(wall_result_name(kConeSlot)) ? 3 : 2;
-  if (f.exists(wall_history_name(0))) {
-    p.enable_wall_history(s.walls.count);
-    for (size_t w = 0; w < s.walls.count; ++w) p.wall_shear[w] = unflatten(f.read<double>(wall_history_name(w), 3));
-  }
-  if (f.exists(wall_roll_name(0))) {
-    p.enable_wall_rolling(s.walls.count);
-    for (size_t w = 0; w < s.walls.count; ++w) p.wall_roll[w] = unflatten(f.read<double>(wall_roll_name(w), 3));
+  for (size_t c = 0; c < kHistoryChannels; ++c) {
+    if (!f.exists(wall_history_name(c, 0))) continue;
+    p.enable_wall_history(history_bit(static_cast<HistoryChannel>(c)), s.walls.count);
+    for (size_t w = 0; w < s.walls.count; ++w)
+      p.wall_history[c][w] = unflatten(f.read<double>(wall_history_name(c, w), 3));
   }
   const size_t n = p.id.size();
   for (size_t len : {p.position.size(), p.velocity.size(), p.angular_velocity.size(), p.diameter.size(), p.mass.size(),
@@ -203,15 +200,16 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   s.pairs.j = f.read<uint32_t>("/pairs/j");
   s.pairs.touching = f.read<uint8_t>("/pairs/touching");
   s.pairs.result = unflatten_forces(f.read<double>("/pairs/result", 9));
-  if (f.exists("/pairs/shear")) s.pairs.shear = unflatten(f.read<double>("/pairs/shear", 3));
-  if (f.exists("/pairs/roll")) {
-    s.pairs.rolling = true;
-    s.pairs.roll = unflatten(f.read<double>("/pairs/roll", 3));
+  for (size_t c = 0; c < kHistoryChannels; ++c) {
+    if (!f.exists(pair_history_name(c))) continue;
+    s.pairs.channels |= history_bit(static_cast<HistoryChannel>(c));
+    s.pairs.history[c] = unflatten(f.read<double>(pair_history_name(c), 3));
   }
   const size_t m = s.pairs.i.size();
-  if (s.pairs.j.size() != m || s.pairs.touching.size() != m || s.pairs.result.size() != m ||
-      (!s.pairs.shear.empty() && s.pairs.shear.size() != m) || (s.pairs.rolling && s.pairs.roll.size() != m))
-    throw InputError(path + ": pair datasets have different lengths");
+  bool lengths_agree = s.pairs.j.size() == m && s.pairs.touching.size() == m && s.pairs.result.size() == m;
+  for (size_t c = 0; c < kHistoryChannels; ++c)
+    if (s.pairs.keeps(static_cast<HistoryChannel>(c)) && s.pairs.history[c].size() != m) lengths_agree = false;
+  if (!lengths_agree) throw InputError(path + ": pair datasets have different lengths");
   for (size_t k = 0; k < m; ++k)
     if (s.pairs.i[k] >= n || s.pairs.j[k] >= n) throw InputError(path + ": pair index out of range");
   for (size_t k = 1; k < m; ++k)  // what build_pair_entries requires (found by fuzz_stored_state)
@@ -230,8 +228,8 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   };
   if (p.has_frozen()) per_particle(p.frozen.size(), "/particles/frozen");
   for (size_t w = 0; w < s.walls.count; ++w) {
-    if (p.has_wall_history()) per_particle(p.wall_shear[w].size(), wall_history_name(w).c_str());
-    if (p.wall_roll_walls() > 0) per_particle(p.wall_roll[w].size(), wall_roll_name(w).c_str());
+    for (size_t c = 0; c < kHistoryChannels; ++c)
+      if (w < p.wall_history_walls(c)) per_particle(p.wall_history[c][w].size(), wall_history_name(c, w).c_str());
     if (!s.walls.result[w].empty()) per_particle(s.walls.result[w].size(), wall_result_name(w).c_str());
     if (!s.walls.touching[w].empty()) per_particle(s.walls.touching[w].size(), wall_touching_name(w).c_str());
   }

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/contact_history.hpp"
 #include "core/vec3.hpp"
 
 namespace granpack {
@@ -63,6 +64,9 @@ struct HertzFactor {
 template <class Factor, bool kFriction>
 class SpringDashpot {
  public:
+  // The history it keeps per contact: the tangential spring, with friction.
+  static constexpr HistoryMask kHistory = kFriction ? history_bit(kSliding) : 0;
+
   SpringDashpot(double kn, double kt, double gamma_n, double gamma_t, double mu)
       : kn_(kn), kt_(kt), gamma_n_(gamma_n), gamma_t_(gamma_t), mu_(mu) {}
 
@@ -133,6 +137,8 @@ class SpringDashpot {
 // comes with it (below).
 class RollingResistance {
  public:
+  static constexpr HistoryMask kHistory = history_bit(kRolling);  // the rolling spring
+
   RollingResistance(double k, double gamma, double mu) : k_(k), gamma_(gamma), mu_(mu) {}
 
   // del = r_i - r_j (or from the wall's contact point), rsq = |del|^2, fn_mag = |F_n|.
@@ -169,6 +175,14 @@ class RollingResistance {
  private:
   double k_, gamma_, mu_;
 };
+
+// The history channels a scene keeps: those its laws declare.
+inline HistoryMask declared_history(const ContactParams& c) {
+  using Sliding = SpringDashpot<HookeFactor, true>;
+  using Frictionless = SpringDashpot<HookeFactor, false>;
+  return (c.has_friction() ? Sliding::kHistory : Frictionless::kHistory) |
+         (c.has_rolling() ? RollingResistance::kHistory : 0);
+}
 
 // Binary Hookean contact time and restitution for effective mass meff (SPEC.md 2).
 inline double hooke_contact_time(double kn, double gamma_n, double meff) {

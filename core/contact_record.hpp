@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "core/contact_history.hpp"
 #include "core/vec3.hpp"
 
 namespace granpack {
@@ -12,8 +13,8 @@ namespace granpack {
 // else a particle id.
 struct ContactRecord {
   int64_t i, j;
-  Vec3 force_normal, force_tangential, point, shear;
-  Vec3 roll{};  // rolling history (rolling resistance only; zero otherwise)
+  Vec3 force_normal, force_tangential, point;
+  ContactHistory history;  // every channel; zero where the scene keeps none
 };
 
 constexpr int64_t kSideWallId = -1;

@@ -16,18 +16,18 @@
 #include <type_traits>
 #include <vector>
 
+#include "core/contact_history.hpp"
 #include "core/exact_sum.hpp"
 #include "core/particles.hpp"
 
 namespace granpack {
 
-// Tangential history of one touching pair, by ids, with the heights of both particles
-// when it was taken: it travels to the owners of both after a migration.
+// The history of one touching pair, by ids, with the heights of both particles when it
+// was taken: it travels to the owners of both after a migration.
 struct PairHistory {
   int64_t i, j;
-  Vec3 shear;
   double zi = 0.0, zj = 0.0;
-  Vec3 roll{};  // rolling history (rolling resistance only)
+  ContactHistory history;
 };
 
 // Slab boundaries that split a histogram of cost over z into `parts` shares as equal as

@@ -44,12 +44,9 @@ struct WallContacts {
   // history of particles away from the wall (the walls' evaluation corrects the flags).
   void reset_from_history(const ParticleStore& p) {
     resize(p.size());
-    for (size_t w = 0; w < count; ++w) {
-      const bool shear = w < p.wall_history_walls(), roll = w < p.wall_roll_walls();
-      if (!shear && !roll) continue;
-      for (size_t k = 0; k < p.size(); ++k)
-        touching[w][k] = (shear && norm2(p.wall_shear[w][k]) != 0.0) || (roll && norm2(p.wall_roll[w][k]) != 0.0);
-    }
+    if (!p.has_wall_history()) return;
+    for (size_t w = 0; w < count; ++w)
+      for (size_t k = 0; k < p.size(); ++k) touching[w][k] = !p.wall_history_of(w, k).at_rest();
   }
   size_t size() const { return result[0].size(); }
 };
@@ -91,7 +88,7 @@ double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt,
               if (pl.touching[k]) {
                 pl.touching[k] = 0;
                 pl.result[k] = ContactForce{};
-                if constexpr (kFriction) pl.shear[k] = Vec3{};
+                if constexpr (kFriction) pl.history[kSliding][k] = Vec3{};
               }
               continue;
             }
@@ -109,7 +106,7 @@ double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt,
                             ra * p.angular_velocity[a] + rb * p.angular_velocity[b],
                             meff};
             Vec3 unused;
-            Vec3& shear = kFriction ? pl.shear[k] : unused;
+            Vec3& shear = kFriction ? pl.history[kSliding][k] : unused;
             const ContactForce c = law.evaluate(in, shear, dt, update_shear);
             pl.result[k] = c;
             pl.touching[k] = 1;
@@ -158,14 +155,14 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, const W
             // Results are cleared on the transition only (particles far from a wall cost
             // a read), the history always (it goes with the contact).
             if (!wall.touches(x, rad)) {
-              open_wall_contact<kFriction>(w.result[i][k], w.touching[i][k], p.wall_shear[i], k);
+              open_wall_contact<kFriction>(w.result[i][k], w.touching[i][k], p.wall_history[kSliding][i], k);
               return;
             }
             const WallTouch t = wall.touch(x);
             in.del = t.del;
             in.rsq = t.rsq;
             Vec3 unused;
-            Vec3& shear = kFriction ? p.wall_shear[i][k] : unused;
+            Vec3& shear = kFriction ? p.wall_history[kSliding][i][k] : unused;
             w.result[i][k] = law.evaluate(in, shear, dt, update_shear);
             w.touching[i][k] = 1;
             worst = max_of(worst, (rad - t.gap) / p.diameter[k]);
@@ -222,7 +219,7 @@ inline void evaluate_rolling_pairs(ParticleStore& p, PairList& pl, const Rolling
           Vec3 tsum;
           for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
             if (!pl.touching[k]) {
-              if (norm2(pl.roll[k]) != 0.0) pl.roll[k] = Vec3{};
+              if (norm2(pl.history[kRolling][k]) != 0.0) pl.history[kRolling][k] = Vec3{};
               if (norm2(pl.roll_torque[k]) != 0.0) pl.roll_torque[k] = Vec3{};
               continue;
             }
@@ -235,7 +232,7 @@ inline void evaluate_rolling_pairs(ParticleStore& p, PairList& pl, const Rolling
             if (p.is_frozen(b)) meff = ma;
             const Vec3 t =
                 law.torque(del, norm2(del), norm(pl.result[k].fn), p.angular_velocity[a] - p.angular_velocity[b],
-                           ra * rb / (ra + rb), meff, pl.roll[k], dt, update);
+                           ra * rb / (ra + rb), meff, pl.history[kRolling][k], dt, update);
             pl.roll_torque[k] = t;
             tsum += t;
           }
@@ -261,7 +258,7 @@ void add_rolling_torques(ParticleStore& p, const PairList& pl, const WallContact
             const Vec3 x = p.position[k];
             const double rad = 0.5 * p.diameter[k];
             walls->for_each_wall([&](const auto& wall, size_t i) {
-              Vec3& xi = p.wall_roll[i][k];
+              Vec3& xi = p.wall_history[kRolling][i][k];
               if (!w.touching[i][k]) {
                 if (norm2(xi) != 0.0) xi = Vec3{};
                 return;

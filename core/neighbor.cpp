@@ -15,8 +15,22 @@ namespace granpack {
 
 size_t PairList::bytes() const {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
-  return b(i) + b(j) + b(shear) + b(result) + b(touching) + b(i_offsets) + b(j_offsets) + b(j_entries) +
-         b(partial_force) + b(partial_torque) + b(roll) + b(roll_torque) + b(partial_roll);
+  size_t h = 0;
+  for (const auto& channel : history) h += b(channel);
+  return b(i) + b(j) + h + b(result) + b(touching) + b(i_offsets) + b(j_offsets) + b(j_entries) + b(partial_force) +
+         b(partial_torque) + b(roll_torque) + b(partial_roll);
+}
+
+ContactHistory PairList::history_of(size_t k) const {
+  ContactHistory h;
+  for (size_t c = 0; c < kHistoryChannels; ++c)
+    if (keeps(static_cast<HistoryChannel>(c))) h[c] = history[c][k];
+  return h;
+}
+
+void PairList::set_history(size_t k, const ContactHistory& h) {
+  for (size_t c = 0; c < kHistoryChannels; ++c)
+    if (keeps(static_cast<HistoryChannel>(c))) history[c][k] = h[c];
 }
 
 bool NeighborFinder::needs_rebuild(const ParticleStore& p) const {
@@ -83,10 +97,10 @@ CellGrid make_grid(const ParticleStore& p, double cell) {
   return g;
 }
 
-// A carried history: tangential and rolling.
+// A carried history, every channel.
 struct Carried {
   bool found = false;
-  Vec3 shear, roll;
+  ContactHistory history;
 };
 
 // Histories by id pair (lower id first), sorted for binary search: the lookups run in
@@ -102,7 +116,7 @@ class HistoryByIds {
     const auto it = std::lower_bound(keys_.begin(), keys_.end(), std::pair<uint64_t, uint32_t>{key(a, b), 0});
     if (it == keys_.end() || it->first != key(a, b)) return {};
     const PairHistory& e = (*h_)[it->second];
-    return {true, e.shear, e.roll};
+    return {true, e.history};
   }
 
  private:
@@ -116,11 +130,17 @@ class HistoryByIds {
 struct OldList {
   std::vector<uint32_t> offsets, j;
   std::vector<uint8_t> touching;
-  std::vector<Vec3> shear, roll;
+  std::array<std::vector<Vec3>, kHistoryChannels> history;  // empty where not kept
   Carried find(uint32_t a, uint32_t b) const {
     if (a + 1 >= offsets.size()) return {};  // inserted since: no pairs then
-    for (uint32_t e = offsets[a]; e < offsets[a + 1]; ++e)
-      if (j[e] == b) return touching[e] ? Carried{true, shear[e], roll.empty() ? Vec3{} : roll[e]} : Carried{};
+    for (uint32_t e = offsets[a]; e < offsets[a + 1]; ++e) {
+      if (j[e] != b) continue;
+      if (!touching[e]) return {};
+      Carried c{true, {}};
+      for (size_t ch = 0; ch < kHistoryChannels; ++ch)
+        if (!history[ch].empty()) c.history[ch] = history[ch][e];
+      return c;
+    }
     return {};
   }
 };
@@ -140,7 +160,7 @@ void sort_by_cell(ParticleStore& p, double cell) {
   p.permute(order);
 }
 
-void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_history, size_t n_owned,
+void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned,
                              const std::vector<PairHistory>* carried) {
   ++rebuilds_;
   const size_t n = p.size();
@@ -150,18 +170,23 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
   // The histories to carry: from `carried` (by id pair, after a migration or a removal),
   // else from the old list itself, whose indices are those of the store before this
   // rebuild reorders it (particles inserted since are appended behind: they have none).
-  const bool rolling = pairs.rolling;
+  const bool with_history = pairs.keeps_history();
   HistoryByIds by_ids;
   OldList old;
+  auto history_fits = [&] {
+    for (size_t c = 0; c < kHistoryChannels; ++c)
+      if (pairs.keeps(static_cast<HistoryChannel>(c)) && pairs.history[c].size() != pairs.size()) return false;
+    return true;
+  };
   if (with_history && carried) {
     by_ids = HistoryByIds(*carried);
   } else if (with_history && !pairs.i_offsets.empty() && pairs.i_offsets.size() - 1 <= n &&
-             pairs.shear.size() == pairs.size() && pairs.touching.size() == pairs.size()) {
+             pairs.touching.size() == pairs.size() && history_fits()) {
     old.offsets = std::move(pairs.i_offsets);
     old.j = std::move(pairs.j);
     old.touching = std::move(pairs.touching);
-    old.shear = std::move(pairs.shear);
-    if (rolling && pairs.roll.size() == old.j.size()) old.roll = std::move(pairs.roll);
+    for (size_t c = 0; c < kHistoryChannels; ++c)
+      if (pairs.keeps(static_cast<HistoryChannel>(c))) old.history[c] = std::move(pairs.history[c]);
   }
 
   double dmax = 0.0;
@@ -240,9 +265,13 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
   });
   pairs.result.assign(total, ContactForce{});
   pairs.touching.assign(total, 0);
+  for (size_t c = 0; c < kHistoryChannels; ++c) {
+    if (pairs.keeps(static_cast<HistoryChannel>(c)))
+      pairs.history[c].assign(total, Vec3{});
+    else
+      pairs.history[c].clear();
+  }
   if (with_history) {
-    pairs.shear.assign(total, Vec3{});
-    if (rolling) pairs.roll.assign(total, Vec3{});
     // The index before the rebuild of the particle now at storage index s.
     auto before = [&](uint32_t s) { return ghosts ? s : order[s]; };
     tbb::parallel_for(tbb::blocked_range<size_t>(0, total, 4096), [&](const tbb::blocked_range<size_t>& r) {
@@ -250,13 +279,10 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, bool with_histor
         const uint32_t a = pairs.i[k], b = pairs.j[k];
         const Carried h = carried ? by_ids.find(p.id[a], p.id[b]) : old.find(before(a), before(b));
         if (!h.found) continue;
-        pairs.shear[k] = h.shear;
-        if (rolling) pairs.roll[k] = h.roll;
+        pairs.set_history(k, h.history);
         pairs.touching[k] = 1;
       }
     });
-  } else {
-    pairs.shear.clear();
   }
 
   build_pair_entries(p, pairs);
@@ -295,9 +321,11 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs) {
   });
   pairs.partial_force.assign(n, Vec3{});
   pairs.partial_torque.assign(n, Vec3{});
-  if (pairs.rolling) {
-    pairs.roll.resize(pairs.size());  // a list restored without rolling history starts at rest
-    pairs.roll_torque.assign(pairs.size(), Vec3{});
+  // A list restored without some channel's history starts that channel at rest.
+  for (size_t c = 0; c < kHistoryChannels; ++c)
+    if (pairs.keeps(static_cast<HistoryChannel>(c))) pairs.history[c].resize(total);
+  if (pairs.keeps(kRolling)) {
+    pairs.roll_torque.assign(total, Vec3{});
     pairs.partial_roll.assign(n, Vec3{});
   }
 }

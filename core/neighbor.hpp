@@ -1,10 +1,12 @@
 #pragma once
 // Cell binning plus a Verlet pair list with a skin. At each rebuild particles are
 // reordered by cell (z-major), pairs are stored once with the lower id first, and the
-// tangential history of surviving contacts is carried over by the pair's id key.
+// history of surviving contacts (every channel the list keeps) is carried over.
+#include <array>
 #include <cstdint>
 #include <vector>
 
+#include "core/contact_history.hpp"
 #include "core/contact_law.hpp"
 #include "core/domain.hpp"
 #include "core/particles.hpp"
@@ -17,21 +19,29 @@ namespace granpack {
 // particle, the pairs in which it is j, listed in j_entries by the partner's id. Both
 // orders are fixed by the ids, so the sums do not depend on the thread count.
 struct PairList {
-  std::vector<uint32_t> i, j;                       // storage indices; id[i] < id[j]
-  std::vector<Vec3> shear;                          // tangential history per pair (friction only)
+  std::vector<uint32_t> i, j;  // storage indices; id[i] < id[j]
+  // The history channels the scene's laws keep (contact_history.hpp), one value per pair
+  // in each; the arrays of the other channels stay empty.
+  HistoryMask channels = 0;
+  std::array<std::vector<Vec3>, kHistoryChannels> history;
   std::vector<ContactForce> result;                 // force of the last evaluation (zero when apart)
   std::vector<uint8_t> touching;                    // contact at the last evaluation
   std::vector<uint32_t> i_offsets;                  // size()+1 of the particles
   std::vector<uint32_t> j_offsets;                  // size()+1 of the particles
   std::vector<uint32_t> j_entries;                  // pair indices
   std::vector<Vec3> partial_force, partial_torque;  // per particle, its pairs as i
-  // With rolling resistance only (rolling = true): the rolling history per pair, carried
-  // like the tangential one, the rolling torque on i of the last evaluation, and per
-  // particle the sum of those of its pairs as i.
-  bool rolling = false;
-  std::vector<Vec3> roll, roll_torque, partial_roll;
+  // With rolling resistance only (the kRolling channel): the rolling torque on i of the
+  // last evaluation, and per particle the sum of those of its pairs as i.
+  std::vector<Vec3> roll_torque, partial_roll;
 
   size_t size() const { return i.size(); }
+  bool keeps(HistoryChannel c) const { return has_channel(channels, c); }
+  bool keeps_history() const { return channels != 0; }
+  std::vector<Vec3>& shear() { return history[kSliding]; }
+  const std::vector<Vec3>& shear() const { return history[kSliding]; }
+  // Pair k's record, every channel (zero where not kept); and its assignment.
+  ContactHistory history_of(size_t k) const;
+  void set_history(size_t k, const ContactHistory& h);
   size_t bytes() const;
 };
 
@@ -44,9 +54,9 @@ class NeighborFinder {
   bool needs_rebuild(const ParticleStore& p) const;
   // Reorders the particles by cell (unless the store holds ghosts, which must stay
   // behind the n_owned owned particles in their order) and rebuilds the pairs, except
-  // those between two ghosts; keeps the history of touching pairs when asked, from the
-  // old list or, after a migration, from `carried`.
-  void rebuild(ParticleStore& p, PairList& pairs, bool with_history, size_t n_owned = SIZE_MAX,
+  // those between two ghosts; keeps the history of touching pairs in the channels of
+  // `pairs`, from the old list or, after a migration, from `carried`.
+  void rebuild(ParticleStore& p, PairList& pairs, size_t n_owned = SIZE_MAX,
                const std::vector<PairHistory>* carried = nullptr);
   long rebuild_count() const { return rebuilds_; }
   // Forces a rebuild at the next check (after particles were replaced).

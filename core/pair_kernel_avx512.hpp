@@ -96,7 +96,7 @@ inline void test_block(const ParticleStore& p, PairList& pl, uint32_t k, __mmask
   for (unsigned opened = had & ~static_cast<unsigned>(touch) & live; opened; opened &= opened - 1) {
     const unsigned l = static_cast<unsigned>(__builtin_ctz(opened));
     pl.result[k + l] = ContactForce{};
-    pl.shear[k + l] = Vec3{};
+    pl.history[kSliding][k + l] = Vec3{};
   }
   if (!touch) return;
   const unsigned n = t.n;
@@ -163,7 +163,7 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
   const V vtry = sub(vty, sub(mul(dx, wrz), mul(dz, wrx)));
   const V vtrz = sub(vtz, sub(mul(dy, wrx), mul(dx, wry)));
 
-  const double* S = &pl.shear[0].x;
+  const double* S = &pl.history[kSliding][0].x;
   V sx = g(S, k3), sy = g(S + 1, k3), sz = g(S + 2, k3);
   const V vdt = splat(dt);
   if constexpr (kUpdate) {
@@ -223,7 +223,7 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
     c.force = {out[0][l], out[1][l], out[2][l]};
     c.n_cross_ft = {out[3][l], out[4][l], out[5][l]};
     c.fn = {out[6][l], out[7][l], out[8][l]};
-    pl.shear[k] = {out[9][l], out[10][l], out[11][l]};
+    pl.history[kSliding][k] = {out[9][l], out[10][l], out[11][l]};
   }
 }
 

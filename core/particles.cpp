@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <string>
 
 namespace granpack {
 
@@ -13,14 +14,43 @@ void ParticleStore::enable_frozen() {
   frozen_enabled_ = true;
 }
 
-void ParticleStore::enable_wall_history(size_t walls) {
-  for (size_t w = wall_history_walls_; w < walls && w < kMaxWalls; ++w) wall_shear[w].assign(size(), Vec3{});
-  wall_history_walls_ = std::max(wall_history_walls_, std::min(walls, kMaxWalls));
+void ParticleStore::enable_wall_history(HistoryMask channels, size_t walls) {
+  walls = std::min(walls, kMaxWalls);
+  for (size_t c = 0; c < kHistoryChannels; ++c) {
+    if (!has_channel(channels, c)) continue;
+    for (size_t w = wall_history_walls_[c]; w < walls; ++w) wall_history[c][w].assign(size(), Vec3{});
+    wall_history_walls_[c] = std::max(wall_history_walls_[c], walls);
+  }
 }
 
-void ParticleStore::enable_wall_rolling(size_t walls) {
-  for (size_t w = wall_roll_walls_; w < walls && w < kMaxWalls; ++w) wall_roll[w].assign(size(), Vec3{});
-  wall_roll_walls_ = std::max(wall_roll_walls_, std::min(walls, kMaxWalls));
+HistoryMask ParticleStore::wall_history_channels() const {
+  HistoryMask m = 0;
+  for (size_t c = 0; c < kHistoryChannels; ++c)
+    if (wall_history_walls_[c] > 0) m |= 1u << c;
+  return m;
+}
+
+ContactHistory ParticleStore::wall_history_of(size_t w, size_t k) const {
+  ContactHistory h;
+  for (size_t c = 0; c < kHistoryChannels; ++c)
+    if (w < wall_history_walls_[c]) h[c] = wall_history[c][w][k];
+  return h;
+}
+
+void ParticleStore::set_wall_history(size_t w, size_t k, const ContactHistory& h) {
+  for (size_t c = 0; c < kHistoryChannels; ++c)
+    if (w < wall_history_walls_[c]) wall_history[c][w][k] = h[c];
+}
+
+const char* wall_history_field(size_t c, size_t w) {
+  static const auto names = [] {
+    std::array<std::array<std::string, kMaxWalls>, kHistoryChannels> n;
+    for (size_t ch = 0; ch < kHistoryChannels; ++ch)
+      for (size_t wall = 0; wall < kMaxWalls; ++wall)
+        n[ch][wall] = std::string("wall_") + kHistoryNames[ch].name + "_" + Container::wall_name(wall);
+    return n;
+  }();
+  return names[c][w].c_str();
 }
 
 void ParticleStore::append(const NewParticle& p) {
@@ -34,8 +64,8 @@ void ParticleStore::append(const NewParticle& p) {
   force.push_back(Vec3{});
   torque.push_back(Vec3{});
   if (has_frozen()) frozen.push_back(p.frozen ? 1 : 0);
-  for (size_t w = 0; w < wall_history_walls_; ++w) wall_shear[w].push_back(Vec3{});
-  for (size_t w = 0; w < wall_roll_walls_; ++w) wall_roll[w].push_back(Vec3{});
+  for (size_t c = 0; c < kHistoryChannels; ++c)
+    for (size_t w = 0; w < wall_history_walls_[c]; ++w) wall_history[c][w].push_back(Vec3{});
 }
 
 namespace {

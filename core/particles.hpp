@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "core/contact_history.hpp"
 #include "core/container.hpp"
 #include "core/vec3.hpp"
 
@@ -19,13 +20,17 @@ namespace granpack {
 enum FieldRole : unsigned {
   kMotion = 1u,    // position, velocity, spin: refreshed on the ghosts every step
   kIdentity = 2u,  // id, diameter, mass, frozen: sent when a ghost is made
-  kHistory = 4u,   // wall tangential history: travels with a migrating particle only
+  kHistory = 4u,   // wall contact histories: travel with a migrating particle only
   kReduced = 8u,   // force, torque: a step's result, recomputed before it is used again
 };
 using FieldMask = unsigned;
 constexpr FieldMask kGhostFields = kMotion | kIdentity;
 constexpr FieldMask kMigrantFields = kMotion | kIdentity | kHistory;
 constexpr FieldMask kAllFields = kMotion | kIdentity | kHistory | kReduced;
+
+// The field (and checkpoint dataset) name of channel c against wall slot w:
+// "wall_shear_side", "wall_roll_base", ... (the names of format 2 and 3).
+const char* wall_history_field(size_t c, size_t w);
 
 struct ParticleStore {
   // Always present.
@@ -39,24 +44,26 @@ struct ParticleStore {
   std::vector<Vec3> torque;
   // Present only with frozen particles (rough base).
   std::vector<uint8_t> frozen;
-  // Present only with wall friction: tangential history against each wall of the
-  // container, by wall slot (side wall, base, and a hopper's cone).
-  std::array<std::vector<Vec3>, kMaxWalls> wall_shear;
-  // Present only with rolling resistance: the rolling history against each wall.
-  std::array<std::vector<Vec3>, kMaxWalls> wall_roll;
+  // Present only where the laws keep a history against the walls: by history channel
+  // (contact_history.hpp) and wall slot (side wall, base, and a hopper's cone).
+  std::array<std::array<std::vector<Vec3>, kMaxWalls>, kHistoryChannels> wall_history;
 
   size_t size() const { return id.size(); }
   bool has_frozen() const { return frozen_enabled_; }
-  bool has_wall_history() const { return wall_history_walls_ > 0; }
-  size_t wall_history_walls() const { return wall_history_walls_; }
-  size_t wall_roll_walls() const { return wall_roll_walls_; }
+  bool has_wall_history() const { return wall_history_channels() != 0; }
+  // The walls (slots 0..n-1) that keep channel c, and the channels kept at all.
+  size_t wall_history_walls(size_t c) const { return wall_history_walls_[c]; }
+  HistoryMask wall_history_channels() const;
+  // Particle k's history against wall slot w: every channel, zero where not kept.
+  ContactHistory wall_history_of(size_t w, size_t k) const;
+  void set_wall_history(size_t w, size_t k, const ContactHistory& h);
   bool is_frozen(size_t i) const { return has_frozen() && frozen[i] != 0; }
 
   // Allocate the optional fields a scene needs (zero-initialized).
   void enable_frozen();
-  // History against `walls` walls (slots 0..walls-1); a store keeps the most it was given.
-  void enable_wall_history(size_t walls = 2);
-  void enable_wall_rolling(size_t walls);
+  // The channels' history against `walls` walls (slots 0..walls-1); a store keeps the
+  // most it was given.
+  void enable_wall_history(HistoryMask channels = history_bit(kSliding), size_t walls = 2);
 
   struct NewParticle {
     int64_t id;
@@ -109,17 +116,14 @@ struct ParticleStore {
     fn("force", kReduced, s.force);
     fn("torque", kReduced, s.torque);
     if (s.has_frozen()) fn("frozen", kIdentity, s.frozen);
-    // Named after the walls: checkpoints keep the names of format 2.
-    static constexpr const char* kNames[kMaxWalls] = {"wall_shear_side", "wall_shear_base", "wall_shear_cone"};
-    for (size_t w = 0; w < s.wall_history_walls_; ++w) fn(kNames[w], kHistory, s.wall_shear[w]);
-    static constexpr const char* kRollNames[kMaxWalls] = {"wall_roll_side", "wall_roll_base", "wall_roll_cone"};
-    for (size_t w = 0; w < s.wall_roll_walls_; ++w) fn(kRollNames[w], kHistory, s.wall_roll[w]);
+    for (size_t c = 0; c < kHistoryChannels; ++c)
+      for (size_t w = 0; w < s.wall_history_walls_[c]; ++w)
+        fn(wall_history_field(c, w), kHistory, s.wall_history[c][w]);
   }
 
   // Presence of the optional fields (an empty store may still have them).
   bool frozen_enabled_ = false;
-  size_t wall_history_walls_ = 0;
-  size_t wall_roll_walls_ = 0;
+  std::array<size_t, kHistoryChannels> wall_history_walls_{};
 };
 
 // Mass of a sphere of diameter d and density rho.

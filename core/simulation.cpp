@@ -22,7 +22,8 @@ Simulation::Simulation(SceneConfig config, ParticleStore particles, Domain* doma
   n_owned_ = particles_.size();
   if (parallel()) predicted_build_ = &neighbors_.positions_at_build();
   friction_ = config_.contact.has_friction();
-  // The rolling history is carried with the tangential one (at rebuilds, between ranks).
+  history_ = declared_history(config_.contact);
+  // Rolling needs a contact that sticks: without friction nothing rolls rather than slides.
   if (config_.contact.has_rolling() && !friction_)
     throw std::invalid_argument("rolling resistance needs sliding friction (mu or mu_wall > 0)");
   walls_.count = wall_count();
@@ -30,16 +31,15 @@ Simulation::Simulation(SceneConfig config, ParticleStore particles, Domain* doma
   build_graph();
 }
 
-// The history arrays the scene's laws keep: tangential against the walls (friction), and
-// rolling for pairs and walls (rolling resistance).
+// The history channels the scene's laws declare, per pair and against the walls. A list
+// restored with other channels keeps the scene's: the missing ones start at rest.
 void Simulation::enable_histories() {
-  if (friction_ && config_.container) particles_.enable_wall_history(wall_count());
-  if (!config_.contact.has_rolling()) return;
-  if (config_.container) particles_.enable_wall_rolling(wall_count());
-  if (!pairs_.rolling) {
-    pairs_.rolling = true;
-    if (pairs_.i_offsets.size() == particles_.size() + 1) build_pair_entries(particles_, pairs_);
-  }
+  if (history_ && config_.container) particles_.enable_wall_history(history_, wall_count());
+  if (pairs_.channels == history_) return;
+  pairs_.channels = history_;
+  for (size_t c = 0; c < kHistoryChannels; ++c)
+    if (!pairs_.keeps(static_cast<HistoryChannel>(c))) pairs_.history[c].clear();
+  if (pairs_.i_offsets.size() == particles_.size() + 1) build_pair_entries(particles_, pairs_);
 }
 
 // What the last step agreed for the next (the rebuild decision, its kinetic energy) no
@@ -85,7 +85,7 @@ int64_t Simulation::remove_particles_below(double z_cut) {
     for (size_t k = 0; k < n; ++k) keep[k] = !leaving[k];
     particles_.filter(keep);
     n_owned_ = particles_.size();
-    neighbors_.rebuild(particles_, pairs_, friction_, SIZE_MAX, &history);
+    neighbors_.rebuild(particles_, pairs_, SIZE_MAX, &history);
   }
   walls_.reset_from_history(particles_);
   return removed;
@@ -158,17 +158,17 @@ constexpr int64_t kListedPairCost = 1;     // per particle of the pair
 constexpr int64_t kTouchingPairExtra = 7;  // per particle, beyond the listed cost (41 / 4.8 - 1)
 constexpr int64_t kWallContactCost = 17;   // a whole contact, one particle: 2 x 41 / 4.8
 
-// The tangential history of the touching pairs by id pair (what a rebuild carries),
-// without the pairs of particles flagged in `leaving` (indices of this rank's store).
+// The history of the touching pairs by id pair (what a rebuild carries), without the
+// pairs of particles flagged in `leaving` (indices of this rank's store).
 std::vector<PairHistory> Simulation::touching_pair_history(const std::vector<uint8_t>* leaving) const {
   std::vector<PairHistory> history;
-  if (!friction_) return history;
+  if (!pairs_.keeps_history()) return history;
   for (size_t k = 0; k < pairs_.size(); ++k) {
     if (!pairs_.touching[k]) continue;
     const uint32_t a = pairs_.i[k], b = pairs_.j[k];
     if (leaving && ((*leaving)[a] || (*leaving)[b])) continue;
-    history.push_back({particles_.id[a], particles_.id[b], pairs_.shear[k], particles_.position[a].z,
-                       particles_.position[b].z, pairs_.rolling ? pairs_.roll[k] : Vec3{}});
+    history.push_back(
+        {particles_.id[a], particles_.id[b], particles_.position[a].z, particles_.position[b].z, pairs_.history_of(k)});
   }
   return history;
 }
@@ -210,7 +210,7 @@ void Simulation::refresh_decomposition(const std::vector<uint8_t>* leaving) {
   sort_by_cell(particles_, std::max(dmax + config_.skin, 1e-12));
   n_owned_ = particles_.size();
   domain_->build_ghosts(particles_, dmax + config_.skin);
-  neighbors_.rebuild(particles_, pairs_, friction_, n_owned_, &history);
+  neighbors_.rebuild(particles_, pairs_, n_owned_, &history);
   split_rows_at_ghosts();
 }
 
@@ -268,26 +268,23 @@ void Simulation::replace_particles(ParticleStore particles) {
   pairs_ = PairList{};
   walls_ = WallContacts{};
   walls_.count = wall_count();
-  neighbors_.invalidate();  // the next rebuild gives the rolling arrays (particles_changed marks them)
+  neighbors_.invalidate();  // the next rebuild gives the history arrays (particles_changed marks them)
   particles_changed();
 }
 
 void Simulation::restore_contact_history(const std::vector<ContactRecord>& records) {
-  if (!friction_) return;
-  if (neighbors_.needs_rebuild(particles_)) neighbors_.rebuild(particles_, pairs_, friction_);
+  if (!history_) return;
+  if (neighbors_.needs_rebuild(particles_)) neighbors_.rebuild(particles_, pairs_);
   std::unordered_map<int64_t, size_t> index;
   for (size_t k = 0; k < particles_.size(); ++k) index.emplace(particles_.id[k], k);
-  // The histories of a contact: tangential, and rolling where the scene has it.
+  // A record's history, in the channels the scene keeps (a wall it lacks keeps none).
   std::map<std::pair<int64_t, int64_t>, const ContactRecord*> pair_history;
   for (const auto& r : records) {
     auto it = index.find(r.i);
     if (it == index.end()) continue;
     const size_t wall = Container::wall_slot(r.j);
-    if (wall < particles_.wall_history_walls()) {
-      particles_.wall_shear[wall][it->second] = r.shear;
-      if (wall < particles_.wall_roll_walls()) particles_.wall_roll[wall][it->second] = r.roll;
-    } else if (wall < kMaxWalls) {
-      continue;  // a wall this container does not have
+    if (wall < kMaxWalls) {
+      particles_.set_wall_history(wall, it->second, r.history);
     } else if (r.j >= 0) {
       pair_history[{std::min(r.i, r.j), std::max(r.i, r.j)}] = &r;
     }
@@ -295,8 +292,7 @@ void Simulation::restore_contact_history(const std::vector<ContactRecord>& recor
   for (size_t k = 0; k < pairs_.size(); ++k) {
     auto it = pair_history.find({particles_.id[pairs_.i[k]], particles_.id[pairs_.j[k]]});
     if (it != pair_history.end()) {
-      pairs_.shear[k] = it->second->shear;
-      if (pairs_.rolling) pairs_.roll[k] = it->second->roll;
+      pairs_.set_history(k, it->second->history);
       pairs_.touching[k] = 1;
     }
   }
@@ -318,9 +314,8 @@ struct WallRow {
 };
 struct PairRow {
   int64_t i, j;
-  Vec3 shear;
   ContactForce result;
-  Vec3 roll;
+  ContactHistory history;
 };
 
 }  // namespace
@@ -343,8 +338,7 @@ SimulationState Simulation::capture_parallel() const {
   std::vector<PairRow> pair_rows;
   for (size_t k = 0; k < pairs_.size(); ++k)
     if (pairs_.touching[k] && pairs_.i[k] < n_owned_)  // each pair once: by the owner of i
-      pair_rows.push_back({p.id[pairs_.i[k]], p.id[pairs_.j[k]], friction_ ? pairs_.shear[k] : Vec3{}, pairs_.result[k],
-                           pairs_.rolling ? pairs_.roll[k] : Vec3{}});
+      pair_rows.push_back({p.id[pairs_.i[k]], p.id[pairs_.j[k]], pairs_.result[k], pairs_.history_of(k)});
   auto all_pairs = domain_->gather_to_root(pair_rows);
   SimulationState s;
   s.step = step_;
@@ -357,8 +351,8 @@ SimulationState Simulation::capture_parallel() const {
   // Particles in id order with their wall contacts.
   auto& q = s.particles;
   if (p.has_frozen()) q.enable_frozen();
-  if (p.has_wall_history()) q.enable_wall_history(p.wall_history_walls());
-  if (p.wall_roll_walls() > 0) q.enable_wall_rolling(p.wall_roll_walls());
+  for (size_t c = 0; c < kHistoryChannels; ++c)
+    q.enable_wall_history(history_bit(static_cast<HistoryChannel>(c)), p.wall_history_walls(c));
   for (const std::byte* c = all_records.data(); c < all_records.data() + all_records.size();)
     q.append_record(c, kAllFields);
   std::vector<uint32_t> order(q.size());
@@ -379,12 +373,12 @@ SimulationState Simulation::capture_parallel() const {
   for (const PairRow& r : all_pairs) {
     s.pairs.i.push_back(index.at(r.i));
     s.pairs.j.push_back(index.at(r.j));
-    if (friction_) s.pairs.shear.push_back(r.shear);
-    if (pairs_.rolling) s.pairs.roll.push_back(r.roll);
+    for (size_t c = 0; c < kHistoryChannels; ++c)
+      if (pairs_.keeps(static_cast<HistoryChannel>(c))) s.pairs.history[c].push_back(r.history[c]);
     s.pairs.result.push_back(r.result);
     s.pairs.touching.push_back(1);
   }
-  s.pairs.rolling = pairs_.rolling;
+  s.pairs.channels = pairs_.channels;
   build_pair_entries(q, s.pairs);
   return s;  // positions_at_build empty: the resumed run rebuilds at its first step
 }
@@ -454,7 +448,7 @@ PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, const bool
     // A frictional scene's pairs take the vector kernel where the build has one; it
     // reproduces the scalar kernel's results to the bit.
     if constexpr (kSimdPairs && kFriction) {
-      if (pl.shear.size() == pl.size()) return evaluate_pairs_simd(p, pl, law, dt, update, rows);
+      if (pl.shear().size() == pl.size()) return evaluate_pairs_simd(p, pl, law, dt, update, rows);
     }
     return evaluate_pairs<Law, kFriction, false>(p, pl, law, dt, update, rows);
   };
@@ -515,7 +509,7 @@ void Simulation::add_force_stages(StepGraph& g) {
              if (parallel())
                refresh_decomposition();
              else
-               neighbors_.rebuild(particles_, pairs_, friction_);
+               neighbors_.rebuild(particles_, pairs_);
              // The rebuild reordered the particles: wall results start afresh (the wall
              // history moved with the particles; touching contacts are recomputed now).
              walls_.reset_from_history(particles_);
@@ -738,16 +732,17 @@ double Simulation::pair_spring_energy(size_t k) const {
   const auto& p = particles_;
   const uint32_t a = pairs_.i[k], b = pairs_.j[k];
   const double radsum = 0.5 * (p.diameter[a] + p.diameter[b]);
-  double e =
-      spring_energy(radsum - norm(p.position[a] - p.position[b]), radsum, friction_ ? &pairs_.shear[k] : nullptr);
-  if (pairs_.rolling) e += rolling_spring_energy(pairs_.roll[k]);
+  const Vec3* shear = pairs_.keeps(kSliding) ? &pairs_.history[kSliding][k] : nullptr;
+  double e = spring_energy(radsum - norm(p.position[a] - p.position[b]), radsum, shear);
+  if (pairs_.keeps(kRolling)) e += rolling_spring_energy(pairs_.history[kRolling][k]);
   return e;
 }
 
 double Simulation::wall_spring_energy(double gap, size_t k, size_t slot) const {
   const auto& p = particles_;
-  double e = spring_energy(0.5 * p.diameter[k] - gap, p.diameter[k], friction_ ? &p.wall_shear[slot][k] : nullptr);
-  if (p.wall_roll_walls() > slot) e += rolling_spring_energy(p.wall_roll[slot][k]);
+  const Vec3* shear = p.wall_history_walls(kSliding) > slot ? &p.wall_history[kSliding][slot][k] : nullptr;
+  double e = spring_energy(0.5 * p.diameter[k] - gap, p.diameter[k], shear);
+  if (p.wall_history_walls(kRolling) > slot) e += rolling_spring_energy(p.wall_history[kRolling][slot][k]);
   return e;
 }
 
@@ -863,16 +858,14 @@ std::vector<ContactRecord> Simulation::contacts() const {
     const double overlap = 0.5 * (p.diameter[a] + p.diameter[b]) - r;
     const Vec3 point = p.position[a] - (0.5 * p.diameter[a] - 0.5 * overlap) * n;
     const auto& c = pairs_.result[k];
-    out.push_back({p.id[a], p.id[b], c.fn, c.ft(), point, friction_ ? pairs_.shear[k] : Vec3{},
-                   pairs_.rolling ? pairs_.roll[k] : Vec3{}});
+    out.push_back({p.id[a], p.id[b], c.fn, c.ft(), point, pairs_.history_of(k)});
   }
   if (config_.container && walls_.size() == p.size()) {
     config_.container->for_each_wall([&](const auto& wall, size_t i) {
       for (size_t k = 0; k < n_owned_; ++k) {
         if (!walls_.touching[i][k]) continue;
         const ContactForce& c = walls_.result[i][k];
-        out.push_back({p.id[k], wall.kId, c.fn, c.ft(), wall.point(p.position[k]),
-                       friction_ ? p.wall_shear[i][k] : Vec3{}, p.wall_roll_walls() > i ? p.wall_roll[i][k] : Vec3{}});
+        out.push_back({p.id[k], wall.kId, c.fn, c.ft(), wall.point(p.position[k]), p.wall_history_of(i, k)});
       }
     });
   }

@@ -180,6 +180,7 @@ class Simulation {
   std::unique_ptr<StepGraph> force_graph_;   // force evaluation only (setup)
   std::unique_ptr<tbb::task_arena> serial_;  // one slot, for the steps of a small scene
   bool friction_ = false;
+  HistoryMask history_ = 0;  // the channels the scene's laws keep (declared_history)
   bool update_shear_ = true;
   bool set_up_ = false;
   StepTotals totals_;

@@ -3,10 +3,12 @@
 #include <functional>
 
 #include <algorithm>
+#include <array>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <numeric>
+#include <string>
 
 #include "core/errors.hpp"
 #include "core/fsync.hpp"
@@ -128,10 +130,11 @@ void describe_snapshot_datasets(h5::File& f) {
                            {"/contacts/force_normal", "m g", "normal force on i"},
                            {"/contacts/force_tangential", "m g", "tangential (friction) force on i"},
                            {"/contacts/point", "d", "contact point"},
-                           {"/contacts/shear", "d", "tangential elastic displacement s (history of the contact)"},
                        });
 }
-constexpr const char* kRollingHistory = "/contacts/rolling_history";
+// A history channel's dataset: the sliding one always (format 1 has it), another only
+// where some contact has one (rolling resistance), so other snapshots are unchanged.
+bool always_written(size_t channel) { return channel == kSliding; }
 }  // namespace
 
 void write_snapshot(const std::string& path, const Snapshot& s, const std::function<void(h5::File&)>& extra) {
@@ -144,8 +147,10 @@ void write_snapshot(const std::string& path, const Snapshot& s, const std::funct
 
     const size_t m = s.contacts.size();
     std::vector<int64_t> ci(m), cj(m);
-    std::vector<Vec3> fn(m), ft(m), pt(m), sh(m), rh(m);
-    bool rolling = false;
+    std::vector<Vec3> fn(m), ft(m), pt(m);
+    std::array<std::vector<Vec3>, kHistoryChannels> history;
+    std::array<bool, kHistoryChannels> kept{};
+    for (auto& h : history) h.resize(m);
     for (size_t k = 0; k < m; ++k) {
       const auto& c = s.contacts[k];
       ci[k] = c.i;
@@ -153,21 +158,21 @@ void write_snapshot(const std::string& path, const Snapshot& s, const std::funct
       fn[k] = c.force_normal;
       ft[k] = c.force_tangential;
       pt[k] = c.point;
-      sh[k] = c.shear;
-      rh[k] = c.roll;
-      rolling = rolling || norm2(c.roll) != 0.0;
+      for (size_t ch = 0; ch < kHistoryChannels; ++ch) {
+        history[ch][k] = c.history[ch];
+        kept[ch] = kept[ch] || c.history[ch] != Vec3{};
+      }
     }
     f.write("/contacts/i", ci);
     f.write("/contacts/j", cj);
     f.write("/contacts/force_normal", flatten(fn), 3);
     f.write("/contacts/force_tangential", flatten(ft), 3);
     f.write("/contacts/point", flatten(pt), 3);
-    f.write("/contacts/shear", flatten(sh), 3);
-    // Only where some contact has one (rolling resistance): other snapshots are unchanged.
-    if (rolling) {
-      f.write(kRollingHistory, flatten(rh), 3);
-      describe_datasets(f,
-                        {{kRollingHistory, "d", "rolling displacement xi (history of the contact's rolling spring)"}});
+    for (size_t ch = 0; ch < kHistoryChannels; ++ch) {
+      if (!kept[ch] && !always_written(ch)) continue;
+      const auto& names = kHistoryNames[ch];
+      f.write(names.contact_dataset, flatten(history[ch]), 3);
+      f.describe(names.contact_dataset, "d", std::string(names.what) + ", the contact's history");
     }
 
     f.set_attr("step", s.step);
@@ -224,13 +229,21 @@ Snapshot read_snapshot(const std::string& path) {
   auto fn = unflatten(f.read<double>("/contacts/force_normal", 3));
   auto ft = unflatten(f.read<double>("/contacts/force_tangential", 3));
   auto pt = unflatten(f.read<double>("/contacts/point", 3));
-  auto sh = unflatten(f.read<double>("/contacts/shear", 3));
   const size_t m = ci.size();
-  const auto rh = f.exists(kRollingHistory) ? unflatten(f.read<double>(kRollingHistory, 3)) : std::vector<Vec3>(m);
-  if (cj.size() != m || fn.size() != m || ft.size() != m || pt.size() != m || sh.size() != m || rh.size() != m)
-    throw InputError(path + ": contact datasets have different lengths");
+  std::array<std::vector<Vec3>, kHistoryChannels> history;
+  for (size_t ch = 0; ch < kHistoryChannels; ++ch) {
+    const char* name = kHistoryNames[ch].contact_dataset;
+    history[ch] = always_written(ch) || f.exists(name) ? unflatten(f.read<double>(name, 3)) : std::vector<Vec3>(m);
+  }
+  bool lengths_agree = cj.size() == m && fn.size() == m && ft.size() == m && pt.size() == m;
+  for (const auto& h : history) lengths_agree = lengths_agree && h.size() == m;
+  if (!lengths_agree) throw InputError(path + ": contact datasets have different lengths");
   s.contacts.resize(m);
-  for (size_t k = 0; k < m; ++k) s.contacts[k] = {ci[k], cj[k], fn[k], ft[k], pt[k], sh[k], rh[k]};
+  for (size_t k = 0; k < m; ++k) {
+    ContactHistory h;
+    for (size_t ch = 0; ch < kHistoryChannels; ++ch) h[ch] = history[ch][k];
+    s.contacts[k] = {ci[k], cj[k], fn[k], ft[k], pt[k], h};
+  }
 
   s.step = f.attr_int("step");
   s.time = f.attr_double("time");

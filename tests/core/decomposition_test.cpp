@@ -67,7 +67,7 @@ ParticleStore two_particles(bool frozen, bool walls) {
   p.append({3, {-1, -2, -3}, {-4, -5, -6}, {-7, -8, -9}, 1.1, 0.6, frozen});
   p.force[1] = {10, 11, 12};
   p.torque[1] = {13, 14, 15};
-  if (walls) p.wall_shear[0][1] = {0.1, 0.2, 0.3}, p.wall_shear[1][1] = {0.4, 0.5, 0.6};
+  if (walls) p.wall_history[kSliding][0][1] = {0.1, 0.2, 0.3}, p.wall_history[kSliding][1][1] = {0.4, 0.5, 0.6};
   return p;
 }
 
@@ -95,7 +95,7 @@ TEST(ParticleRecords, EveryFieldOfTheChosenRolesRoundTrips) {
       EXPECT_EQ(q.torque[0], p.torque[1]);
       EXPECT_EQ(q.is_frozen(0), frozen);
       if (walls) {
-        EXPECT_EQ(q.wall_shear[1][0], p.wall_shear[1][1]);
+        EXPECT_EQ(q.wall_history[kSliding][1][0], p.wall_history[kSliding][1][1]);
       }
     }
 }
@@ -109,8 +109,8 @@ TEST(ParticleRecords, GhostRecordsLeaveTheRestZeroAndUpdatesTouchOnlyMotion) {
   q.enable_wall_history();
   const std::byte* c = rec.data();
   q.append_record(c, kGhostFields);
-  EXPECT_EQ(q.force[0], Vec3{});          // reduced: not sent
-  EXPECT_EQ(q.wall_shear[0][0], Vec3{});  // history: migrants only
+  EXPECT_EQ(q.force[0], Vec3{});                      // reduced: not sent
+  EXPECT_EQ(q.wall_history[kSliding][0][0], Vec3{});  // history: migrants only
   EXPECT_TRUE(q.is_frozen(0));
   // A motion update from particle 0 changes x, v, w and nothing else.
   rec.clear();

@@ -41,7 +41,7 @@ TEST_P(NeighborVsBruteForce, SamePairs) {
     ParticleStore p = random_store(1500, 12.0, seed, frozen, poly);
     NeighborFinder f(0.3);
     PairList l;
-    f.rebuild(p, l, true);
+    f.rebuild(p, l);
     EXPECT_EQ(listed(p, l), brute_force_pairs(p, 0.3)) << "seed " << seed;
   }
 }
@@ -58,7 +58,7 @@ TEST(Neighbor, FarOutliersCostNoMemoryAndLoseNoPair) {
   p.append({3, {-1.0e9, 3.0, -1.0e9}, {}, {}, 1.0, 1.0, false});
   NeighborFinder f(0.3);
   PairList l;
-  f.rebuild(p, l, true);
+  f.rebuild(p, l);
   EXPECT_EQ(listed(p, l), brute_force_pairs(p, 0.3));
 }
 
@@ -66,7 +66,7 @@ TEST(Neighbor, PairsAreIndexedByParticleInPartnerIdOrder) {
   ParticleStore p = random_store(800, 8.0, 9, false, false);
   NeighborFinder f(0.2);
   PairList l;
-  f.rebuild(p, l, false);
+  f.rebuild(p, l);
   size_t listed_i = 0, listed_j = 0;
   for (size_t a = 0; a < p.size(); ++a) {
     int64_t last = -1;
@@ -90,7 +90,7 @@ TEST(Neighbor, RebuildNeededOnlyAfterHalfTheSkin) {
   ParticleStore p = random_store(100, 5.0, 4, false, false);
   NeighborFinder f(0.2);
   PairList l;
-  f.rebuild(p, l, false);
+  f.rebuild(p, l);
   EXPECT_FALSE(f.needs_rebuild(p));
   p.position[10].x += 0.099;
   EXPECT_FALSE(f.needs_rebuild(p));
@@ -102,22 +102,23 @@ TEST(Neighbor, HistoryIsCarriedAcrossRebuildsByPairKey) {
   ParticleStore p = random_store(600, 7.0, 5, false, false);
   NeighborFinder f(0.3);
   PairList l;
-  f.rebuild(p, l, true);
+  l.channels = history_bit(kSliding);
+  f.rebuild(p, l);
   std::map<std::pair<int64_t, int64_t>, Vec3> given;
   for (size_t k = 0; k < l.size(); ++k) {
     l.touching[k] = 1;
-    l.shear[k] = Vec3{static_cast<double>(p.id[l.i[k]]), static_cast<double>(p.id[l.j[k]]), 0.5};
-    given[{p.id[l.i[k]], p.id[l.j[k]]}] = l.shear[k];
+    l.shear()[k] = Vec3{static_cast<double>(p.id[l.i[k]]), static_cast<double>(p.id[l.j[k]]), 0.5};
+    given[{p.id[l.i[k]], p.id[l.j[k]]}] = l.shear()[k];
   }
   // Move particles slightly (the reorder changes storage indices), then rebuild.
   for (auto& x : p.position) x.z += 0.01;
-  f.rebuild(p, l, true);
+  f.rebuild(p, l);
   size_t carried = 0;
   for (size_t k = 0; k < l.size(); ++k) {
     auto it = given.find({p.id[l.i[k]], p.id[l.j[k]]});
     if (it == given.end()) continue;
-    EXPECT_EQ(l.shear[k].x, it->second.x);
-    EXPECT_EQ(l.shear[k].y, it->second.y);
+    EXPECT_EQ(l.shear()[k].x, it->second.x);
+    EXPECT_EQ(l.shear()[k].y, it->second.y);
     ++carried;
   }
   EXPECT_EQ(carried, given.size());
@@ -133,9 +134,9 @@ std::map<std::pair<int64_t, int64_t>, std::pair<Vec3, Vec3>> touching_history(co
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   for (size_t k = 0; k < l.size(); ++k) {
     l.touching[k] = k % 3 != 1;
-    l.shear[k] = l.touching[k] ? Vec3{u(gen), u(gen), u(gen)} : Vec3{};
-    l.roll[k] = l.touching[k] ? Vec3{u(gen), u(gen), u(gen)} : Vec3{};
-    if (l.touching[k]) given[{p.id[l.i[k]], p.id[l.j[k]]}] = {l.shear[k], l.roll[k]};
+    l.shear()[k] = l.touching[k] ? Vec3{u(gen), u(gen), u(gen)} : Vec3{};
+    l.history[kRolling][k] = l.touching[k] ? Vec3{u(gen), u(gen), u(gen)} : Vec3{};
+    if (l.touching[k]) given[{p.id[l.i[k]], p.id[l.j[k]]}] = {l.shear()[k], l.history[kRolling][k]};
   }
   return given;
 }
@@ -147,12 +148,12 @@ void expect_carried(const ParticleStore& p, const PairList& l,
     auto it = given.find({p.id[l.i[k]], p.id[l.j[k]]});
     if (it == given.end()) {
       EXPECT_EQ(l.touching[k], 0) << "pair " << p.id[l.i[k]] << "-" << p.id[l.j[k]];
-      EXPECT_EQ(norm2(l.shear[k]) + norm2(l.roll[k]), 0.0);
+      EXPECT_EQ(norm2(l.shear()[k]) + norm2(l.history[kRolling][k]), 0.0);
       continue;
     }
     EXPECT_EQ(l.touching[k], 1);
-    EXPECT_EQ(std::memcmp(&l.shear[k], &it->second.first, sizeof(Vec3)), 0);
-    EXPECT_EQ(std::memcmp(&l.roll[k], &it->second.second, sizeof(Vec3)), 0);
+    EXPECT_EQ(std::memcmp(&l.shear()[k], &it->second.first, sizeof(Vec3)), 0);
+    EXPECT_EQ(std::memcmp(&l.history[kRolling][k], &it->second.second, sizeof(Vec3)), 0);
     ++carried;
   }
   EXPECT_GT(carried, given.size() / 2);  // the jumble keeps most pairs within the skin
@@ -164,12 +165,12 @@ TEST(Neighbor, HistoryOfJumbledParticlesIsCarriedFromTheOldListAndFromIdPairs) {
     ParticleStore p = random_store(3000, 14.0, 9, false, true);
     NeighborFinder f(0.3);
     PairList l;
-    l.rolling = true;
-    f.rebuild(p, l, true);
+    l.channels = history_bit(kSliding) | history_bit(kRolling);
+    f.rebuild(p, l);
     const auto given = touching_history(p, l, gen);
     std::vector<PairHistory> carried;
     for (size_t k = 0; k < l.size(); ++k)
-      if (l.touching[k]) carried.push_back({p.id[l.i[k]], p.id[l.j[k]], l.shear[k], 0.0, 0.0, l.roll[k]});
+      if (l.touching[k]) carried.push_back({p.id[l.i[k]], p.id[l.j[k]], 0.0, 0.0, l.history_of(k)});
     std::normal_distribution<double> jitter(0.0, 0.1);
     for (auto& x : p.position) x += Vec3{jitter(gen), jitter(gen), jitter(gen)};
     // Appended after the last rebuild, near the others: in the new list, with no history.
@@ -178,7 +179,7 @@ TEST(Neighbor, HistoryOfJumbledParticlesIsCarriedFromTheOldListAndFromIdPairs) {
       p.append({100000 + k, x, {}, {}, 1.0, 1.0, false});
     }
     const std::vector<int64_t> ids_before = p.id;
-    f.rebuild(p, l, true, SIZE_MAX, by_ids ? &carried : nullptr);
+    f.rebuild(p, l, SIZE_MAX, by_ids ? &carried : nullptr);
     EXPECT_NE(p.id, ids_before) << "the rebuild reorders the particles";
     expect_carried(p, l, given);
   }

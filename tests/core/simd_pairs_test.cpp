@@ -31,7 +31,8 @@ Shaken shaken_pack(double shake) {
     s.p.angular_velocity[k] += Vec3{nd(rng), nd(rng), nd(rng)};
   }
   NeighborFinder nf(0.3);
-  nf.rebuild(s.p, s.pl, true);
+  s.pl.channels = history_bit(kSliding);
+  nf.rebuild(s.p, s.pl);
   return s;
 }
 
@@ -66,7 +67,7 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
       ASSERT_EQ(std::memcmp(&oa, &ob, sizeof(double)), 0) << "step " << step;
       for (size_t k = 0; k < a.pl.size(); ++k) {
         ASSERT_EQ(a.pl.touching[k], b.pl.touching[k]) << "pair " << k << " step " << step;
-        ASSERT_TRUE(same_bits(a.pl.shear[k], b.pl.shear[k])) << "pair " << k << " step " << step;
+        ASSERT_TRUE(same_bits(a.pl.shear()[k], b.pl.shear()[k])) << "pair " << k << " step " << step;
         ASSERT_TRUE(same_bits(a.pl.result[k].force, b.pl.result[k].force)) << "pair " << k;
         ASSERT_TRUE(same_bits(a.pl.result[k].n_cross_ft, b.pl.result[k].n_cross_ft)) << "pair " << k;
         ASSERT_TRUE(same_bits(a.pl.result[k].fn, b.pl.result[k].fn)) << "pair " << k;

@@ -98,7 +98,7 @@ TEST(SceneFeatures, FrictionlessSceneHasNoHistoryAndNoDragStage) {
   Simulation a(frictionless, test::store_of({test::sphere(1, {0, 0, 1}), test::sphere(2, {0, 0, 2.1})}));
   a.step(10);
   EXPECT_FALSE(a.particles().has_wall_history());
-  EXPECT_TRUE(a.pairs().shear.empty());
+  EXPECT_TRUE(a.pairs().shear().empty());
   for (const auto& s : a.stage_names()) EXPECT_EQ(s.find("drag"), std::string::npos) << s;
 
   SceneConfig frictional = frictionless;
@@ -107,7 +107,7 @@ TEST(SceneFeatures, FrictionlessSceneHasNoHistoryAndNoDragStage) {
   Simulation b(frictional, test::store_of({test::sphere(1, {0, 0, 1}), test::sphere(2, {0, 0, 2.1})}));
   b.step(10);
   EXPECT_TRUE(b.particles().has_wall_history());
-  EXPECT_EQ(b.pairs().shear.size(), b.pairs().size());
+  EXPECT_EQ(b.pairs().shear().size(), b.pairs().size());
   bool drag = false;
   for (const auto& s : b.stage_names()) drag = drag || s.find("drag") != std::string::npos;
   EXPECT_TRUE(drag);

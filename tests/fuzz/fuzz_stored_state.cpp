@@ -77,7 +77,7 @@ ParticleStore any_particles(FuzzedDataProvider& in, size_t n) {
   }
   if (in.ConsumeBool()) {
     p.enable_wall_history();
-    for (auto& w : p.wall_shear) w = array_of<Vec3>(in, n, [&] { return any_vec(in); });
+    for (auto& w : p.wall_history[kSliding]) w = array_of<Vec3>(in, n, [&] { return any_vec(in); });
   }
   return p;
 }
@@ -93,7 +93,10 @@ void fuzz_checkpoint(FuzzedDataProvider& in, const std::string& path) {
   s.pairs.j = array_of<uint32_t>(in, m, index);
   s.pairs.touching = array_of<uint8_t>(in, m, [&] { return in.ConsumeIntegral<uint8_t>(); });
   s.pairs.result = array_of<ContactForce>(in, m, [&] { return any_force(in); });
-  if (in.ConsumeBool()) s.pairs.shear = array_of<Vec3>(in, m, [&] { return any_vec(in); });
+  if (in.ConsumeBool()) {
+    s.pairs.channels |= history_bit(kSliding);
+    s.pairs.shear() = array_of<Vec3>(in, m, [&] { return any_vec(in); });
+  }
   for (size_t w = 0; w < s.walls.count; ++w) {
     s.walls.result[w] = array_of<ContactForce>(in, n, [&] { return any_force(in); });
     s.walls.touching[w] = array_of<uint8_t>(in, n, [&] { return in.ConsumeIntegral<uint8_t>(); });
@@ -108,6 +111,14 @@ void fuzz_checkpoint(FuzzedDataProvider& in, const std::string& path) {
   c.meta.phase_progress = in.ConsumeRandomLengthString(64);
   c.meta.runner_state = in.ConsumeRandomLengthString(64);
   c.meta.campaign = in.ConsumeRandomLengthString(64);
+  // The rolling channel last, so that the inputs kept before it read as they did.
+  if (in.ConsumeBool()) {
+    s.pairs.channels |= history_bit(kRolling);
+    s.pairs.history[kRolling] = array_of<Vec3>(in, m, [&] { return any_vec(in); });
+    s.particles.enable_wall_history(history_bit(kRolling), s.walls.count);
+    for (size_t w = 0; w < s.walls.count; ++w)
+      s.particles.wall_history[kRolling][w] = array_of<Vec3>(in, n, [&] { return any_vec(in); });
+  }
   try {
     write_checkpoint_file(path, c);
   } catch (const std::exception&) {

@@ -149,7 +149,7 @@ TEST(LoadedSnapshot, RestoresTheRollingHistoryWithTheTangentialOne) {
   const auto snap = read_snapshot(file);
   size_t pair_rolls = 0, wall_rolls = 0;
   for (const auto& r : snap.contacts)
-    if (norm2(r.roll) != 0.0) ++(r.j >= 0 ? pair_rolls : wall_rolls);
+    if (norm2(r.history[kRolling]) != 0.0) ++(r.j >= 0 ? pair_rolls : wall_rolls);
   ASSERT_GT(pair_rolls, 20u);
   ASSERT_GT(wall_rolls, 5u);
 
@@ -162,7 +162,7 @@ TEST(LoadedSnapshot, RestoresTheRollingHistoryWithTheTangentialOne) {
   std::map<int64_t, size_t> at;
   for (size_t k = 0; k < p.size(); ++k) at[p.id[k]] = k;
   std::map<std::pair<int64_t, int64_t>, Vec3> pair_roll;
-  for (size_t k = 0; k < pl.size(); ++k) pair_roll[{p.id[pl.i[k]], p.id[pl.j[k]]}] = pl.roll[k];
+  for (size_t k = 0; k < pl.size(); ++k) pair_roll[{p.id[pl.i[k]], p.id[pl.j[k]]}] = pl.history[kRolling][k];
   size_t checked = 0;
   for (const auto& r : snap.contacts) {
     Vec3 loaded;
@@ -171,9 +171,9 @@ TEST(LoadedSnapshot, RestoresTheRollingHistoryWithTheTangentialOne) {
       ASSERT_NE(it, pair_roll.end());
       loaded = it->second;
     } else {
-      loaded = p.wall_roll[Container::wall_slot(r.j)][at.at(r.i)];
+      loaded = p.wall_history[kRolling][Container::wall_slot(r.j)][at.at(r.i)];
     }
-    EXPECT_EQ(std::memcmp(&loaded, &r.roll, sizeof(Vec3)), 0) << r.i << "-" << r.j;
+    EXPECT_EQ(std::memcmp(&loaded, &r.history[kRolling], sizeof(Vec3)), 0) << r.i << "-" << r.j;
     ++checked;
   }
   EXPECT_EQ(checked, snap.contacts.size());

@@ -14,8 +14,10 @@
 
 #include <algorithm>
 #include <optional>
+#include <vector>
 
 #include "core/contact_law.hpp"
+#include "core/container.hpp"
 #include "core/kernels.hpp"
 #include "core/neighbor.hpp"
 #include "core/particles.hpp"
@@ -42,6 +44,10 @@ inline V splat(double x) { return _mm512_set1_pd(x); }
 inline V sqrt(V x) { return _mm512_mask_sqrt_pd(x, 0xFF, x); }
 // x*x + y*y + z*z in Vec3's dot order.
 inline V dot(V ax, V ay, V az, V bx, V by, V bz) { return add(add(mul(ax, bx), mul(ay, by)), mul(az, bz)); }
+inline V neg(V x) {
+  return _mm512_castsi512_pd(
+      _mm512_xor_si512(_mm512_castpd_si512(x), _mm512_set1_epi64(static_cast<long long>(1ull << 63))));
+}
 inline V fabs(V x) {
   return _mm512_castsi512_pd(_mm512_and_si512(_mm512_castpd_si512(x), _mm512_set1_epi64(0x7fffffffffffffffLL)));
 }
@@ -114,57 +120,45 @@ inline void test_block(const ParticleStore& p, PairList& pl, uint32_t k, __mmask
   t.n = n + static_cast<unsigned>(__builtin_popcount(touch));
 }
 
-// The law on touching entries [q, q + 8) of `t` (`live` of them): forces, torques and
-// histories into the pair arrays.
+// One contact per lane, as the law sees it (ContactInput), with its tangential history.
+struct LaneContact {
+  V dx, dy, dz, rsq, radsum, scale_length;
+  V vrx, vry, vrz, wsx, wsy, wsz, meff;
+  V sx, sy, sz;
+};
+// What the law gives per lane: the force on i, n x F_t, the normal force, the history.
+struct LaneResult {
+  V fx, fy, fz, nx, ny, nz, fnx, fny, fnz, sx, sy, sz;
+  V r;  // |del|
+};
+
+// SpringDashpot::evaluate on the `live` lanes, operation for operation.
 template <class Factor, bool kUpdate>
-inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
-                      const Touching& t, unsigned q, unsigned lanes, __mmask8 live, V& best) {
+inline LaneResult law_lanes(const SpringDashpot<Factor, true>& law, double dt, const LaneContact& c, __mmask8 live) {
   using VF = VectorFactor<Factor>;
   const V zero = _mm512_setzero_pd();
-  const double* Vel = &p.velocity[0].x;
-  const double* W = &p.angular_velocity[0].x;
-  const __m256i ii = _mm256_maskz_loadu_epi32(live, t.i + q);
-  const __m256i jj = _mm256_maskz_loadu_epi32(live, t.j + q);
-  const __m256i kk = _mm256_maskz_loadu_epi32(live, t.k + q);
-  const __m256i i3 = _mm256_add_epi32(ii, _mm256_add_epi32(ii, ii));
-  const __m256i j3 = _mm256_add_epi32(jj, _mm256_add_epi32(jj, jj));
-  const __m256i k3 = _mm256_add_epi32(kk, _mm256_add_epi32(kk, kk));
-  auto g = [&](const double* base, __m256i idx) { return _mm512_mask_i32gather_pd(zero, live, idx, base, 8); };
-  auto ld = [&](const double* a) { return _mm512_maskz_loadu_pd(live, a + q); };
-  const V dx = ld(t.dx), dy = ld(t.dy), dz = ld(t.dz), rsq = ld(t.rsq), ra = ld(t.ra), rb = ld(t.rb);
-  const V radsum = add(ra, rb);
-  const V rs2 = mul(radsum, radsum);
-
-  const V ma = g(p.mass.data(), ii), mb = g(p.mass.data(), jj);
-  const V meff = div(mul(ma, mb), add(ma, mb));
-  const V vrx = sub(g(Vel, i3), g(Vel, j3)), vry = sub(g(Vel + 1, i3), g(Vel + 1, j3)),
-          vrz = sub(g(Vel + 2, i3), g(Vel + 2, j3));
-  const V wsx = add(mul(ra, g(W, i3)), mul(rb, g(W, j3)));
-  const V wsy = add(mul(ra, g(W + 1, i3)), mul(rb, g(W + 1, j3)));
-  const V wsz = add(mul(ra, g(W + 2, i3)), mul(rb, g(W + 2, j3)));
-
+  const V dx = c.dx, dy = c.dy, dz = c.dz, rsq = c.rsq;
   const V r = simd::sqrt(rsq);
   const V one = splat(1.0);
   const V rinv = div(one, r), rsqinv = div(one, rsq);
-  const V vnnr = dot(vrx, vry, vrz, dx, dy, dz);
-  const V damp = mul(mul(mul(meff, splat(law.gamma_n())), vnnr), rsqinv);
-  const V overlap = sub(radsum, r);
+  const V vnnr = dot(c.vrx, c.vry, c.vrz, dx, dy, dz);
+  const V damp = mul(mul(mul(c.meff, splat(law.gamma_n())), vnnr), rsqinv);
+  const V overlap = sub(c.radsum, r);
   V ccel = sub(mul(mul(splat(law.kn()), overlap), rinv), damp);
   V poly;
   if constexpr (VF::kScales) {
-    poly = VF::scale(overlap, radsum);
+    poly = VF::scale(overlap, c.scale_length);
     ccel = mul(ccel, poly);
   }
   const V fnx = mul(dx, ccel), fny = mul(dy, ccel), fnz = mul(dz, ccel);
   const V vs = mul(vnnr, rsqinv);
-  const V vtx = sub(vrx, mul(dx, vs)), vty = sub(vry, mul(dy, vs)), vtz = sub(vrz, mul(dz, vs));
-  const V wrx = mul(wsx, rinv), wry = mul(wsy, rinv), wrz = mul(wsz, rinv);
+  const V vtx = sub(c.vrx, mul(dx, vs)), vty = sub(c.vry, mul(dy, vs)), vtz = sub(c.vrz, mul(dz, vs));
+  const V wrx = mul(c.wsx, rinv), wry = mul(c.wsy, rinv), wrz = mul(c.wsz, rinv);
   const V vtrx = sub(vtx, sub(mul(dz, wry), mul(dy, wrz)));
   const V vtry = sub(vty, sub(mul(dx, wrz), mul(dz, wrx)));
   const V vtrz = sub(vtz, sub(mul(dy, wrx), mul(dx, wry)));
 
-  const double* S = &pl.history[kSliding][0].x;
-  V sx = g(S, k3), sy = g(S + 1, k3), sz = g(S + 2, k3);
+  V sx = c.sx, sy = c.sy, sz = c.sz;
   const V vdt = splat(dt);
   if constexpr (kUpdate) {
     sx = add(sx, mul(vtrx, vdt));
@@ -180,8 +174,10 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
     sz = sub(sz, mul(dz, sd));
   }
   const V kt = splat(law.kt());
-  const V mg = mul(meff, splat(law.gamma_t()));
-  const V npoly = VF::kScales ? mul(splat(-1.0), poly) : splat(-1.0);
+  const V mg = mul(c.meff, splat(law.gamma_t()));
+  // -poly as the scalar law's negation: the sign flipped, a NaN's too (a multiplication by
+  // -1 would pass a NaN through unchanged).
+  const V npoly = VF::kScales ? neg(poly) : splat(-1.0);
   V fsx = mul(npoly, add(mul(kt, sx), mul(mg, vtrx)));
   V fsy = mul(npoly, add(mul(kt, sy), mul(mg, vtry)));
   V fsz = mul(npoly, add(mul(kt, sz), mul(mg, vtrz)));
@@ -191,8 +187,8 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
   if (slip) {
     const __mmask8 rescale = _mm512_mask_cmp_pd_mask(slip, shr2, zero, _CMP_NEQ_UQ);
     const V ratio = div(fn_cap, fs_mag);
-    const V c = div(mg, kt);
-    auto back = [&](V s, V v) { return sub(mul(ratio, add(s, mul(c, v))), mul(c, v)); };
+    const V cm = div(mg, kt);
+    auto back = [&](V s, V v) { return sub(mul(ratio, add(s, mul(cm, v))), mul(cm, v)); };
     sx = _mm512_mask_blend_pd(rescale, sx, back(sx, vtrx));
     sy = _mm512_mask_blend_pd(rescale, sy, back(sy, vtry));
     sz = _mm512_mask_blend_pd(rescale, sz, back(sz, vtrz));
@@ -201,30 +197,73 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
     fsy = _mm512_mask_blend_pd(stuck, _mm512_mask_mul_pd(fsy, rescale, fsy, ratio), zero);
     fsz = _mm512_mask_blend_pd(stuck, _mm512_mask_mul_pd(fsz, rescale, fsz, ratio), zero);
   }
-  best = _mm512_mask_min_pd(best, live, div(rsq, rs2), best);
+  return {add(fnx, fsx),
+          add(fny, fsy),
+          add(fnz, fsz),
+          mul(rinv, sub(mul(dy, fsz), mul(dz, fsy))),
+          mul(rinv, sub(mul(dz, fsx), mul(dx, fsz))),
+          mul(rinv, sub(mul(dx, fsy), mul(dy, fsx))),
+          fnx,
+          fny,
+          fnz,
+          sx,
+          sy,
+          sz,
+          r};
+}
 
-  // Lanes out through a buffer into the pair arrays (a scatter is slower here).
+// The lanes of a result through a buffer (a scatter is slower here): lane l's force, n x
+// F_t and normal force into result(l), its history into history(l).
+template <class ResultAt, class HistoryAt>
+inline void store_lanes(const LaneResult& o, unsigned lanes, ResultAt&& result, HistoryAt&& history) {
   alignas(64) double out[12][8];
-  _mm512_store_pd(out[0], add(fnx, fsx));
-  _mm512_store_pd(out[1], add(fny, fsy));
-  _mm512_store_pd(out[2], add(fnz, fsz));
-  _mm512_store_pd(out[3], mul(rinv, sub(mul(dy, fsz), mul(dz, fsy))));
-  _mm512_store_pd(out[4], mul(rinv, sub(mul(dz, fsx), mul(dx, fsz))));
-  _mm512_store_pd(out[5], mul(rinv, sub(mul(dx, fsy), mul(dy, fsx))));
-  _mm512_store_pd(out[6], fnx);
-  _mm512_store_pd(out[7], fny);
-  _mm512_store_pd(out[8], fnz);
-  _mm512_store_pd(out[9], sx);
-  _mm512_store_pd(out[10], sy);
-  _mm512_store_pd(out[11], sz);
+  const V* v[12] = {&o.fx, &o.fy, &o.fz, &o.nx, &o.ny, &o.nz, &o.fnx, &o.fny, &o.fnz, &o.sx, &o.sy, &o.sz};
+  for (int c = 0; c < 12; ++c) _mm512_store_pd(out[c], *v[c]);
   for (unsigned l = 0; l < lanes; ++l) {
-    const uint32_t k = t.k[q + l];
-    ContactForce& c = pl.result[k];
+    ContactForce& c = result(l);
     c.force = {out[0][l], out[1][l], out[2][l]};
     c.n_cross_ft = {out[3][l], out[4][l], out[5][l]};
     c.fn = {out[6][l], out[7][l], out[8][l]};
-    pl.history[kSliding][k] = {out[9][l], out[10][l], out[11][l]};
+    history(l) = {out[9][l], out[10][l], out[11][l]};
   }
+}
+
+// The law on touching entries [q, q + 8) of `t` (`live` of them): forces, torques and
+// histories into the pair arrays.
+template <class Factor, bool kUpdate>
+inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
+                      const Touching& t, unsigned q, unsigned lanes, __mmask8 live, V& best) {
+  const V zero = _mm512_setzero_pd();
+  const double* Vel = &p.velocity[0].x;
+  const double* W = &p.angular_velocity[0].x;
+  const __m256i ii = _mm256_maskz_loadu_epi32(live, t.i + q);
+  const __m256i jj = _mm256_maskz_loadu_epi32(live, t.j + q);
+  const __m256i kk = _mm256_maskz_loadu_epi32(live, t.k + q);
+  const __m256i i3 = _mm256_add_epi32(ii, _mm256_add_epi32(ii, ii));
+  const __m256i j3 = _mm256_add_epi32(jj, _mm256_add_epi32(jj, jj));
+  const __m256i k3 = _mm256_add_epi32(kk, _mm256_add_epi32(kk, kk));
+  auto g = [&](const double* base, __m256i idx) { return _mm512_mask_i32gather_pd(zero, live, idx, base, 8); };
+  auto ld = [&](const double* a) { return _mm512_maskz_loadu_pd(live, a + q); };
+  LaneContact c;
+  c.dx = ld(t.dx), c.dy = ld(t.dy), c.dz = ld(t.dz), c.rsq = ld(t.rsq);
+  const V ra = ld(t.ra), rb = ld(t.rb);
+  c.radsum = add(ra, rb);
+  c.scale_length = c.radsum;  // the mean diameter of the pair
+  const V ma = g(p.mass.data(), ii), mb = g(p.mass.data(), jj);
+  c.meff = div(mul(ma, mb), add(ma, mb));
+  c.vrx = sub(g(Vel, i3), g(Vel, j3)), c.vry = sub(g(Vel + 1, i3), g(Vel + 1, j3)),
+  c.vrz = sub(g(Vel + 2, i3), g(Vel + 2, j3));
+  c.wsx = add(mul(ra, g(W, i3)), mul(rb, g(W, j3)));
+  c.wsy = add(mul(ra, g(W + 1, i3)), mul(rb, g(W + 1, j3)));
+  c.wsz = add(mul(ra, g(W + 2, i3)), mul(rb, g(W + 2, j3)));
+  const double* S = &pl.history[kSliding][0].x;
+  c.sx = g(S, k3), c.sy = g(S + 1, k3), c.sz = g(S + 2, k3);
+
+  const LaneResult o = law_lanes<Factor, kUpdate>(law, dt, c, live);
+  best = _mm512_mask_min_pd(best, live, div(c.rsq, mul(c.radsum, c.radsum)), best);
+  store_lanes(
+      o, lanes, [&](unsigned l) -> ContactForce& { return pl.result[t.k[q + l]]; },
+      [&](unsigned l) -> Vec3& { return pl.history[kSliding][t.k[q + l]]; });
 }
 
 // The pairs [k0, k1) of the list, in stretches: the contact test eight pairs at a time,
@@ -298,6 +337,91 @@ double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<F
       },
       [](double x, double y) { return std::min(x, y); }, tbb::static_partitioner());
   return 1.0 - std::sqrt(closest);
+}
+namespace simd {
+
+// The wall contacts of a stretch of particles against one wall, packed: the geometry
+// (scalar, per wall type) found them; the law runs on them eight at a time.
+struct WallTouching {
+  static constexpr unsigned kStretch = 64;
+  alignas(64) double dx[kStretch + 8], dy[kStretch + 8], dz[kStretch + 8], rsq[kStretch + 8];
+  alignas(64) uint32_t k[kStretch + 16];
+  unsigned n = 0;
+};
+
+// The law on packed wall contacts [q, q + 8) against wall slot `slot`: the partner is the
+// wall's contact point, so radsum = R_i, scale length d_i, v_r = v_i, wsum = R_i w_i and
+// m_eff = m_i, as evaluate_walls gives the scalar law.
+template <class Factor, bool kUpdate>
+inline void wall_law_block(ParticleStore& p, WallContacts& w, size_t slot, const SpringDashpot<Factor, true>& law,
+                           double dt, const WallTouching& t, unsigned q, unsigned lanes, __mmask8 live) {
+  const V zero = _mm512_setzero_pd();
+  const __m256i kk = _mm256_maskz_loadu_epi32(live, t.k + q);
+  const __m256i k3 = _mm256_add_epi32(kk, _mm256_add_epi32(kk, kk));
+  auto g = [&](const double* base, __m256i idx) { return _mm512_mask_i32gather_pd(zero, live, idx, base, 8); };
+  auto ld = [&](const double* a) { return _mm512_maskz_loadu_pd(live, a + q); };
+  const double* Vel = &p.velocity[0].x;
+  const double* W = &p.angular_velocity[0].x;
+  std::vector<Vec3>& history = p.wall_history[kSliding][slot];
+  const double* S = &history[0].x;
+  LaneContact c;
+  c.dx = ld(t.dx), c.dy = ld(t.dy), c.dz = ld(t.dz), c.rsq = ld(t.rsq);
+  c.scale_length = g(p.diameter.data(), kk);
+  const V rad = mul(splat(0.5), c.scale_length);
+  c.radsum = rad;
+  c.meff = g(p.mass.data(), kk);
+  c.vrx = g(Vel, k3), c.vry = g(Vel + 1, k3), c.vrz = g(Vel + 2, k3);
+  c.wsx = mul(rad, g(W, k3)), c.wsy = mul(rad, g(W + 1, k3)), c.wsz = mul(rad, g(W + 2, k3));
+  c.sx = g(S, k3), c.sy = g(S + 1, k3), c.sz = g(S + 2, k3);
+  const LaneResult o = law_lanes<Factor, kUpdate>(law, dt, c, live);
+  store_lanes(
+      o, lanes, [&](unsigned l) -> ContactForce& { return w.result[slot][t.k[q + l]]; },
+      [&](unsigned l) -> Vec3& { return history[t.k[q + l]]; });
+}
+
+}  // namespace simd
+
+// evaluate_walls<Law, true, false> with the law in vector lanes: per range of particles,
+// each wall in turn finds its contacts (its scalar geometry, the transitions as
+// evaluate_walls makes them), then the law runs on them packed eight at a time. Each
+// contact's result is the scalar kernel's to the bit, and the deepest overlap a maximum.
+template <class Factor, class Walls>
+double evaluate_walls_simd(ParticleStore& p, WallContacts& w, const SpringDashpot<Factor, true>& law,
+                           const Walls& walls, double dt, bool update_shear, size_t n_owned) {
+  return tbb::parallel_reduce(
+      tbb::blocked_range<size_t>(0, n_owned, kGrain), 0.0,
+      [&](const tbb::blocked_range<size_t>& r, double worst) {
+        simd::WallTouching t;
+        walls.for_each_wall([&](const auto& wall, size_t i) {
+          for (size_t c = r.begin(); c < r.end(); c += simd::WallTouching::kStretch) {
+            const size_t c1 = std::min(r.end(), c + simd::WallTouching::kStretch);
+            t.n = 0;
+            for (size_t k = c; k < c1; ++k) {
+              const Vec3 x = p.position[k];
+              const double rad = 0.5 * p.diameter[k];
+              if (!wall.touches(x, rad)) {
+                open_wall_contact<true>(w.result[i][k], w.touching[i][k], p.wall_history[kSliding][i], k);
+                continue;
+              }
+              const WallTouch touch = wall.touch(x);
+              t.dx[t.n] = touch.del.x, t.dy[t.n] = touch.del.y, t.dz[t.n] = touch.del.z, t.rsq[t.n] = touch.rsq;
+              t.k[t.n++] = static_cast<uint32_t>(k);
+              w.touching[i][k] = 1;
+              worst = max_of(worst, (rad - touch.gap) / p.diameter[k]);
+            }
+            for (unsigned q = 0; q < t.n; q += 8) {
+              const unsigned lanes = std::min(8u, t.n - q);
+              const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
+              if (update_shear)
+                simd::wall_law_block<Factor, true>(p, w, i, law, dt, t, q, lanes, live);
+              else
+                simd::wall_law_block<Factor, false>(p, w, i, law, dt, t, q, lanes, live);
+            }
+          }
+        });
+        return worst;
+      },
+      max_of, tbb::static_partitioner());
 }
 #else
 constexpr bool kSimdPairs = false;

@@ -464,8 +464,11 @@ std::function<double()> wall_stage(ParticleStore& p, WallContacts& w, Law law, C
           [&](const auto& walls) { return evaluate_walls<Law, kFriction, true>(p, w, law, walls, dt, update, n); });
     };
   return [&p, &w, law, box, dt, &update, &n] {
-    return box.visit_walls(
-        [&](const auto& walls) { return evaluate_walls<Law, kFriction, false>(p, w, law, walls, dt, update, n); });
+    return box.visit_walls([&](const auto& walls) {
+      // The law in vector lanes where the build has them; the same bits as the scalar kernel.
+      if constexpr (kSimdPairs && kFriction) return evaluate_walls_simd(p, w, law, walls, dt, update, n);
+      return evaluate_walls<Law, kFriction, false>(p, w, law, walls, dt, update, n);
+    });
   };
 }
 

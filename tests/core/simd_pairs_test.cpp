@@ -94,6 +94,78 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
   }
 }
 
+// The vector wall kernel against the scalar one on every wall contact: the shaken pack in
+// its cylinder, or in a hopper whose cone cuts through it (deep overlaps, sliding) with its
+// outlet open (the rim); contacts open and close as the pack moves.
+template <class Factor>
+void expect_walls_same_as_scalar(const Container& box, double gamma_t, double mu) {
+  if constexpr (!kSimdPairs) {
+    GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
+  } else {
+    using Law = SpringDashpot<Factor, true>;
+    const Law law(2.0e5, 2.0e5 * 2.0 / 7.0, 50.0, gamma_t, mu);
+    Shaken a = shaken_pack(0.05);
+    a.p.enable_wall_history(history_bit(kSliding), box.wall_count());
+    WallContacts wa;
+    wa.resize(a.p.size(), box.wall_count());
+    Shaken b = a;
+    WallContacts wb = wa;
+    const double dt = 1e-4;
+    size_t touching = 0, opened = 0, sliding = 0;
+    for (int step = 0; step < 60; ++step) {
+      const bool update = step % 7 != 3;
+      const std::vector<std::vector<uint8_t>> was(wa.touching.begin(), wa.touching.end());
+      const double oa = box.visit_walls([&](const auto& walls) {
+        return evaluate_walls<Law, true, false>(a.p, wa, law, walls, dt, update, a.p.size());
+      });
+      const double ob = box.visit_walls(
+          [&](const auto& walls) { return evaluate_walls_simd(b.p, wb, law, walls, dt, update, b.p.size()); });
+      ASSERT_EQ(std::memcmp(&oa, &ob, sizeof(double)), 0) << "step " << step;
+      for (size_t w = 0; w < box.wall_count(); ++w)
+        for (size_t k = 0; k < a.p.size(); ++k) {
+          ASSERT_EQ(wa.touching[w][k], wb.touching[w][k]) << "wall " << w << " particle " << k << " step " << step;
+          ASSERT_TRUE(same_bits(a.p.wall_history[kSliding][w][k], b.p.wall_history[kSliding][w][k]))
+              << "wall " << w << " particle " << k << " step " << step;
+          const ContactForce &ca = wa.result[w][k], &cb = wb.result[w][k];
+          ASSERT_TRUE(same_bits(ca.force, cb.force) && same_bits(ca.n_cross_ft, cb.n_cross_ft) &&
+                      same_bits(ca.fn, cb.fn))
+              << "wall " << w << " particle " << k << " step " << step;
+          touching += wa.touching[w][k];
+          opened += was[w][k] && !wa.touching[w][k];
+          if (wa.touching[w][k] && norm(ca.ft()) >= mu * norm(ca.fn) * (1 - 1e-12)) ++sliding;
+        }
+      for (Shaken* s : {&a, &b})
+        for (size_t q = 0; q < s->p.size(); ++q) s->p.position[q] += 20.0 * dt * s->p.velocity[q];
+    }
+    EXPECT_GT(touching, 60u * 500u);
+    EXPECT_GT(opened, 20u);
+    EXPECT_GT(sliding, 100u);
+  }
+}
+
+// A hopper whose cone starts at cone_top inside the pack, its outlet open. Where the cone
+// cuts deep, centres lie beyond it: a state the soundness check stops (the Hertz factor of
+// a negative overlap is NaN, whose bits no kernel promises); Hooke's forces stay finite.
+Container open_hopper(double cone_top) {
+  Container h{10.0};
+  h.shape = ContainerShape::hopper;
+  h.hopper_half_angle = 30.0;
+  h.cone_top = cone_top;
+  h.outlet_diameter = 4.0;
+  h.outlet_open = true;
+  return h;
+}
+
+TEST(SimdWalls, CylinderMatchesTheScalarKernelBitForBit) {
+  expect_walls_same_as_scalar<HookeFactor>(Container{10.0}, 10.0, 0.5);
+}
+TEST(SimdWalls, HookeThroughAnOpenHopperMatchesTheScalarKernelBitForBit) {
+  expect_walls_same_as_scalar<HookeFactor>(open_hopper(6.0), 25.0, 0.3);
+}
+TEST(SimdWalls, HertzInAnOpenHopperMatchesTheScalarKernelBitForBit) {
+  expect_walls_same_as_scalar<HertzFactor>(open_hopper(1.0), 25.0, 0.3);
+}
+
 TEST(SimdPairs, HookeMatchesTheScalarKernelBitForBit) { expect_same_as_scalar<HookeFactor>(0.02, 0.0, 0.5); }
 TEST(SimdPairs, HookeWithTangentialDampingMatchesTheScalarKernel) {
   expect_same_as_scalar<HookeFactor>(0.05, 25.0, 0.3);

@@ -1,7 +1,8 @@
 # Shared by the benchmark scripts (sourced from the project root): the executable, the
 # shared settled packing, a scratch folder removed on exit, mpirun as root, and the
 # median and M-format helpers.
-EXE=$PWD/build/apps/granpack
+# GRANPACK_EXE: another build of granpack (a copy, so that build/ can change meanwhile).
+EXE=${GRANPACK_EXE:-$PWD/build/apps/granpack}
 DATA=$PWD/tests/data/settled-s2-n8000-r10.data
 WORK=$(mktemp -d /tmp/granpack-bench.XXXXXX)
 trap 'rm -rf "$WORK"' EXIT

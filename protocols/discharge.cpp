@@ -45,7 +45,33 @@ SteadyRate fit_steady_rate(const std::vector<DischargeSample>& samples, double s
 
 namespace {
 
-class DischargePhase : public Phase {
+// Where a discharge stands: the step it began at, the mass then, the samples so far (at
+// least the first, taken when it began).
+struct DischargeProgress {
+  int64_t start_step = 0;
+  double start_mass = 0.0;
+  std::vector<DischargeSample> samples;
+  static DischargeProgress from_json(const json& j) {
+    DischargeProgress d{saved::count(j, "start_step"), saved::number(j, "start_mass"), {}};
+    const json& rows = saved::at(j, "samples");
+    if (!rows.is_array() || rows.empty()) throw std::invalid_argument("a discharge's progress without samples");
+    for (const json& x : rows) {
+      if (!x.is_array() || x.size() != 4 || !x[1].is_number_integer())
+        throw std::invalid_argument("phase progress: a discharge sample is not [time, particles, mass, rate]");
+      const json row{{"t", x[0]}, {"n", x[1]}, {"m", x[2]}, {"w", x[3]}};
+      d.samples.push_back(
+          {saved::number(row, "t"), saved::count(row, "n"), saved::number(row, "m"), saved::number(row, "w")});
+    }
+    return d;
+  }
+  json to_json() const {
+    json rows = json::array();
+    for (const auto& x : samples) rows.push_back({x.time, x.particles, x.mass_left, x.rate});
+    return {{"start_step", start_step}, {"start_mass", start_mass}, {"samples", rows}};
+  }
+};
+
+class DischargePhase : public PhaseWithProgress<DischargeProgress> {
  public:
   struct Params {
     double time = 0.0;
@@ -59,35 +85,36 @@ class DischargePhase : public Phase {
   bool opens_outlet() const override { return true; }
 
   void begin(PhaseContext& ctx) override {
-    start_step_ = ctx.sim.step_count();
-    samples_.clear();
-    start_mass_ = left_mass(ctx);
-    samples_.push_back({0.0, ctx.sim.global_particle_count(), start_mass_, 0.0});
+    state_.start_step = ctx.sim.step_count();
+    state_.samples.clear();
+    state_.start_mass = left_mass(ctx);
+    state_.samples.push_back({0.0, ctx.sim.global_particle_count(), state_.start_mass, 0.0});
   }
 
   // Removal is checked every few steps (a sphere below the cut falls free; the lag does
   // not bias a rate over many samples), and a sample is taken each interval.
   void before_step(PhaseContext& ctx) override {
-    const int64_t s = ctx.sim.step_count() - start_step_;
+    const int64_t s = ctx.sim.step_count() - state_.start_step;
     if (s % kRemoveEvery == 0) ctx.sim.remove_particles_below(p_.remove_below);
     const int64_t every = sample_steps(ctx);
     if (s > 0 && s % every == 0) {
       const double mass = left_mass(ctx);
       const double t = static_cast<double>(s) * ctx.sim.config().dt;
-      const double interval = t - samples_.back().time;
-      samples_.push_back({t, ctx.sim.global_particle_count(), mass, (samples_.back().mass_left - mass) / interval});
+      const double interval = t - state_.samples.back().time;
+      state_.samples.push_back(
+          {t, ctx.sim.global_particle_count(), mass, (state_.samples.back().mass_left - mass) / interval});
     }
   }
 
   bool done(PhaseContext& ctx) override {
-    const double elapsed = static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt;
-    return elapsed >= p_.time - 1e-12 || samples_.back().particles == 0;
+    const double elapsed = static_cast<double>(ctx.sim.step_count() - state_.start_step) * ctx.sim.config().dt;
+    return elapsed >= p_.time - 1e-12 || state_.samples.back().particles == 0;
   }
 
   void end(PhaseContext& ctx, PhaseResult& r) override {
-    const SteadyRate fit = fit_steady_rate(samples_, start_mass_, 0.98, 0.3);
-    r.extra["discharged_mass"] = start_mass_ - samples_.back().mass_left;
-    r.extra["particles_left"] = samples_.back().particles;
+    const SteadyRate fit = fit_steady_rate(state_.samples, state_.start_mass, 0.98, 0.3);
+    r.extra["discharged_mass"] = state_.start_mass - state_.samples.back().mass_left;
+    r.extra["particles_left"] = state_.samples.back().particles;
     r.extra["outlet_diameter"] = ctx.sim.config().container->outlet_diameter;
     r.extra["mass_flow_rate"] = fit.points >= 3 ? json(fit.rate) : json(nullptr);
     r.extra["mass_flow_rate_error"] = fit.points >= 3 ? json(fit.error) : json(nullptr);
@@ -104,28 +131,17 @@ class DischargePhase : public Phase {
     std::ostringstream s;
     s.precision(10);
     s << "time,particles,mass_flow_rate\n";
-    for (const auto& x : samples_) s << x.time << "," << x.particles << "," << x.rate << "\n";
+    for (const auto& x : state_.samples) s << x.time << "," << x.particles << "," << x.rate << "\n";
     return s.str();
   }
 
   std::string progress(const PhaseContext& ctx) const override {
-    return "left " + std::to_string(samples_.empty() ? ctx.sim.global_particle_count() : samples_.back().particles);
+    return "left " +
+           std::to_string(state_.samples.empty() ? ctx.sim.global_particle_count() : state_.samples.back().particles);
   }
   std::optional<TimeLeft> time_left(const PhaseContext& ctx) const override {
-    const double elapsed = static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt;
+    const double elapsed = static_cast<double>(ctx.sim.step_count() - state_.start_step) * ctx.sim.config().dt;
     return TimeLeft{std::max(0.0, p_.time - elapsed), false};
-  }
-  json save() const override {
-    json rows = json::array();
-    for (const auto& x : samples_) rows.push_back({x.time, x.particles, x.mass_left, x.rate});
-    return {{"start_step", start_step_}, {"start_mass", start_mass_}, {"samples", rows}};
-  }
-  void restore(const json& j) override {
-    start_step_ = j.at("start_step");
-    start_mass_ = j.at("start_mass");
-    samples_.clear();
-    for (const auto& x : j.at("samples")) samples_.push_back({x.at(0), x.at(1), x.at(2), x.at(3)});
-    if (samples_.empty()) throw std::invalid_argument("a discharge's progress without samples");
   }
 
  private:
@@ -138,9 +154,6 @@ class DischargePhase : public Phase {
   }
 
   Params p_;
-  int64_t start_step_ = 0;
-  double start_mass_ = 0.0;
-  std::vector<DischargeSample> samples_;
 };
 
 }  // namespace

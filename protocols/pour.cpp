@@ -10,7 +10,22 @@ namespace granpack {
 
 namespace {
 
-class PourPhase : public Phase {
+// Where a pour stands: its schedule's groups so far, what they placed, what they owe.
+struct PourProgress {
+  int64_t start_step = 0, group = 0, inserted = 0, deficit = 0, short_groups = 0, empty_groups = 0;
+  bool stalled = false;
+  static PourProgress from_json(const json& j) {
+    return {saved::count(j, "start_step"), saved::count(j, "group"), saved::count(j, "inserted"),
+            saved::count(j, "deficit"),    saved::count(j, "short"), saved::count(j, "empty"),
+            saved::flag(j, "stalled")};
+  }
+  json to_json() const {
+    return {{"start_step", start_step}, {"group", group},        {"inserted", inserted}, {"deficit", deficit},
+            {"short", short_groups},    {"empty", empty_groups}, {"stalled", stalled}};
+  }
+};
+
+class PourPhase : public PhaseWithProgress<PourProgress> {
  public:
   struct Params {
     bool rising = false;
@@ -29,24 +44,24 @@ class PourPhase : public Phase {
   int64_t particles_added() const override { return p_.count; }
   std::string label() const override { return p_.rising ? "pour(rising)" : "pour(fixed)"; }
 
-  void begin(PhaseContext& ctx) override { start_step_ = ctx.sim.step_count(); }
+  void begin(PhaseContext& ctx) override { state_.start_step = ctx.sim.step_count(); }
 
   // Top of the insertion region at time t since the phase began.
   double region_top(double t) const { return p_.height + (p_.rising ? p_.rise_velocity * t : 0.0); }
 
   void before_step(PhaseContext& ctx) override {
-    if (inserted_ >= p_.count || stalled_) return;
+    if (state_.inserted >= p_.count || state_.stalled) return;
     const double dt = ctx.sim.config().dt;
-    const int64_t due = start_step_ + std::llround(static_cast<double>(group_) * p_.interval / dt);
+    const int64_t due = state_.start_step + std::llround(static_cast<double>(state_.group) * p_.interval / dt);
     if (ctx.sim.step_count() < due) return;
     // Group g inserts floor((g+1) M) - floor(g M), so the mean rate is exactly M per interval.
-    const auto target = static_cast<int64_t>(std::floor((group_ + 1) * per_group_)) -
-                        static_cast<int64_t>(std::floor(group_ * per_group_));
-    const int64_t want = std::min<int64_t>(target + deficit_, p_.count - inserted_);
-    const double top = region_top(static_cast<double>(ctx.sim.step_count() - start_step_) * dt);
+    const auto target = static_cast<int64_t>(std::floor((state_.group + 1) * per_group_)) -
+                        static_cast<int64_t>(std::floor(state_.group * per_group_));
+    const int64_t want = std::min<int64_t>(target + state_.deficit, p_.count - state_.inserted);
+    const double top = region_top(static_cast<double>(ctx.sim.step_count() - state_.start_step) * dt);
     const CylinderRegion region{p_.radius, top - p_.thickness, top};
     const CounterRandom rng(p_.seed, RandomPurpose::pour);
-    const uint64_t group_key = (static_cast<uint64_t>(p_.phase_index) << 40) | static_cast<uint64_t>(group_);
+    const uint64_t group_key = (static_cast<uint64_t>(p_.phase_index) << 40) | static_cast<uint64_t>(state_.group);
     auto spots =
         place_random(ctx.sim.particles_between(region.zlo - 2.0 * p_.diameter, region.zhi + 2.0 * p_.diameter), region,
                      static_cast<size_t>(want), p_.diameter, rng, group_key, static_cast<size_t>(100 * want + 100));
@@ -58,69 +73,53 @@ class PourPhase : public Phase {
     }
     ctx.sim.insert(added);
     const auto placed = static_cast<int64_t>(spots.size());
-    inserted_ += placed;
+    state_.inserted += placed;
     if (placed < want) {
-      ++short_groups_;
+      ++state_.short_groups;
       std::ostringstream msg;
-      msg << "pour: group " << group_ << " placed " << placed << " of " << want
+      msg << "pour: group " << state_.group << " placed " << placed << " of " << want
           << " particles (insertion region crowded); the rest follow in later groups";
       ctx.note(msg.str());
     }
-    deficit_ = want - placed;
-    empty_groups_ = placed == 0 ? empty_groups_ + 1 : 0;
-    if (empty_groups_ >= 10) {
-      stalled_ = true;
-      ctx.note("pour: 10 groups in a row placed nothing; the pour stops with " + std::to_string(inserted_) + " of " +
-               std::to_string(p_.count) + " particles");
+    state_.deficit = want - placed;
+    state_.empty_groups = placed == 0 ? state_.empty_groups + 1 : 0;
+    if (state_.empty_groups >= 10) {
+      state_.stalled = true;
+      ctx.note("pour: 10 groups in a row placed nothing; the pour stops with " + std::to_string(state_.inserted) +
+               " of " + std::to_string(p_.count) + " particles");
     }
-    ++group_;
+    ++state_.group;
   }
 
-  bool done(PhaseContext&) override { return inserted_ >= p_.count || stalled_; }
+  bool done(PhaseContext&) override { return state_.inserted >= p_.count || state_.stalled; }
 
   void end(PhaseContext& ctx, PhaseResult& r) override {
-    r.extra["inserted"] = inserted_;
+    r.extra["inserted"] = state_.inserted;
     r.extra["requested"] = p_.count;
-    r.extra["groups"] = group_;
-    r.extra["groups_short"] = short_groups_;
+    r.extra["groups"] = state_.group;
+    r.extra["groups_short"] = state_.short_groups;
     r.extra["particles_per_group"] = per_group_;
     r.extra["final_region_top"] =
-        region_top(static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt);
+        region_top(static_cast<double>(ctx.sim.step_count() - state_.start_step) * ctx.sim.config().dt);
   }
 
   std::string progress(const PhaseContext&) const override {
-    return "inserted " + std::to_string(inserted_) + "/" + std::to_string(p_.count);
+    return "inserted " + std::to_string(state_.inserted) + "/" + std::to_string(p_.count);
   }
   // The groups still to come, one interval each: the schedule, known (a crowded region
   // that places fewer adds groups, hence the time is a guess once that has happened).
   // The phase ends with the group that completes the count.
   std::optional<TimeLeft> time_left(const PhaseContext& ctx) const override {
-    if (inserted_ >= p_.count || stalled_) return TimeLeft{0.0, false};
-    const double groups = std::ceil(static_cast<double>(p_.count - inserted_) / per_group_);
-    const double elapsed = static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt;
-    const double last = (static_cast<double>(group_) + groups - 1.0) * p_.interval;
-    return TimeLeft{std::max(0.0, last - elapsed), short_groups_ > 0};
-  }
-
-  json save() const override {
-    return {{"start_step", start_step_}, {"group", group_},        {"inserted", inserted_}, {"deficit", deficit_},
-            {"short", short_groups_},    {"empty", empty_groups_}, {"stalled", stalled_}};
-  }
-  void restore(const json& j) override {
-    start_step_ = j.at("start_step");
-    group_ = j.at("group");
-    inserted_ = j.at("inserted");
-    deficit_ = j.at("deficit");
-    short_groups_ = j.at("short");
-    empty_groups_ = j.at("empty");
-    stalled_ = j.at("stalled");
+    if (state_.inserted >= p_.count || state_.stalled) return TimeLeft{0.0, false};
+    const double groups = std::ceil(static_cast<double>(p_.count - state_.inserted) / per_group_);
+    const double elapsed = static_cast<double>(ctx.sim.step_count() - state_.start_step) * ctx.sim.config().dt;
+    const double last = (static_cast<double>(state_.group) + groups - 1.0) * p_.interval;
+    return TimeLeft{std::max(0.0, last - elapsed), state_.short_groups > 0};
   }
 
  private:
   Params p_;
   double per_group_ = 0;
-  int64_t start_step_ = 0, group_ = 0, inserted_ = 0, deficit_ = 0, short_groups_ = 0, empty_groups_ = 0;
-  bool stalled_ = false;
 };
 
 }  // namespace

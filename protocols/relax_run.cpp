@@ -8,16 +8,16 @@ namespace granpack {
 
 namespace {
 
-class RelaxPhase : public Phase {
+class RelaxPhase : public PhaseWithProgress<StartStep> {
  public:
   RelaxPhase(double threshold, double max_time, double drag)
       : threshold_(threshold), max_time_(max_time), drag_(drag) {}
   std::string type() const override { return "relax"; }
   double drag() const override { return drag_; }
   bool reads_kinetic_energy_each_step() const override { return true; }
-  void begin(PhaseContext& ctx) override { start_step_ = ctx.sim.step_count(); }
+  void begin(PhaseContext& ctx) override { state_.start_step = ctx.sim.step_count(); }
   double elapsed(const PhaseContext& ctx) const {
-    return static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt;
+    return static_cast<double>(ctx.sim.step_count() - state_.start_step) * ctx.sim.config().dt;
   }
   bool done(PhaseContext& ctx) override {
     last_ke_ = ctx.sim.kinetic_energy_per_particle();
@@ -64,38 +64,33 @@ class RelaxPhase : public Phase {
       previous_time_ = t, previous_ke_ = last_ke_;
     }
   }
-  json save() const override { return {{"start_step", start_step_}}; }
-  void restore(const json& j) override { start_step_ = j.at("start_step"); }
 
  private:
   double threshold_, max_time_, drag_;
-  int64_t start_step_ = 0;
   double last_ke_ = INFINITY;
   bool timed_out_ = false;
   // Decay-rate samples for the time-left guess (not part of the run's state).
   double sample_time_ = 0.0, sample_ke_ = INFINITY, previous_time_ = 0.0, previous_ke_ = INFINITY;
 };
 
-class RunPhase : public Phase {
+class RunPhase : public PhaseWithProgress<StartStep> {
  public:
   RunPhase(int64_t steps, double drag) : steps_(steps), drag_(drag) {}
   std::string type() const override { return "run"; }
   double drag() const override { return drag_; }
-  void begin(PhaseContext& ctx) override { start_step_ = ctx.sim.step_count(); }
-  bool done(PhaseContext& ctx) override { return ctx.sim.step_count() - start_step_ >= steps_; }
+  void begin(PhaseContext& ctx) override { state_.start_step = ctx.sim.step_count(); }
+  bool done(PhaseContext& ctx) override { return ctx.sim.step_count() - state_.start_step >= steps_; }
   std::optional<TimeLeft> time_left(const PhaseContext& ctx) const override {
-    return TimeLeft{static_cast<double>(steps_ - (ctx.sim.step_count() - start_step_)) * ctx.sim.config().dt, false};
+    return TimeLeft{static_cast<double>(steps_ - (ctx.sim.step_count() - state_.start_step)) * ctx.sim.config().dt,
+                    false};
   }
   std::string progress(const PhaseContext& ctx) const override {
-    return "step " + std::to_string(ctx.sim.step_count() - start_step_) + "/" + std::to_string(steps_);
+    return "step " + std::to_string(ctx.sim.step_count() - state_.start_step) + "/" + std::to_string(steps_);
   }
-  json save() const override { return {{"start_step", start_step_}}; }
-  void restore(const json& j) override { start_step_ = j.at("start_step"); }
 
  private:
   int64_t steps_;
   double drag_;
-  int64_t start_step_ = 0;
 };
 
 }  // namespace

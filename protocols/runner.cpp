@@ -192,8 +192,8 @@ class Runner {
     if (!entry.is_null())
       for (const char* key : {"start_step", "wall_at_start", "max_overlap", "particle_steps"})
         need(entry, key, &json::is_number);
-    // The phase reads its own progress (the one resumed from restores it again).
-    c_.phases[static_cast<size_t>(m.phase_index)]->restore(json::parse(m.phase_progress));
+    // The phase checks its own progress; the one resumed from restores it.
+    c_.phases[static_cast<size_t>(m.phase_index)]->check_progress(json::parse(m.phase_progress));
   }
 
   // Rank 0's file work, its outcome agreed by every rank (a failure stops them all).

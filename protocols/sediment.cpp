@@ -10,7 +10,16 @@ namespace granpack {
 
 namespace {
 
-class SedimentPhase : public Phase {
+// Where a sedimentation stands: the step it began at and the particles it placed.
+struct SedimentProgress {
+  int64_t start_step = 0, placed = 0;
+  static SedimentProgress from_json(const json& j) {
+    return {saved::count(j, "start_step"), saved::count(j, "placed")};
+  }
+  json to_json() const { return {{"start_step", start_step}, {"placed", placed}}; }
+};
+
+class SedimentPhase : public PhaseWithProgress<SedimentProgress> {
  public:
   struct Params {
     int64_t count = 0;
@@ -32,7 +41,7 @@ class SedimentPhase : public Phase {
   }
 
   void begin(PhaseContext& ctx) override {
-    start_step_ = ctx.sim.step_count();
+    state_.start_step = ctx.sim.step_count();
     const CylinderRegion region{p_.radius, p_.bottom, cloud_top()};
     const CounterRandom place_rng(p_.seed, RandomPurpose::sediment);
     const CounterRandom vel_rng(p_.seed, RandomPurpose::velocity);
@@ -48,18 +57,18 @@ class SedimentPhase : public Phase {
       added.push_back({next_id++, spots[k], v, Vec3{}, p_.diameter, p_.mass, false});
     }
     ctx.sim.insert(added);
-    placed_ = static_cast<int64_t>(spots.size());
-    if (placed_ < p_.count)
-      ctx.note("sediment: placed " + std::to_string(placed_) + " of " + std::to_string(p_.count) +
+    state_.placed = static_cast<int64_t>(spots.size());
+    if (state_.placed < p_.count)
+      ctx.note("sediment: placed " + std::to_string(state_.placed) + " of " + std::to_string(p_.count) +
                " particles (region crowded)");
   }
 
   bool done(PhaseContext& ctx) override {
-    return static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt >= p_.time - 1e-12;
+    return static_cast<double>(ctx.sim.step_count() - state_.start_step) * ctx.sim.config().dt >= p_.time - 1e-12;
   }
 
   void end(PhaseContext&, PhaseResult& r) override {
-    r.extra["placed"] = placed_;
+    r.extra["placed"] = state_.placed;
     r.extra["requested"] = p_.count;
     r.extra["cloud_bottom"] = p_.bottom;
     r.extra["cloud_top"] = cloud_top();
@@ -72,18 +81,12 @@ class SedimentPhase : public Phase {
   }
   // The fall time the phase was given: known.
   std::optional<TimeLeft> time_left(const PhaseContext& ctx) const override {
-    const double elapsed = static_cast<double>(ctx.sim.step_count() - start_step_) * ctx.sim.config().dt;
+    const double elapsed = static_cast<double>(ctx.sim.step_count() - state_.start_step) * ctx.sim.config().dt;
     return TimeLeft{std::max(0.0, p_.time - elapsed), false};
-  }
-  json save() const override { return {{"start_step", start_step_}, {"placed", placed_}}; }
-  void restore(const json& j) override {
-    start_step_ = j.at("start_step");
-    placed_ = j.at("placed");
   }
 
  private:
   Params p_;
-  int64_t start_step_ = 0, placed_ = 0;
 };
 
 }  // namespace

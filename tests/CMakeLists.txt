@@ -26,7 +26,7 @@ granpack_test(core_tests
 granpack_test(protocols_tests
   SOURCES protocols/campaign_test.cpp protocols/pour_test.cpp protocols/sediment_test.cpp
           protocols/relax_test.cpp protocols/bad_campaigns_test.cpp protocols/extreme_test.cpp
-          protocols/sweep_test.cpp protocols/discharge_test.cpp
+          protocols/sweep_test.cpp protocols/discharge_test.cpp protocols/phase_progress_test.cpp
   LIBS granpack::protocols)
 granpack_test(analysis_tests
   SOURCES analysis/geometry_test.cpp analysis/fits_test.cpp analysis/analyze_test.cpp analysis/study_test.cpp

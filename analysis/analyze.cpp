@@ -711,8 +711,8 @@ ZetaRegions zeta_regions(const StressFits& f, const json& fits, const Scene& sc,
 }
 
 json contact_statistics(const std::vector<Snapshot>& snaps, const Scene& sc, double height, const ZetaRegions& reg) {
-  std::vector<double> bn, bt, wn, wt, gn, gt;
-  std::vector<double> zb_sat, zw_sat, zb_hyd, zw_hyd;
+  std::vector<double> bn, bt, wn, wt, gn, gt, cn, ct;  // bulk, side wall, base, a hopper's cone
+  std::vector<double> zb_sat, zw_sat, zb_hyd, zw_hyd, zc_sat, zc_hyd;
   for (const auto& s : snaps) {
     const auto& p = s.particles;
     std::unordered_map<int64_t, size_t> index;
@@ -728,12 +728,13 @@ json contact_statistics(const std::vector<Snapshot>& snaps, const Scene& sc, dou
       const bool above_base = c.point.z > reg.base_top;
       const bool saturated = reg.saturated_min && depth > *reg.saturated_min && above_base;
       const bool hydrostatic = reg.hydrostatic_min && depth > *reg.hydrostatic_min && depth < *reg.hydrostatic_max;
-      if (c.j == kSideWallId) {
-        wn.push_back(fn), wt.push_back(ft);
+      if (c.j == kSideWallId || c.j == kConeId) {
+        const bool cone = c.j == kConeId;
+        (cone ? cn : wn).push_back(fn), (cone ? ct : wt).push_back(ft);
         if (fn > 0 && sc.mu_wall > 0) {
           const double z = ft / (sc.mu_wall * fn);
-          if (saturated) zw_sat.push_back(z);
-          if (hydrostatic) zw_hyd.push_back(z);
+          if (saturated) (cone ? zc_sat : zw_sat).push_back(z);
+          if (hydrostatic) (cone ? zc_hyd : zw_hyd).push_back(z);
         }
       } else if (to_base) {
         gn.push_back(fn), gt.push_back(ft);
@@ -753,14 +754,21 @@ json contact_statistics(const std::vector<Snapshot>& snaps, const Scene& sc, dou
                   {"hydrostatic_depth_max", number_or_null(reg.hydrostatic_max)}};
   if (!reg.saturated_reason.empty()) regions["saturated_reason"] = reg.saturated_reason;
   if (!reg.hydrostatic_reason.empty()) regions["hydrostatic_reason"] = reg.hydrostatic_reason;
-  return {{"force_distributions",
-           {{"bulk", force_distribution(bn, bt)},
-            {"side_wall", force_distribution(wn, wt)},
-            {"base", force_distribution(gn, gt)}}},
-          {"zeta",
-           {{"saturated", {{"bulk", zeta_distribution(zb_sat)}, {"side_wall", zeta_distribution(zw_sat)}}},
-            {"hydrostatic", {{"bulk", zeta_distribution(zb_hyd)}, {"side_wall", zeta_distribution(zw_hyd)}}},
-            {"regions", regions}}}};
+  json out = {{"force_distributions",
+               {{"bulk", force_distribution(bn, bt)},
+                {"side_wall", force_distribution(wn, wt)},
+                {"base", force_distribution(gn, gt)}}},
+              {"zeta",
+               {{"saturated", {{"bulk", zeta_distribution(zb_sat)}, {"side_wall", zeta_distribution(zw_sat)}}},
+                {"hydrostatic", {{"bulk", zeta_distribution(zb_hyd)}, {"side_wall", zeta_distribution(zw_hyd)}}},
+                {"regions", regions}}}};
+  // A hopper's cone contacts are a population of their own (a cylinder's report is unchanged).
+  if (sc.box.is_hopper()) {
+    out["force_distributions"]["cone"] = force_distribution(cn, ct);
+    out["zeta"]["saturated"]["cone"] = zeta_distribution(zc_sat);
+    out["zeta"]["hydrostatic"]["cone"] = zeta_distribution(zc_hyd);
+  }
+  return out;
 }
 
 }  // namespace

@@ -80,7 +80,9 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
     write_columns(dir / "phi_radial.dat", "r [d]  phi(r)",
                   {vec(report["phi_radial"]["r"]), vec(report["phi_radial"]["phi"])});
     const auto& fd = report["force_distributions"];
-    for (const char* pop : {"bulk", "side_wall", "base"}) {
+    const bool cone = fd.contains("cone");  // a hopper's pack
+    for (const char* pop : {"bulk", "side_wall", "base", "cone"}) {
+      if (!fd.contains(pop)) continue;
       write_columns(dir / (std::string("pfn_") + pop + ".dat"), std::string("f_n/<f_n>  P  (") + pop + ")",
                     {vec(fd[pop]["fn"]["x"]), vec(fd[pop]["fn"]["p"])});
       write_columns(dir / (std::string("pft_") + pop + ".dat"), std::string("f_t/<f_t>  P  (") + pop + ")",
@@ -88,10 +90,11 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
     }
     const auto& zt = report["zeta"];
     for (const char* reg : {"saturated", "hydrostatic"})
-      for (const char* pop : {"bulk", "side_wall"})
-        write_columns(dir / (std::string("zeta_") + reg + "_" + pop + ".dat"),
-                      std::string("zeta = F_t/(mu F_n)  P/max  (") + reg + ", " + pop + "; empty: no contacts there)",
-                      {vec(zt[reg][pop]["x"]), vec(zt[reg][pop]["p"])});
+      for (const char* pop : {"bulk", "side_wall", "cone"})
+        if (zt[reg].contains(pop))
+          write_columns(dir / (std::string("zeta_") + reg + "_" + pop + ".dat"),
+                        std::string("zeta = F_t/(mu F_n)  P/max  (") + reg + ", " + pop + "; empty: no contacts there)",
+                        {vec(zt[reg][pop]["x"]), vec(zt[reg][pop]["p"])});
 
     std::string gp = "set terminal pngcairo size 900,650 font 'Sans,12'\nset grid\n";
     gp += "set output 'stress.png'\nset xlabel 'depth h = z_0 - z  [d]'\nset ylabel '{/Symbol s}_{zz}  [m g / d^2]'\n";
@@ -133,7 +136,12 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
         "'pfn_base.dat' u 1:($2>0?$2:1/0) w lp pt 9 ps 0.6 t 'f_n base', "
         "'pft_bulk.dat' u 1:($2>0?$2:1/0) w l dt 2 t 'f_t bulk', "
         "'pft_side_wall.dat' u 1:($2>0?$2:1/0) w l dt 2 t 'f_t side wall', "
-        "'pft_base.dat' u 1:($2>0?$2:1/0) w l dt 3 t 'f_t base'\n";
+        "'pft_base.dat' u 1:($2>0?$2:1/0) w l dt 3 t 'f_t base'";
+    if (cone)
+      gp +=
+          ", 'pfn_cone.dat' u 1:($2>0?$2:1/0) w lp pt 11 ps 0.6 t 'f_n cone', "
+          "'pft_cone.dat' u 1:($2>0?$2:1/0) w l dt 4 t 'f_t cone'";
+    gp += "\n";
     gp +=
         "unset logscale y\nset yrange [0:1.05]\nset output 'zeta.png'\nset xrange [0:1.02]\nset xlabel '{/Symbol z} = "
         "F_t / ({/Symbol m} F_n)'\n"
@@ -144,7 +152,8 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
     // pack is hydrostatic throughout, yet has no crossover to measure from).
     bool any_zeta = false;
     for (const char* reg : {"saturated", "hydrostatic"})
-      for (const char* pop : {"bulk", "side_wall"}) any_zeta = any_zeta || !zt[reg][pop]["x"].empty();
+      for (const char* pop : {"bulk", "side_wall", "cone"})
+        any_zeta = any_zeta || (zt[reg].contains(pop) && !zt[reg][pop]["x"].empty());
     if (!any_zeta)
       gp +=
           "set label 1 'no P({/Symbol z}): no trusted stress fit places a hydrostatic' at graph 0.5, 0.55 center "
@@ -155,7 +164,12 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
         "plot 'zeta_saturated_bulk.dat' w l lw 2 t 'bulk, depth-independent', "
         "'zeta_saturated_side_wall.dat' w l lw 2 t 'side wall, depth-independent', "
         "'zeta_hydrostatic_bulk.dat' w l dt 2 lw 2 t 'bulk, hydrostatic (above a)', "
-        "'zeta_hydrostatic_side_wall.dat' w l dt 2 lw 2 t 'side wall, hydrostatic (above a)'\n";
+        "'zeta_hydrostatic_side_wall.dat' w l dt 2 lw 2 t 'side wall, hydrostatic (above a)'";
+    if (cone)
+      gp +=
+          ", 'zeta_saturated_cone.dat' w l lw 2 t 'cone, depth-independent', "
+          "'zeta_hydrostatic_cone.dat' w l dt 2 lw 2 t 'cone, hydrostatic (above a)'";
+    gp += "\n";
     r["plots"] = run_gnuplot(dir, gp)
                      ? json::array({"stress.png", "phi_radial.png", "force_distributions.png", "zeta.png"})
                      : json("failed: see gnuplot.log");

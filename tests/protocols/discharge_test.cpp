@@ -116,6 +116,21 @@ TEST(HopperPack, IsAnalyzedAboveItsConeWithTheConesShareOfTheWeight) {
   EXPECT_GT(cone_sum / cone_n, 0.45);
   EXPECT_NEAR(cone_sum / cone_n, cyl_sum / cyl_n, 0.1);
   EXPECT_GT(r["phi_core"].get<double>(), 0.5);
+  // The cone's contacts are a population of their own in the force distributions, not
+  // counted with the bulk's.
+  int64_t cone_contacts = 0, side_contacts = 0, between_particles = 0;
+  for (const auto& c : snap.contacts) {
+    cone_contacts += c.j == kConeId;
+    side_contacts += c.j == kSideWallId;
+    between_particles += c.j >= 0;
+  }
+  const json& fd = r["force_distributions"];
+  ASSERT_TRUE(fd.contains("cone"));
+  ASSERT_GT(cone_contacts, 20);
+  EXPECT_EQ(fd["cone"]["count"].get<int64_t>(), cone_contacts);
+  EXPECT_EQ(fd["side_wall"]["count"].get<int64_t>(), side_contacts);
+  EXPECT_EQ(fd["bulk"]["count"].get<int64_t>(), between_particles);  // a flat base: no frozen layer
+  EXPECT_TRUE(r["zeta"]["saturated"].contains("cone"));
 }
 
 }  // namespace

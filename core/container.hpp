@@ -178,7 +178,7 @@ struct Container {
   // fn(walls) with the container's walls as a WallSet: the kernels are instantiated
   // once per kind of container.
   template <class Fn>
-  decltype(auto) visit_walls(Fn&& fn) const {
+  [[gnu::always_inline]] decltype(auto) visit_walls(Fn&& fn) const {
     const bool open = outlet_open && outlet_diameter > 0.0;
     const BaseWithOutlet plate_off{0.5 * outlet_diameter};
     if (is_hopper()) {
@@ -193,8 +193,9 @@ struct Container {
   void for_each_wall(Fn&& fn) const {
     visit_walls([&](const auto& walls) { walls.for_each_wall(fn); });
   }
-  // Every wall holds the sphere (it has not left the container).
-  bool holds(const Vec3& x, double rad) const {
+  // Every wall holds the sphere (it has not left the container). Inlined into the second
+  // half-kick's loop: called out of line, it cost that stage half its time again.
+  [[gnu::always_inline]] bool holds(const Vec3& x, double rad) const {
     return visit_walls([&](const auto& walls) { return walls.holds(x, rad); });
   }
   // The slot of the wall a contact record's partner id names, or kMaxWalls; and a

@@ -106,7 +106,7 @@ void describe_checkpoint_datasets(h5::File& f, const SimulationState& s) {
   if (s.particles.has_frozen()) describe_datasets(f, {{"/particles/frozen", "1", "1 for an immobilized particle"}});
   for (size_t c = 0; c < kHistoryChannels; ++c) {
     const std::string what = kHistoryNames[c].what;
-    if (s.pairs.keeps(static_cast<HistoryChannel>(c))) f.describe(pair_history_name(c), "d", what + " of the pair");
+    if (s.pairs.keeps(c)) f.describe(pair_history_name(c), "d", what + " of the pair");
     for (size_t w = 0; w < s.particles.wall_history_walls(c); ++w)
       f.describe(wall_history_name(c, w), "d", what + " against the wall");
   }
@@ -134,7 +134,7 @@ void write_checkpoint_file(const std::string& path, const Checkpoint& c) {
     f.write("/pairs/touching", s.pairs.touching);
     f.write("/pairs/result", flatten_forces(s.pairs.result), 9);
     for (size_t c = 0; c < kHistoryChannels; ++c)
-      if (s.pairs.keeps(static_cast<HistoryChannel>(c))) f.write(pair_history_name(c), flatten(s.pairs.history[c]), 3);
+      if (s.pairs.keeps(c)) f.write(pair_history_name(c), flatten(s.pairs.history[c]), 3);
     for (size_t w = 0; w < s.walls.count; ++w) {
       f.write(wall_result_name(w), flatten_forces(s.walls.result[w]), 9);
       f.write(wall_touching_name(w), s.walls.touching[w]);
@@ -188,7 +188,7 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   s.walls.count = f.exists(wall_result_name(kConeSlot)) ? 3 : 2;
   for (size_t c = 0; c < kHistoryChannels; ++c) {
     if (!f.exists(wall_history_name(c, 0))) continue;
-    p.enable_wall_history(history_bit(static_cast<HistoryChannel>(c)), s.walls.count);
+    p.enable_wall_history(history_bit(c), s.walls.count);
     for (size_t w = 0; w < s.walls.count; ++w)
       p.wall_history[c][w] = unflatten(f.read<double>(wall_history_name(c, w), 3));
   }
@@ -202,13 +202,13 @@ Checkpoint read_checkpoint_file(const std::string& path) {
   s.pairs.result = unflatten_forces(f.read<double>("/pairs/result", 9));
   for (size_t c = 0; c < kHistoryChannels; ++c) {
     if (!f.exists(pair_history_name(c))) continue;
-    s.pairs.channels |= history_bit(static_cast<HistoryChannel>(c));
+    s.pairs.channels |= history_bit(c);
     s.pairs.history[c] = unflatten(f.read<double>(pair_history_name(c), 3));
   }
   const size_t m = s.pairs.i.size();
   bool lengths_agree = s.pairs.j.size() == m && s.pairs.touching.size() == m && s.pairs.result.size() == m;
   for (size_t c = 0; c < kHistoryChannels; ++c)
-    if (s.pairs.keeps(static_cast<HistoryChannel>(c)) && s.pairs.history[c].size() != m) lengths_agree = false;
+    if (s.pairs.keeps(c) && s.pairs.history[c].size() != m) lengths_agree = false;
   if (!lengths_agree) throw InputError(path + ": pair datasets have different lengths");
   for (size_t k = 0; k < m; ++k)
     if (s.pairs.i[k] >= n || s.pairs.j[k] >= n) throw InputError(path + ": pair index out of range");

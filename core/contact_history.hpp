@@ -20,7 +20,7 @@ constexpr size_t kHistoryChannels = 2;
 
 // The channels a scene keeps, one bit per channel.
 using HistoryMask = unsigned;
-constexpr HistoryMask history_bit(HistoryChannel c) { return 1u << c; }
+constexpr HistoryMask history_bit(size_t c) { return 1u << c; }  // c: a HistoryChannel
 constexpr bool has_channel(HistoryMask m, size_t c) { return (m >> c) & 1u; }
 
 // The names a channel goes by in stored files: checkpoints keep "/pairs/<name>" and

@@ -24,13 +24,13 @@ size_t PairList::bytes() const {
 ContactHistory PairList::history_of(size_t k) const {
   ContactHistory h;
   for (size_t c = 0; c < kHistoryChannels; ++c)
-    if (keeps(static_cast<HistoryChannel>(c))) h[c] = history[c][k];
+    if (keeps(c)) h[c] = history[c][k];
   return h;
 }
 
 void PairList::set_history(size_t k, const ContactHistory& h) {
   for (size_t c = 0; c < kHistoryChannels; ++c)
-    if (keeps(static_cast<HistoryChannel>(c))) history[c][k] = h[c];
+    if (keeps(c)) history[c][k] = h[c];
 }
 
 bool NeighborFinder::needs_rebuild(const ParticleStore& p) const {
@@ -175,7 +175,7 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned,
   OldList old;
   auto history_fits = [&] {
     for (size_t c = 0; c < kHistoryChannels; ++c)
-      if (pairs.keeps(static_cast<HistoryChannel>(c)) && pairs.history[c].size() != pairs.size()) return false;
+      if (pairs.keeps(c) && pairs.history[c].size() != pairs.size()) return false;
     return true;
   };
   if (with_history && carried) {
@@ -186,7 +186,7 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned,
     old.j = std::move(pairs.j);
     old.touching = std::move(pairs.touching);
     for (size_t c = 0; c < kHistoryChannels; ++c)
-      if (pairs.keeps(static_cast<HistoryChannel>(c))) old.history[c] = std::move(pairs.history[c]);
+      if (pairs.keeps(c)) old.history[c] = std::move(pairs.history[c]);
   }
 
   double dmax = 0.0;
@@ -266,7 +266,7 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned,
   pairs.result.assign(total, ContactForce{});
   pairs.touching.assign(total, 0);
   for (size_t c = 0; c < kHistoryChannels; ++c) {
-    if (pairs.keeps(static_cast<HistoryChannel>(c)))
+    if (pairs.keeps(c))
       pairs.history[c].assign(total, Vec3{});
     else
       pairs.history[c].clear();
@@ -323,7 +323,7 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs) {
   pairs.partial_torque.assign(n, Vec3{});
   // A list restored without some channel's history starts that channel at rest.
   for (size_t c = 0; c < kHistoryChannels; ++c)
-    if (pairs.keeps(static_cast<HistoryChannel>(c))) pairs.history[c].resize(total);
+    if (pairs.keeps(c)) pairs.history[c].resize(total);
   if (pairs.keeps(kRolling)) {
     pairs.roll_torque.assign(total, Vec3{});
     pairs.partial_roll.assign(n, Vec3{});

@@ -35,7 +35,7 @@ struct PairList {
   std::vector<Vec3> roll_torque, partial_roll;
 
   size_t size() const { return i.size(); }
-  bool keeps(HistoryChannel c) const { return has_channel(channels, c); }
+  bool keeps(size_t c) const { return has_channel(channels, c); }  // c: a HistoryChannel
   bool keeps_history() const { return channels != 0; }
   std::vector<Vec3>& shear() { return history[kSliding]; }
   const std::vector<Vec3>& shear() const { return history[kSliding]; }

@@ -38,7 +38,7 @@ void Simulation::enable_histories() {
   if (pairs_.channels == history_) return;
   pairs_.channels = history_;
   for (size_t c = 0; c < kHistoryChannels; ++c)
-    if (!pairs_.keeps(static_cast<HistoryChannel>(c))) pairs_.history[c].clear();
+    if (!pairs_.keeps(c)) pairs_.history[c].clear();
   if (pairs_.i_offsets.size() == particles_.size() + 1) build_pair_entries(particles_, pairs_);
 }
 
@@ -351,8 +351,7 @@ SimulationState Simulation::capture_parallel() const {
   // Particles in id order with their wall contacts.
   auto& q = s.particles;
   if (p.has_frozen()) q.enable_frozen();
-  for (size_t c = 0; c < kHistoryChannels; ++c)
-    q.enable_wall_history(history_bit(static_cast<HistoryChannel>(c)), p.wall_history_walls(c));
+  for (size_t c = 0; c < kHistoryChannels; ++c) q.enable_wall_history(history_bit(c), p.wall_history_walls(c));
   for (const std::byte* c = all_records.data(); c < all_records.data() + all_records.size();)
     q.append_record(c, kAllFields);
   std::vector<uint32_t> order(q.size());
@@ -374,7 +373,7 @@ SimulationState Simulation::capture_parallel() const {
     s.pairs.i.push_back(index.at(r.i));
     s.pairs.j.push_back(index.at(r.j));
     for (size_t c = 0; c < kHistoryChannels; ++c)
-      if (pairs_.keeps(static_cast<HistoryChannel>(c))) s.pairs.history[c].push_back(r.history[c]);
+      if (pairs_.keeps(c)) s.pairs.history[c].push_back(r.history[c]);
     s.pairs.result.push_back(r.result);
     s.pairs.touching.push_back(1);
   }

@@ -123,11 +123,13 @@ TEST(ContactHistory, ACheckpointStoresEachChannelUnderItsNameAndReadsItBackToThe
   ASSERT_EQ(b.pairs.channels, a.pairs.channels);
   for (size_t ch = 0; ch < kHistoryChannels; ++ch) {
     ASSERT_EQ(b.pairs.history[ch].size(), a.pairs.history[ch].size());
-    EXPECT_EQ(std::memcmp(b.pairs.history[ch].data(), a.pairs.history[ch].data(), a.pairs.history[ch].size() * 24), 0);
+    EXPECT_EQ(
+        std::memcmp(b.pairs.history[ch].data(), a.pairs.history[ch].data(), a.pairs.history[ch].size() * sizeof(Vec3)),
+        0);
     for (size_t w = 0; w < 2; ++w) {
       ASSERT_EQ(b.particles.wall_history[ch][w].size(), a.particles.size());
       EXPECT_EQ(std::memcmp(b.particles.wall_history[ch][w].data(), a.particles.wall_history[ch][w].data(),
-                            a.particles.size() * 24),
+                            a.particles.size() * sizeof(Vec3)),
                 0);
     }
   }

@@ -26,7 +26,11 @@ command -v lmp >/dev/null && PEERS[lammps-debian]=$(command -v lmp)
 granpack_rate() {  # ranks threads
   local out=$WORK/out-$1-$2
   rm -rf "$out"
-  if [[ $1 == 1 ]]; then
+  if [[ $1 == 1 && $2 == 1 ]]; then
+    # On the core LAMMPS' single rank is bound to (mpirun binds rank 0 to core 0): the
+    # cores of a shared machine can differ in speed by 40 %.
+    taskset -c 0 "$EXE" run "$WORK/settled.json" --out "$out" --threads 1 >/dev/null 2>&1
+  elif [[ $1 == 1 ]]; then
     "$EXE" run "$WORK/settled.json" --out "$out" --threads "$2" >/dev/null 2>&1
   else
     mpirun --oversubscribe --bind-to none -np "$1" "$EXE" run "$WORK/settled.json" --out "$out" --threads "$2" >/dev/null 2>&1

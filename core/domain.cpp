@@ -87,6 +87,10 @@ Domain::Domain(MPI_Comm comm) : comm_(comm) {
   if (!init) return;  // not under MPI: one rank
   MPI_Comm_rank(comm_, &rank_);
   MPI_Comm_size(comm_, &size_);
+  MPI_Comm node;
+  MPI_Comm_split_type(comm_, MPI_COMM_TYPE_SHARED, rank_, MPI_INFO_NULL, &node);
+  MPI_Comm_size(node, &ranks_on_node_);
+  MPI_Comm_free(&node);
   MPI_Type_contiguous(static_cast<int>(sizeof(StepAgreement)), MPI_BYTE, &agreement_type_);
   MPI_Type_commit(&agreement_type_);
   MPI_Op_create(combine_agreements, /*commute=*/1, &agreement_op_);
@@ -324,7 +328,7 @@ void Domain::begin_ghost_update(const ParticleStore& p) {
     if (ghost_send_[q].empty()) continue;
     auto& out = update_out_[q];
     out.clear();
-    for (uint32_t k : ghost_send_[q]) p.pack_record(k, kMotion, out);
+    p.pack_fields(ghost_send_[q], kMotion, out);
     update_requests_.emplace_back();
     MPI_Isend(out.data(), static_cast<int>(out.size()), MPI_BYTE, partners_[q], kGhostUpdateTag, comm_,
               &update_requests_.back());
@@ -341,8 +345,14 @@ void Domain::finish_ghost_update(ParticleStore& p, size_t n_owned) {
   if (!parallel()) return;
   MPI_Waitall(static_cast<int>(update_requests_.size()), update_requests_.data(), MPI_STATUSES_IGNORE);
   update_requests_.clear();
+  // The partners' messages in partner order, as the ghosts are stored.
   const std::byte* c = update_in_.data();
-  for (size_t k = n_owned; k < p.size(); ++k) p.read_record(k, c, kMotion);
+  size_t k = n_owned;
+  for (size_t n : ghost_recv_) {
+    p.read_fields(k, n, c, kMotion);
+    k += n;
+  }
+  if (k != p.size()) throw std::logic_error("ghost update: the ghosts do not match the messages");
 }
 
 ParticleStore Domain::gather_near(const ParticleStore& p, size_t n_owned, double zlo, double zhi) const {

@@ -57,6 +57,8 @@ class Domain {
   int rank() const { return rank_; }
   int size() const { return size_; }
   bool parallel() const { return size_ > 1; }
+  // Ranks sharing this rank's machine (their threads share its cores).
+  int ranks_on_node() const { return ranks_on_node_; }
   MPI_Comm comm() const { return comm_; }
 
   // Collectives.
@@ -132,6 +134,7 @@ class Domain {
   MPI_Op agreement_op_ = MPI_OP_NULL;
   std::vector<double> bounds_;  // size_-1 upper bounds of slabs 0..size_-2
   double imbalance_ = 1.0, particle_imbalance_ = 1.0;
+  int ranks_on_node_ = 1;
   std::vector<int> partners_;
   mutable uint64_t sparse_round_ = 0;              // the same on every rank: all take part in each
   std::vector<std::vector<uint32_t>> ghost_send_;  // per partner: local indices sent

@@ -5,8 +5,6 @@
 // its own outputs; per-particle sums run over a fixed order (pairs by partner id, then
 // side wall, base, body forces), so results do not depend on the thread count.
 #include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
-#include <tbb/parallel_reduce.h>
 
 #include <algorithm>
 #include <array>
@@ -19,6 +17,7 @@
 #include "core/exact_sum.hpp"
 #include "core/neighbor.hpp"
 #include "core/particles.hpp"
+#include "core/thread_team.hpp"
 
 namespace granpack {
 
@@ -55,8 +54,9 @@ constexpr size_t kGrain = 1024;
 
 inline double max_of(double a, double b) { return a > b ? a : b; }
 
-// Every loop over particles uses the static partitioner: the same particle ranges go to
-// the same threads in each stage and step, so the data stays in each core's cache (the
+// Every loop over particles is cut the same way (parallel_parts, reduce_parts: on the
+// step's thread team, or TBB's static partitioner): the same particle ranges go to the
+// same threads in each stage and step, so the data stays in each core's cache (the
 // results do not depend on it: each particle's sums are fixed-order).
 
 // Particles (storage indices) whose pairs as i one pair evaluation covers: under MPI, those
@@ -71,7 +71,7 @@ template <class Law, bool kFriction, bool kFrozen>
 double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt, bool update_shear,
                       std::optional<Rows> rows = std::nullopt) {
   // Track the smallest (r / radsum)^2: monotone in the overlap ratio, no square root per pair.
-  const double closest = tbb::parallel_reduce(
+  const double closest = reduce_parts(
       tbb::blocked_range<size_t>(0, rows ? rows->size() : p.size(), 256), 1.0,
       [&](const tbb::blocked_range<size_t>& r, double best) {
         for (size_t row = r.begin(); row < r.end(); ++row) {
@@ -119,7 +119,7 @@ double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt,
         }
         return best;
       },
-      [](double x, double y) { return std::min(x, y); }, tbb::static_partitioner());
+      [](double x, double y) { return std::min(x, y); });
   return 1.0 - std::sqrt(closest);
 }
 
@@ -141,7 +141,7 @@ inline void open_wall_contact(ContactForce& result, uint8_t& touching, std::vect
 template <class Law, bool kFriction, bool kFrozen, class Walls>
 double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, const Walls& walls, double dt,
                       bool update_shear, size_t n_owned) {
-  return tbb::parallel_reduce(
+  return reduce_parts(
       tbb::blocked_range<size_t>(0, n_owned, kGrain), 0.0,
       [&](const tbb::blocked_range<size_t>& r, double worst) {
         for (size_t k = r.begin(); k < r.end(); ++k) {
@@ -170,39 +170,36 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, const W
         }
         return worst;
       },
-      max_of, tbb::static_partitioner());
+      max_of);
 }
 
 // Sums each particle's contact forces and torques in canonical order: its pairs as j
 // (by partner id), then its pairs as i (summed by the pair kernel), then the walls.
 template <bool kFriction, bool kWalls>
 void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, size_t n_owned) {
-  tbb::parallel_for(
-      tbb::blocked_range<size_t>(0, n_owned, kGrain),
-      [&](const tbb::blocked_range<size_t>& r) {
-        for (size_t k = r.begin(); k < r.end(); ++k) {
-          Vec3 f, t;
-          for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) {
-            const ContactForce& c = pl.result[pl.j_entries[e]];
-            f -= c.force;
-            if constexpr (kFriction) t += c.n_cross_ft;
-          }
-          f += pl.partial_force[k];
-          if constexpr (kFriction) t += pl.partial_torque[k];
-          if constexpr (kWalls) {
-            for (size_t i = 0; i < w.count; ++i) {
-              f += w.result[i][k].force;
-              if constexpr (kFriction) t += w.result[i][k].n_cross_ft;
-            }
-          }
-          p.force[k] = f;
-          if constexpr (kFriction)
-            p.torque[k] = -(0.5 * p.diameter[k]) * t;
-          else
-            p.torque[k] = Vec3{};
+  parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t k = r.begin(); k < r.end(); ++k) {
+      Vec3 f, t;
+      for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) {
+        const ContactForce& c = pl.result[pl.j_entries[e]];
+        f -= c.force;
+        if constexpr (kFriction) t += c.n_cross_ft;
+      }
+      f += pl.partial_force[k];
+      if constexpr (kFriction) t += pl.partial_torque[k];
+      if constexpr (kWalls) {
+        for (size_t i = 0; i < w.count; ++i) {
+          f += w.result[i][k].force;
+          if constexpr (kFriction) t += w.result[i][k].n_cross_ft;
         }
-      },
-      tbb::static_partitioner());
+      }
+      p.force[k] = f;
+      if constexpr (kFriction)
+        p.torque[k] = -(0.5 * p.diameter[k]) * t;
+      else
+        p.torque[k] = Vec3{};
+    }
+  });
 }
 
 // Rolling resistance, a stage of its own after the gather (only scenes with
@@ -212,34 +209,30 @@ void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, 
 // rolling history (cleared on the transition only, as the results are).
 inline void evaluate_rolling_pairs(ParticleStore& p, PairList& pl, const RollingResistance& law, double dt,
                                    bool update) {
-  tbb::parallel_for(
-      tbb::blocked_range<size_t>(0, p.size(), 256),
-      [&](const tbb::blocked_range<size_t>& r) {
-        for (size_t a = r.begin(); a < r.end(); ++a) {
-          Vec3 tsum;
-          for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
-            if (!pl.touching[k]) {
-              if (norm2(pl.history[kRolling][k]) != 0.0) pl.history[kRolling][k] = Vec3{};
-              if (norm2(pl.roll_torque[k]) != 0.0) pl.roll_torque[k] = Vec3{};
-              continue;
-            }
-            const uint32_t b = pl.j[k];
-            const Vec3 del = p.position[a] - p.position[b];
-            const double ra = 0.5 * p.diameter[a], rb = 0.5 * p.diameter[b];
-            const double ma = p.mass[a], mb = p.mass[b];
-            double meff = ma * mb / (ma + mb);
-            if (p.is_frozen(a)) meff = mb;
-            if (p.is_frozen(b)) meff = ma;
-            const Vec3 t =
-                law.torque(del, norm2(del), norm(pl.result[k].fn), p.angular_velocity[a] - p.angular_velocity[b],
-                           ra * rb / (ra + rb), meff, pl.history[kRolling][k], dt, update);
-            pl.roll_torque[k] = t;
-            tsum += t;
-          }
-          pl.partial_roll[a] = tsum;
+  parallel_parts(tbb::blocked_range<size_t>(0, p.size(), 256), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t a = r.begin(); a < r.end(); ++a) {
+      Vec3 tsum;
+      for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
+        if (!pl.touching[k]) {
+          if (norm2(pl.history[kRolling][k]) != 0.0) pl.history[kRolling][k] = Vec3{};
+          if (norm2(pl.roll_torque[k]) != 0.0) pl.roll_torque[k] = Vec3{};
+          continue;
         }
-      },
-      tbb::static_partitioner());
+        const uint32_t b = pl.j[k];
+        const Vec3 del = p.position[a] - p.position[b];
+        const double ra = 0.5 * p.diameter[a], rb = 0.5 * p.diameter[b];
+        const double ma = p.mass[a], mb = p.mass[b];
+        double meff = ma * mb / (ma + mb);
+        if (p.is_frozen(a)) meff = mb;
+        if (p.is_frozen(b)) meff = ma;
+        const Vec3 t = law.torque(del, norm2(del), norm(pl.result[k].fn), p.angular_velocity[a] - p.angular_velocity[b],
+                                  ra * rb / (ra + rb), meff, pl.history[kRolling][k], dt, update);
+        pl.roll_torque[k] = t;
+        tsum += t;
+      }
+      pl.partial_roll[a] = tsum;
+    }
+  });
 }
 
 // Adds each owned particle's rolling torques to the gathered torque, in canonical order:
@@ -247,45 +240,38 @@ inline void evaluate_rolling_pairs(ParticleStore& p, PairList& pl, const Rolling
 template <class Walls>
 void add_rolling_torques(ParticleStore& p, const PairList& pl, const WallContacts& w, const Walls* walls,
                          const RollingResistance& law, double dt, bool update, size_t n_owned) {
-  tbb::parallel_for(
-      tbb::blocked_range<size_t>(0, n_owned, kGrain),
-      [&](const tbb::blocked_range<size_t>& r) {
-        for (size_t k = r.begin(); k < r.end(); ++k) {
-          Vec3 t;
-          for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) t -= pl.roll_torque[pl.j_entries[e]];
-          t += pl.partial_roll[k];
-          if (walls && !p.is_frozen(k)) {
-            const Vec3 x = p.position[k];
-            const double rad = 0.5 * p.diameter[k];
-            walls->for_each_wall([&](const auto& wall, size_t i) {
-              Vec3& xi = p.wall_history[kRolling][i][k];
-              if (!w.touching[i][k]) {
-                if (norm2(xi) != 0.0) xi = Vec3{};
-                return;
-              }
-              const WallTouch c = wall.touch(x);
-              t += law.torque(c.del, c.rsq, norm(w.result[i][k].fn), p.angular_velocity[k], rad, p.mass[k], xi, dt,
-                              update);
-            });
+  parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t k = r.begin(); k < r.end(); ++k) {
+      Vec3 t;
+      for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) t -= pl.roll_torque[pl.j_entries[e]];
+      t += pl.partial_roll[k];
+      if (walls && !p.is_frozen(k)) {
+        const Vec3 x = p.position[k];
+        const double rad = 0.5 * p.diameter[k];
+        walls->for_each_wall([&](const auto& wall, size_t i) {
+          Vec3& xi = p.wall_history[kRolling][i][k];
+          if (!w.touching[i][k]) {
+            if (norm2(xi) != 0.0) xi = Vec3{};
+            return;
           }
-          p.torque[k] += t;
-        }
-      },
-      tbb::static_partitioner());
+          const WallTouch c = wall.touch(x);
+          t += law.torque(c.del, c.rsq, norm(w.result[i][k].fn), p.angular_velocity[k], rad, p.mass[k], xi, dt, update);
+        });
+      }
+      p.torque[k] += t;
+    }
+  });
 }
 
 // Gravity -m g z and Stokes drag -b v, each compiled in only when the scene has it.
 template <bool kGravity, bool kDrag>
 void apply_body_forces(ParticleStore& p, double g, double b, size_t n_owned) {
-  tbb::parallel_for(
-      tbb::blocked_range<size_t>(0, n_owned, kGrain),
-      [&](const tbb::blocked_range<size_t>& r) {
-        for (size_t k = r.begin(); k < r.end(); ++k) {
-          if constexpr (kGravity) p.force[k].z += p.mass[k] * -g;
-          if constexpr (kDrag) p.force[k] -= b * p.velocity[k];
-        }
-      },
-      tbb::static_partitioner());
+  parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t k = r.begin(); k < r.end(); ++k) {
+      if constexpr (kGravity) p.force[k].z += p.mass[k] * -g;
+      if constexpr (kDrag) p.force[k] -= b * p.velocity[k];
+    }
+  });
 }
 
 // Velocity Verlet as LAMMPS nve/sphere: half kick of v, drift of x, half kick of w.
@@ -293,22 +279,19 @@ template <bool kFrozen>
 void integrate_first_half(ParticleStore& p, double dt, size_t n_owned) {
   const double dtf = 0.5 * dt;
   const double dtfrotate = dtf / 0.4;
-  tbb::parallel_for(
-      tbb::blocked_range<size_t>(0, n_owned, kGrain),
-      [&](const tbb::blocked_range<size_t>& r) {
-        for (size_t k = r.begin(); k < r.end(); ++k) {
-          if constexpr (kFrozen) {
-            if (p.frozen[k]) continue;
-          }
-          const double dtfm = dtf / p.mass[k];
-          p.velocity[k] += dtfm * p.force[k];
-          p.position[k] += dt * p.velocity[k];
-          const double rad = 0.5 * p.diameter[k];
-          const double dtirotate = dtfrotate / (rad * rad * p.mass[k]);
-          p.angular_velocity[k] += dtirotate * p.torque[k];
-        }
-      },
-      tbb::static_partitioner());
+  parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t k = r.begin(); k < r.end(); ++k) {
+      if constexpr (kFrozen) {
+        if (p.frozen[k]) continue;
+      }
+      const double dtfm = dtf / p.mass[k];
+      p.velocity[k] += dtfm * p.force[k];
+      p.position[k] += dt * p.velocity[k];
+      const double rad = 0.5 * p.diameter[k];
+      const double dtirotate = dtfrotate / (rad * rad * p.mass[k]);
+      p.angular_velocity[k] += dtirotate * p.torque[k];
+    }
+  });
 }
 
 // Totals of a finished step: soundness, and the power of all forces (for the energy
@@ -359,7 +342,7 @@ StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* b
   const Vec3* x_build = x_at_build && x_at_build->size() == p.size() ? x_at_build->data() : nullptr;
   const double dtf = 0.5 * dt;
   const double dtfrotate = dtf / 0.4;
-  return tbb::parallel_reduce(
+  return reduce_parts(
       tbb::blocked_range<size_t>(0, n_owned, kGrain), StepTotals{},
       [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
         for (size_t k = r.begin(); k < r.end(); ++k) {
@@ -389,7 +372,7 @@ StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* b
         }
         return t;
       },
-      [](const StepTotals& x, const StepTotals& y) { return x + y; }, tbb::static_partitioner());
+      [](const StepTotals& x, const StepTotals& y) { return x + y; });
 }
 
 // The same totals without moving anything (after a force evaluation that starts a run).

@@ -11,6 +11,8 @@
 #include <numeric>
 #include <stdexcept>
 
+#include "core/thread_team.hpp"
+
 namespace granpack {
 
 size_t PairList::bytes() const {
@@ -36,7 +38,7 @@ void PairList::set_history(size_t k, const ContactHistory& h) {
 bool NeighborFinder::needs_rebuild(const ParticleStore& p) const {
   if (x_at_build_.size() != p.size()) return true;
   const double limit2 = 0.25 * skin_ * skin_;
-  return tbb::parallel_reduce(
+  return reduce_parts(
       tbb::blocked_range<size_t>(0, p.size(), 4096), false,
       [&](const tbb::blocked_range<size_t>& r, bool moved) {
         for (size_t k = r.begin(); k < r.end() && !moved; ++k) moved = norm2(p.position[k] - x_at_build_[k]) > limit2;

@@ -10,7 +10,6 @@
 // AVX-512 (GRANPACK_NATIVE on such a machine, GRANPACK_SIMD on); evaluate_pairs is the
 // reference and the fallback (frozen particles, frictionless scenes, other processors).
 #include <tbb/blocked_range.h>
-#include <tbb/parallel_reduce.h>
 
 #include <algorithm>
 #include <optional>
@@ -322,7 +321,7 @@ double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<F
                            bool update_shear, std::optional<Rows> rows = std::nullopt) {
   const size_t n_rows = rows ? rows->size() : p.size();
   auto row = [&](size_t q) -> size_t { return rows ? (*rows)[q] : q; };
-  const double closest = tbb::parallel_reduce(
+  const double closest = reduce_parts(
       tbb::blocked_range<size_t>(0, n_rows, 256), 1.0,
       [&](const tbb::blocked_range<size_t>& r, double best) {
         simd::V vbest = simd::splat(1.0);
@@ -335,7 +334,7 @@ double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<F
         }
         return std::min(best, simd::lowest_lane(vbest));
       },
-      [](double x, double y) { return std::min(x, y); }, tbb::static_partitioner());
+      [](double x, double y) { return std::min(x, y); });
   return 1.0 - std::sqrt(closest);
 }
 namespace simd {
@@ -388,7 +387,7 @@ inline void wall_law_block(ParticleStore& p, WallContacts& w, size_t slot, const
 template <class Factor, class Walls>
 double evaluate_walls_simd(ParticleStore& p, WallContacts& w, const SpringDashpot<Factor, true>& law,
                            const Walls& walls, double dt, bool update_shear, size_t n_owned) {
-  return tbb::parallel_reduce(
+  return reduce_parts(
       tbb::blocked_range<size_t>(0, n_owned, kGrain), 0.0,
       [&](const tbb::blocked_range<size_t>& r, double worst) {
         simd::WallTouching t;
@@ -421,7 +420,7 @@ double evaluate_walls_simd(ParticleStore& p, WallContacts& w, const SpringDashpo
         });
         return worst;
       },
-      max_of, tbb::static_partitioner());
+      max_of);
 }
 #else
 constexpr bool kSimdPairs = false;

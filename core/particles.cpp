@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <type_traits>
 #include <string>
 
 namespace granpack {
@@ -130,6 +131,29 @@ void ParticleStore::append_record(const std::byte*& in, FieldMask roles) {
     if (!(role & roles)) return;
     std::memcpy(&field.back(), in, sizeof(field.back()));
     in += sizeof(field.back());
+  });
+}
+
+void ParticleStore::pack_fields(const std::vector<uint32_t>& ks, FieldMask roles, std::vector<std::byte>& out) const {
+  for_each_field([&](const char*, unsigned role, const auto& field) {
+    if (!(role & roles)) return;
+    using T = std::decay_t<decltype(field[0])>;
+    const size_t at = out.size();
+    out.resize(at + ks.size() * sizeof(T));
+    std::byte* to = out.data() + at;
+    for (uint32_t k : ks) {
+      std::memcpy(to, &field[k], sizeof(T));
+      to += sizeof(T);
+    }
+  });
+}
+
+void ParticleStore::read_fields(size_t first, size_t count, const std::byte*& in, FieldMask roles) {
+  for_each_field([&](const char*, unsigned role, auto& field) {
+    if (!(role & roles)) return;
+    using T = std::decay_t<decltype(field[0])>;
+    std::memcpy(&field[first], in, count * sizeof(T));
+    in += count * sizeof(T);
   });
 }
 

@@ -100,6 +100,12 @@ struct ParticleStore {
   void append_record(const std::byte*& in, FieldMask roles);
   // Overwrites particle k's fields of `roles` from a record; advances `in`.
   void read_record(size_t k, const std::byte*& in, FieldMask roles);
+  // The fields of `roles` of particles `ks`, field by field (one field of all of them, then
+  // the next): the layout of the ghost updates, one visit per field instead of per particle.
+  void pack_fields(const std::vector<uint32_t>& ks, FieldMask roles, std::vector<std::byte>& out) const;
+  // Overwrites the fields of `roles` of particles [first, first + count) from pack_fields'
+  // layout; advances `in`.
+  void read_fields(size_t first, size_t count, const std::byte*& in, FieldMask roles);
 
   // Bytes held by the particle arrays (for the memory comparison of scenes).
   size_t bytes() const;

@@ -8,15 +8,21 @@
 #include <unordered_map>
 #include <sstream>
 #include <stdexcept>
+#include <thread>
 
 #include "core/errors.hpp"
 #include "core/exact_sum.hpp"
+#include "core/observables.hpp"
 #include "core/pair_kernel_avx512.hpp"
 
 namespace granpack {
 
 Simulation::Simulation(SceneConfig config, ParticleStore particles, Domain* domain)
-    : config_(std::move(config)), particles_(std::move(particles)), neighbors_(config_.skin), domain_(domain) {
+    : config_(std::move(config)),
+      particles_(std::move(particles)),
+      neighbors_(config_.skin),
+      springs_(config_.contact),
+      domain_(domain) {
   // Under MPI, rank 0 starts with every particle; the first rebuild distributes them.
   if (parallel() && domain_->rank() != 0) particles_.filter(std::vector<uint8_t>(particles_.size(), 0));
   n_owned_ = particles_.size();
@@ -108,13 +114,13 @@ void Simulation::book_removal(const std::vector<uint8_t>& leaving) {
   for (size_t k = 0; k < pairs_.size(); ++k) {
     const uint32_t a = pairs_.i[k], b = pairs_.j[k];
     if (pairs_.touching[k] && a < n_owned_ && (leaving[a] || leaving[b]))
-      energy_.removed_elastic += pair_spring_energy(k);
+      energy_.removed_elastic += springs_.pair(view(), k);
   }
   if (config_.container && walls_.size() == p.size())
     config_.container->for_each_wall([&](const auto& wall, size_t i) {
       for (size_t k = 0; k < n_owned_; ++k)
         if (leaving[k] && walls_.touching[i][k])
-          energy_.removed_elastic += wall_spring_energy(wall.gap(p.position[k]), k, i);
+          energy_.removed_elastic += springs_.wall(view(), wall.gap(p.position[k]), k, i);
     });
 }
 
@@ -654,9 +660,31 @@ void Simulation::build_graph() {
   force_graph_->compile();
 }
 
+// The team of the step's loops: one thread per slot of the arena the step runs in, while
+// the threads of all ranks on this machine fit its cores (a team spins between stages:
+// on shared cores its threads would wait for each other's turn); none on one slot.
+ThreadTeam* Simulation::step_team() {
+  if (!config_.thread_team) return nullptr;
+  const int threads = tbb::this_task_arena::max_concurrency();
+  if (threads <= 1) return nullptr;
+  // Asked once: the count is read from a file (a system call per step was 20 % of a
+  // small pack's step on two ranks).
+  static const auto cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int ranks_here = domain_ ? domain_->ranks_on_node() : 1;
+  if (threads * ranks_here > cores || threads > static_cast<int>(ThreadTeam::kMaxSize)) return nullptr;
+  if (!team_ || team_->size() != static_cast<unsigned>(threads))
+    team_ = std::make_unique<ThreadTeam>(static_cast<unsigned>(threads));
+  return team_.get();
+}
+
 void Simulation::setup() {
   update_shear_ = false;
-  force_graph_->run();
+  if (ThreadTeam* team = step_team()) {
+    TeamScope scope(team);
+    force_graph_->run_in_order();
+  } else {
+    force_graph_->run();
+  }
   update_shear_ = true;
   set_up_ = true;
   if (parallel()) max_overlap_ = domain_->max(max_overlap_);
@@ -683,6 +711,10 @@ void Simulation::step(int64_t n) {
       // so the stages and any MPI call in them stay on the thread that made the step.
       if (!serial_) serial_ = std::make_unique<tbb::task_arena>(1, 1);
       serial_->execute([this] { graph_->run(); });
+    } else if (ThreadTeam* team = step_team()) {
+      // The stages in order on this thread, each stage's loops on the team.
+      TeamScope scope(team);
+      graph_->run_in_order();
     } else {
       graph_->run();
     }
@@ -713,52 +745,8 @@ void Simulation::step(int64_t n) {
   }
 }
 
-// Hooke: kn delta^2 / 2 + kt s^2 / 2. Hertz: the normal potential of kn sqrt(delta/d)
-// delta, 2/5 kn delta^(5/2) / sqrt(d); tangential kt f s^2 / 2.
-double Simulation::spring_energy(double overlap, double d, const Vec3* shear) const {
-  if (overlap <= 0) return 0.0;
-  const auto& c = config_.contact;
-  const bool hertz = c.law == LawKind::hertz;
-  const double f = hertz ? std::sqrt(overlap / d) : 1.0;
-  double e = hertz ? 0.4 * c.kn * overlap * overlap * f : 0.5 * c.kn * overlap * overlap;
-  if (shear) e += 0.5 * c.kt * f * norm2(*shear);
-  return e;
-}
-
-// The rolling spring k_r xi^2 / 2 (rolling resistance).
-double Simulation::rolling_spring_energy(const Vec3& xi) const {
-  return 0.5 * config_.contact.rolling_stiffness * norm2(xi);
-}
-
-double Simulation::pair_spring_energy(size_t k) const {
-  const auto& p = particles_;
-  const uint32_t a = pairs_.i[k], b = pairs_.j[k];
-  const double radsum = 0.5 * (p.diameter[a] + p.diameter[b]);
-  const Vec3* shear = pairs_.keeps(kSliding) ? &pairs_.history[kSliding][k] : nullptr;
-  double e = spring_energy(radsum - norm(p.position[a] - p.position[b]), radsum, shear);
-  if (pairs_.keeps(kRolling)) e += rolling_spring_energy(pairs_.history[kRolling][k]);
-  return e;
-}
-
-double Simulation::wall_spring_energy(double gap, size_t k, size_t slot) const {
-  const auto& p = particles_;
-  const Vec3* shear = p.wall_history_walls(kSliding) > slot ? &p.wall_history[kSliding][slot][k] : nullptr;
-  double e = spring_energy(0.5 * p.diameter[k] - gap, p.diameter[k], shear);
-  if (p.wall_history_walls(kRolling) > slot) e += rolling_spring_energy(p.wall_history[kRolling][slot][k]);
-  return e;
-}
-
 double Simulation::elastic_energy() const {
-  double e = 0.0;
-  const auto& p = particles_;
-  for (size_t k = 0; k < pairs_.size(); ++k)
-    if (pairs_.touching[k] && pairs_.i[k] < n_owned_) e += pair_spring_energy(k);
-  if (config_.container && walls_.size() == p.size()) {
-    config_.container->for_each_wall([&](const auto& wall, size_t i) {
-      for (size_t k = 0; k < n_owned_; ++k)
-        if (walls_.touching[i][k]) e += wall_spring_energy(wall.gap(p.position[k]), k, i);
-    });
-  }
+  const double e = springs_.total(view());
   return parallel() ? domain_->sum(e) : e;
 }
 
@@ -796,29 +784,11 @@ EnergyBalance Simulation::energy_balance() const {
 }
 
 void Simulation::check_sound(bool finite_and_inside) const {
-  if (finite_and_inside && max_overlap_ <= config_.max_overlap) return;
+  const auto reason =
+      unsound_state(particles_, config_.container, finite_and_inside, max_overlap_, config_.max_overlap);
+  if (!reason) return;
   std::ostringstream msg;
-  msg << "numerical instability at step " << step_ << " (t = " << time() << "): ";
-  const auto& p = particles_;
-  for (size_t k = 0; k < p.size(); ++k) {
-    const Vec3& x = p.position[k];
-    const Vec3& v = p.velocity[k];
-    const double rad = 0.5 * p.diameter[k];
-    if (!std::isfinite(x.x + x.y + x.z + v.x + v.y + v.z)) {
-      msg << "particle " << p.id[k] << " has a non-finite position or velocity";
-      throw InstabilityError(msg.str());
-    }
-    if (config_.container && !config_.container->holds(x, rad)) {
-      msg << "particle " << p.id[k] << " left the container at (" << x.x << ", " << x.y << ", " << x.z << ")";
-      throw InstabilityError(msg.str());
-    }
-  }
-  if (max_overlap_ > config_.max_overlap) {
-    msg << "an overlap of " << max_overlap_ << " d exceeds the bound " << config_.max_overlap
-        << " d (contacts too soft for the load, or the time step too large)";
-    throw InstabilityError(msg.str());
-  }
-  msg << "non-finite angular velocity";
+  msg << "numerical instability at step " << step_ << " (t = " << time() << "): " << *reason;
   throw InstabilityError(msg.str());
 }
 
@@ -827,7 +797,7 @@ double Simulation::kinetic_energy() const {
   const auto& p = particles_;
   // Exact, order-independent sum: the relax threshold then sees the same bits whatever
   // the thread count or the storage order of the particles.
-  const ExactSum sum = tbb::parallel_reduce(
+  const ExactSum sum = reduce_parts(
       tbb::blocked_range<size_t>(0, n_owned_, kGrain), ExactSum{},
       [&](const tbb::blocked_range<size_t>& r, ExactSum acc) {
         for (size_t k = r.begin(); k < r.end(); ++k) acc.add(kinetic_energy_of(p, k));
@@ -848,56 +818,18 @@ double Simulation::kinetic_energy_per_particle() const {
   return n == 0 ? 0.0 : kinetic_energy() / static_cast<double>(n);
 }
 
-std::vector<ContactRecord> Simulation::contacts() const {
-  const auto& p = particles_;
-  std::vector<ContactRecord> out;
-  for (size_t k = 0; k < pairs_.size(); ++k) {
-    if (!pairs_.touching[k] || pairs_.i[k] >= n_owned_) continue;  // each pair once: by the owner of i
-    const uint32_t a = pairs_.i[k], b = pairs_.j[k];
-    const Vec3 del = p.position[a] - p.position[b];
-    const double r = norm(del);
-    const Vec3 n = del * (1.0 / r);
-    const double overlap = 0.5 * (p.diameter[a] + p.diameter[b]) - r;
-    const Vec3 point = p.position[a] - (0.5 * p.diameter[a] - 0.5 * overlap) * n;
-    const auto& c = pairs_.result[k];
-    out.push_back({p.id[a], p.id[b], c.fn, c.ft(), point, pairs_.history_of(k)});
-  }
-  if (config_.container && walls_.size() == p.size()) {
-    config_.container->for_each_wall([&](const auto& wall, size_t i) {
-      for (size_t k = 0; k < n_owned_; ++k) {
-        if (!walls_.touching[i][k]) continue;
-        const ContactForce& c = walls_.result[i][k];
-        out.push_back({p.id[k], wall.kId, c.fn, c.ft(), wall.point(p.position[k]), p.wall_history_of(i, k)});
-      }
-    });
-  }
-  sort_contacts(out);
-  return out;
-}
+std::vector<ContactRecord> Simulation::contacts() const { return contact_records(view()); }
 
 RunObservables Simulation::observables() const {
-  const auto& p = particles_;
-  double max_v2 = 0.0, top = 0.0;
-  int64_t mobile = 0, contacts = 0;
-  for (size_t k = 0; k < n_owned_; ++k) {
-    if (p.is_frozen(k)) continue;
-    ++mobile;
-    const double v2 = norm2(p.velocity[k]);
-    max_v2 = std::max(max_v2, v2);
-    if (v2 < 0.01) top = std::max(top, p.position[k].z + 0.5 * p.diameter[k]);
-  }
-  // Each touching pair once (by the owner of i), counted for both its particles.
-  for (size_t k = 0; k < pairs_.size(); ++k) contacts += 2 * (pairs_.touching[k] && pairs_.i[k] < n_owned_);
-  if (walls_.size() == p.size())
-    for (size_t w = 0; w < walls_.count; ++w)
-      for (size_t k = 0; k < n_owned_; ++k) contacts += walls_.touching[w][k];
+  LocalObservables o = local_observables(view());
   if (parallel()) {
-    max_v2 = domain_->max(max_v2);
-    top = domain_->max(top);
-    mobile = domain_->sum(mobile);
-    contacts = domain_->sum(contacts);
+    o.max_v2 = domain_->max(o.max_v2);
+    o.pile_top = domain_->max(o.pile_top);
+    o.mobile = domain_->sum(o.mobile);
+    o.contact_ends = domain_->sum(o.contact_ends);
   }
-  return {std::sqrt(max_v2), mobile > 0 ? static_cast<double>(contacts) / static_cast<double>(mobile) : 0.0, top};
+  const double coordination = o.mobile > 0 ? static_cast<double>(o.contact_ends) / static_cast<double>(o.mobile) : 0.0;
+  return {std::sqrt(o.max_v2), coordination, o.pile_top};
 }
 
 double largest_safe_timestep(const ContactParams& c, double lightest_mass) {

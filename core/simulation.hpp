@@ -15,8 +15,10 @@
 #include "core/domain.hpp"
 #include "core/kernels.hpp"
 #include "core/neighbor.hpp"
+#include "core/observables.hpp"
 #include "core/particles.hpp"
 #include "core/step_graph.hpp"
+#include "core/thread_team.hpp"
 
 namespace granpack {
 
@@ -31,6 +33,9 @@ struct SceneConfig {
   // A rank with fewer particles steps on one thread (its stages are too short to pay for
   // waking another); 0: always on all of the arena's threads. No result depends on it.
   size_t threads_from_particles = 2500;
+  // Steps on several threads use a ThreadTeam (core/thread_team.hpp) where the arena fits
+  // the machine's cores; off: TBB's loops and flow graph. No result depends on it.
+  bool thread_team = true;
 };
 
 // Energy bookkeeping since the particles were loaded or the campaign began: the work of
@@ -179,6 +184,9 @@ class Simulation {
   std::unique_ptr<StepGraph> graph_;         // one full time step
   std::unique_ptr<StepGraph> force_graph_;   // force evaluation only (setup)
   std::unique_ptr<tbb::task_arena> serial_;  // one slot, for the steps of a small scene
+  std::unique_ptr<ThreadTeam> team_;         // the steps' loops on several threads (step_team)
+  ThreadTeam* step_team();
+  SpringEnergy springs_;
   bool friction_ = false;
   HistoryMask history_ = 0;  // the channels the scene's laws keep (declared_history)
   bool update_shear_ = true;
@@ -190,10 +198,8 @@ class Simulation {
   void enable_histories();
   std::vector<PairHistory> touching_pair_history(const std::vector<uint8_t>* leaving) const;
   void book_removal(const std::vector<uint8_t>& leaving);
-  double spring_energy(double overlap, double d, const Vec3* shear) const;
-  double pair_spring_energy(size_t pair) const;
-  double rolling_spring_energy(const Vec3& xi) const;
-  double wall_spring_energy(double gap, size_t particle, size_t slot) const;
+  // The rank's contacts for the observables (core/observables.hpp).
+  ContactView view() const { return {particles_, pairs_, walls_, config_.container, n_owned_}; }
   void split_rows_at_ghosts();
   bool agree_on_rebuild(bool local);
   void forget_step_agreement();

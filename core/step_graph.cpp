@@ -97,15 +97,20 @@ void StepGraph::run() {
   // of a small pack). Any topological order gives the same results, since stages that
   // are not ordered share no data.
   if (tbb::this_task_arena::max_concurrency() == 1) {
-    for (size_t s : sequence_) {
-      const auto t0 = std::chrono::steady_clock::now();
-      stages_[s].run();
-      seconds_[s] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    }
+    run_in_order();
     return;
   }
   start_->try_put(tbb::flow::continue_msg());
   graph_->wait_for_all();
+}
+
+void StepGraph::run_in_order() {
+  if (!graph_) compile();
+  for (size_t s : sequence_) {
+    const auto t0 = std::chrono::steady_clock::now();
+    stages_[s].run();
+    seconds_[s] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
 }
 
 }  // namespace granpack

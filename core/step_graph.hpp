@@ -31,6 +31,9 @@ class StepGraph {
   void compile();
   // Runs every stage once, respecting the dependencies (on one thread: in order()).
   void run();
+  // Runs every stage once on the calling thread, in order() (the stages' own loops may
+  // still use a thread team: Simulation's steps on a ThreadTeam).
+  void run_in_order();
   // Stage names in a valid sequential order (the topological order).
   const std::vector<std::string>& order() const { return order_names_; }
   bool empty() const { return stages_.empty(); }

@@ -123,6 +123,29 @@ TEST(ParticleRecords, GhostRecordsLeaveTheRestZeroAndUpdatesTouchOnlyMotion) {
   EXPECT_EQ(q.diameter[0], 1.1);
 }
 
+// The ghost updates' field-by-field layout: the motion of the chosen particles, in the
+// order given, written over a run of particles; the other fields untouched.
+TEST(ParticleRecords, FieldByFieldUpdatesCarryTheMotionOfTheChosenParticles) {
+  const ParticleStore p = two_particles(true, true);
+  std::vector<std::byte> out;
+  p.pack_fields({1, 0}, kMotion, out);
+  EXPECT_EQ(out.size(), 2 * p.record_bytes(kMotion));
+  ParticleStore q = two_particles(true, true);
+  for (size_t k = 0; k < 2; ++k) q.append({100 + static_cast<int64_t>(k), {}, {}, {}, 2.0, 3.0, false});
+  const std::byte* c = out.data();
+  q.read_fields(2, 2, c, kMotion);
+  EXPECT_EQ(c, out.data() + out.size());
+  EXPECT_EQ(q.position[2], p.position[1]);
+  EXPECT_EQ(q.velocity[2], p.velocity[1]);
+  EXPECT_EQ(q.angular_velocity[2], p.angular_velocity[1]);
+  EXPECT_EQ(q.position[3], p.position[0]);
+  EXPECT_EQ(q.angular_velocity[3], p.angular_velocity[0]);
+  EXPECT_EQ(q.id[3], 101);                  // identity: not sent
+  EXPECT_EQ(q.diameter[2], 2.0);            // identity: not sent
+  EXPECT_EQ(q.force[2], Vec3{});            // reduced: not sent
+  EXPECT_EQ(q.position[0], p.position[0]);  // the particles before the run untouched
+}
+
 }  // namespace
 }  // namespace granpack
 

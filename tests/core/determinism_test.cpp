@@ -20,8 +20,9 @@ SceneConfig settled_scene() {
 }
 
 // below_z: only the particles under that height (a small scene); threads_from: the
-// scene's SceneConfig::threads_from_particles.
-ParticleStore run_with_threads(int threads, int steps, double below_z = INFINITY, size_t threads_from = 2500) {
+// scene's SceneConfig::threads_from_particles; team: SceneConfig::thread_team.
+ParticleStore run_with_threads(int threads, int steps, double below_z = INFINITY, size_t threads_from = 2500,
+                               bool team = true) {
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
   tbb::task_arena arena(threads);
   ParticleStore out;
@@ -34,6 +35,7 @@ ParticleStore run_with_threads(int threads, int steps, double below_z = INFINITY
     for (auto& v : data.particles.velocity) v.z += 0.05;
     SceneConfig scene = settled_scene();
     scene.threads_from_particles = threads_from;
+    scene.thread_team = team;
     Simulation sim(scene, std::move(data.particles));
     sim.step(steps);
     out = sorted_by_id(sim.particles());
@@ -52,6 +54,18 @@ TEST(Determinism, BitwiseIdenticalForOneTwoAndFourThreads) {
     EXPECT_TRUE(same_bits(one.position, other.position)) << t << " threads";
     EXPECT_TRUE(same_bits(one.velocity, other.velocity)) << t << " threads";
     EXPECT_TRUE(same_bits(one.angular_velocity, other.angular_velocity)) << t << " threads";
+  }
+}
+
+// Two threads on a ThreadTeam (where the machine has two cores) and on TBB's loops and
+// flow graph: the bits of one thread either way.
+TEST(Determinism, TheThreadTeamAndTbbGiveTheBitsOfOneThread) {
+  const auto one = run_with_threads(1, 200);
+  for (bool team : {true, false}) {
+    const auto two = run_with_threads(2, 200, INFINITY, 0, team);
+    EXPECT_TRUE(same_bits(one.position, two.position)) << "team " << team;
+    EXPECT_TRUE(same_bits(one.velocity, two.velocity)) << "team " << team;
+    EXPECT_TRUE(same_bits(one.angular_velocity, two.angular_velocity)) << "team " << team;
   }
 }
 

@@ -710,9 +710,21 @@ ZetaRegions zeta_regions(const StressFits& f, const json& fits, const Scene& sc,
   return z;
 }
 
-json contact_statistics(const std::vector<Snapshot>& snaps, const Scene& sc, double height, const ZetaRegions& reg) {
-  std::vector<double> bn, bt, wn, wt, gn, gt, cn, ct;  // bulk, side wall, base, a hopper's cone
-  std::vector<double> zb_sat, zw_sat, zb_hyd, zw_hyd, zc_sat, zc_hyd;
+// The contacts of the snapshots sorted into populations (the bulk, the side wall, the
+// base or the frozen particles of a rough base, a hopper's cone), each with its forces
+// and its mobilization zeta = |F_t| / (mu |F_n|) in the saturated and hydrostatic regions
+// (with mu_wall against a wall; none for the base).
+struct ContactPopulation {
+  std::vector<double> fn, ft;
+  std::vector<double> zeta_saturated, zeta_hydrostatic;
+};
+struct ContactPopulations {
+  ContactPopulation bulk, side_wall, base, cone;
+};
+
+ContactPopulations contact_populations(const std::vector<Snapshot>& snaps, const Scene& sc, double height,
+                                       const ZetaRegions& reg) {
+  ContactPopulations out;
   for (const auto& s : snaps) {
     const auto& p = s.particles;
     std::unordered_map<int64_t, size_t> index;
@@ -728,45 +740,44 @@ json contact_statistics(const std::vector<Snapshot>& snaps, const Scene& sc, dou
       const bool above_base = c.point.z > reg.base_top;
       const bool saturated = reg.saturated_min && depth > *reg.saturated_min && above_base;
       const bool hydrostatic = reg.hydrostatic_min && depth > *reg.hydrostatic_min && depth < *reg.hydrostatic_max;
-      if (c.j == kSideWallId || c.j == kConeId) {
-        const bool cone = c.j == kConeId;
-        (cone ? cn : wn).push_back(fn), (cone ? ct : wt).push_back(ft);
-        if (fn > 0 && sc.mu_wall > 0) {
-          const double z = ft / (sc.mu_wall * fn);
-          if (saturated) (cone ? zc_sat : zw_sat).push_back(z);
-          if (hydrostatic) (cone ? zc_hyd : zw_hyd).push_back(z);
-        }
-      } else if (to_base) {
-        gn.push_back(fn), gt.push_back(ft);
-      } else {
-        bn.push_back(fn), bt.push_back(ft);
-        if (fn > 0 && sc.mu > 0) {
-          const double z = ft / (sc.mu * fn);
-          if (saturated) zb_sat.push_back(z);
-          if (hydrostatic) zb_hyd.push_back(z);
-        }
-      }
+      const bool wall = c.j == kSideWallId || c.j == kConeId;
+      ContactPopulation& pop = wall ? (c.j == kConeId ? out.cone : out.side_wall) : (to_base ? out.base : out.bulk);
+      pop.fn.push_back(fn);
+      pop.ft.push_back(ft);
+      const double mu = wall ? sc.mu_wall : sc.mu;
+      if (&pop == &out.base || !(fn > 0 && mu > 0)) continue;
+      const double z = ft / (mu * fn);
+      if (saturated) pop.zeta_saturated.push_back(z);
+      if (hydrostatic) pop.zeta_hydrostatic.push_back(z);
     }
   }
+  return out;
+}
+
+// The report's force_distributions and zeta sections.
+json contact_statistics_json(const ContactPopulations& pop, const ZetaRegions& reg, const Scene& sc) {
   json regions = {{"base_region_top", reg.base_top},
                   {"saturated_depth_min", number_or_null(reg.saturated_min)},
                   {"hydrostatic_depth_min", number_or_null(reg.hydrostatic_min)},
                   {"hydrostatic_depth_max", number_or_null(reg.hydrostatic_max)}};
   if (!reg.saturated_reason.empty()) regions["saturated_reason"] = reg.saturated_reason;
   if (!reg.hydrostatic_reason.empty()) regions["hydrostatic_reason"] = reg.hydrostatic_reason;
+  auto forces = [](const ContactPopulation& p) { return force_distribution(p.fn, p.ft); };
   json out = {{"force_distributions",
-               {{"bulk", force_distribution(bn, bt)},
-                {"side_wall", force_distribution(wn, wt)},
-                {"base", force_distribution(gn, gt)}}},
+               {{"bulk", forces(pop.bulk)}, {"side_wall", forces(pop.side_wall)}, {"base", forces(pop.base)}}},
               {"zeta",
-               {{"saturated", {{"bulk", zeta_distribution(zb_sat)}, {"side_wall", zeta_distribution(zw_sat)}}},
-                {"hydrostatic", {{"bulk", zeta_distribution(zb_hyd)}, {"side_wall", zeta_distribution(zw_hyd)}}},
+               {{"saturated",
+                 {{"bulk", zeta_distribution(pop.bulk.zeta_saturated)},
+                  {"side_wall", zeta_distribution(pop.side_wall.zeta_saturated)}}},
+                {"hydrostatic",
+                 {{"bulk", zeta_distribution(pop.bulk.zeta_hydrostatic)},
+                  {"side_wall", zeta_distribution(pop.side_wall.zeta_hydrostatic)}}},
                 {"regions", regions}}}};
   // A hopper's cone contacts are a population of their own (a cylinder's report is unchanged).
   if (sc.box.is_hopper()) {
-    out["force_distributions"]["cone"] = force_distribution(cn, ct);
-    out["zeta"]["saturated"]["cone"] = zeta_distribution(zc_sat);
-    out["zeta"]["hydrostatic"]["cone"] = zeta_distribution(zc_hyd);
+    out["force_distributions"]["cone"] = forces(pop.cone);
+    out["zeta"]["saturated"]["cone"] = zeta_distribution(pop.cone.zeta_saturated);
+    out["zeta"]["hydrostatic"]["cone"] = zeta_distribution(pop.cone.zeta_hydrostatic);
   }
   return out;
 }
@@ -933,7 +944,7 @@ json analyze(const std::vector<Snapshot>& snaps, const Options& opt) {
     r["container_shape"] = "cylinder";
   }
   r["fits"] = fits_report;
-  const json contacts = contact_statistics(snaps, sc, pack.height, regions);
+  const json contacts = contact_statistics_json(contact_populations(snaps, sc, pack.height, regions), regions, sc);
   r["force_distributions"] = contacts["force_distributions"];
   r["zeta"] = contacts["zeta"];
   return r;

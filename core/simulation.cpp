@@ -13,7 +13,8 @@
 #include "core/errors.hpp"
 #include "core/exact_sum.hpp"
 #include "core/observables.hpp"
-#include "core/pair_kernel_avx512.hpp"
+#include "core/scene_kernels.hpp"
+#include "core/state_gather.hpp"
 
 namespace granpack {
 
@@ -311,80 +312,18 @@ void Simulation::restore_contact_history(const std::vector<ContactRecord>& recor
   }
 }
 
-namespace {
-
-// One particle's wall contacts and one touching pair, as gathered from the ranks.
-struct WallRow {
-  std::array<ContactForce, kMaxWalls> result;
-  std::array<uint8_t, kMaxWalls> touching{};
-};
-struct PairRow {
-  int64_t i, j;
-  ContactForce result;
-  ContactHistory history;
-};
-
-}  // namespace
-
 // The gathered state of a run on several ranks, in id order, on rank 0.
 SimulationState Simulation::capture_parallel() const {
-  const auto& p = particles_;
-  std::vector<std::byte> records;
-  std::vector<WallRow> wall_rows;
-  const bool w = walls_.size() == p.size();
-  for (size_t k = 0; k < n_owned_; ++k) {
-    p.pack_record(k, kAllFields, records);
-    WallRow row;
-    for (size_t i = 0; w && i < walls_.count; ++i)
-      row.result[i] = walls_.result[i][k], row.touching[i] = walls_.touching[i][k];
-    wall_rows.push_back(row);
-  }
-  const auto all_records = domain_->gather_to_root(records);
-  const auto all_walls = domain_->gather_to_root(wall_rows);
-  std::vector<PairRow> pair_rows;
-  for (size_t k = 0; k < pairs_.size(); ++k)
-    if (pairs_.touching[k] && pairs_.i[k] < n_owned_)  // each pair once: by the owner of i
-      pair_rows.push_back({p.id[pairs_.i[k]], p.id[pairs_.j[k]], pairs_.result[k], pairs_.history_of(k)});
-  auto all_pairs = domain_->gather_to_root(pair_rows);
+  GatheredContacts g = gather_in_id_order(*domain_, view());
   SimulationState s;
+  s.particles = std::move(g.particles);
+  s.pairs = std::move(g.pairs);
+  s.walls = std::move(g.walls);
   s.step = step_;
   s.drag = config_.drag;
   s.max_overlap = max_overlap_;
   s.set_up = set_up_;
   s.energy = ledger_over_ranks();
-  if (domain_->rank() != 0) return s;
-
-  // Particles in id order with their wall contacts.
-  auto& q = s.particles;
-  if (p.has_frozen()) q.enable_frozen();
-  for (size_t c = 0; c < kHistoryChannels; ++c) q.enable_wall_history(history_bit(c), p.wall_history_walls(c));
-  for (const std::byte* c = all_records.data(); c < all_records.data() + all_records.size();)
-    q.append_record(c, kAllFields);
-  std::vector<uint32_t> order(q.size());
-  std::iota(order.begin(), order.end(), 0u);
-  std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return q.id[a] < q.id[b]; });
-  q.permute(order);
-  s.walls.resize(q.size(), walls_.count);
-  std::unordered_map<int64_t, uint32_t> index;
-  for (size_t k = 0; k < q.size(); ++k) {
-    const WallRow& r = all_walls[order[k]];
-    for (size_t i = 0; i < walls_.count; ++i)
-      s.walls.result[i][k] = r.result[i], s.walls.touching[i][k] = r.touching[i];
-    index.emplace(q.id[k], static_cast<uint32_t>(k));
-  }
-  // Touching pairs by (i, partner id): a valid pair list whose history the next rebuild carries.
-  std::sort(all_pairs.begin(), all_pairs.end(),
-            [](const PairRow& x, const PairRow& y) { return x.i != y.i ? x.i < y.i : x.j < y.j; });
-  for (const PairRow& r : all_pairs) {
-    s.pairs.i.push_back(index.at(r.i));
-    s.pairs.j.push_back(index.at(r.j));
-    for (size_t c = 0; c < kHistoryChannels; ++c)
-      if (pairs_.keeps(c)) s.pairs.history[c].push_back(r.history[c]);
-    s.pairs.result.push_back(r.result);
-    s.pairs.touching.push_back(1);
-  }
-  s.pairs.channels = pairs_.channels;
-  build_pair_entries(q, s.pairs);
   return s;  // positions_at_build empty: the resumed run rebuilds at its first step
 }
 
@@ -438,78 +377,11 @@ void Simulation::set_drag(double b) {
   build_graph();
 }
 
-namespace {
-
-// A pair evaluation over every particle's pairs (no rows given) or over some rows.
-using PairFn = std::function<double(std::optional<Rows> rows)>;
-
-template <class Law, bool kFriction>
-PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, const bool& update, bool frozen) {
-  if (frozen)
-    return [&p, &pl, law, dt, &update](std::optional<Rows> rows) {
-      return evaluate_pairs<Law, kFriction, true>(p, pl, law, dt, update, rows);
-    };
-  return [&p, &pl, law, dt, &update](std::optional<Rows> rows) {
-    // A frictional scene's pairs take the vector kernel where the build has one; it
-    // reproduces the scalar kernel's results to the bit.
-    if constexpr (kSimdPairs && kFriction) {
-      if (pl.shear().size() == pl.size()) return evaluate_pairs_simd(p, pl, law, dt, update, rows);
-    }
-    return evaluate_pairs<Law, kFriction, false>(p, pl, law, dt, update, rows);
-  };
-}
-
-template <class Law, bool kFriction>
-std::function<double()> wall_stage(ParticleStore& p, WallContacts& w, Law law, Container box, double dt,
-                                   const bool& update, bool frozen, const size_t& n) {
-  // One instantiation per kind of container; which one runs is decided once per step.
-  if (frozen)
-    return [&p, &w, law, box, dt, &update, &n] {
-      return box.visit_walls(
-          [&](const auto& walls) { return evaluate_walls<Law, kFriction, true>(p, w, law, walls, dt, update, n); });
-    };
-  return [&p, &w, law, box, dt, &update, &n] {
-    return box.visit_walls([&](const auto& walls) {
-      // The law in vector lanes where the build has them; the same bits as the scalar kernel.
-      if constexpr (kSimdPairs && kFriction) return evaluate_walls_simd(p, w, law, walls, dt, update, n);
-      return evaluate_walls<Law, kFriction, false>(p, w, law, walls, dt, update, n);
-    });
-  };
-}
-
-template <class Factor>
-void make_contact_stages(const ContactParams& c, bool friction, ParticleStore& p, PairList& pl, WallContacts& w,
-                         const std::optional<Container>& box, double dt, const bool& update, bool frozen,
-                         const size_t& n_owned, PairFn& pairs, std::function<double()>& walls) {
-  if (friction) {
-    using Law = SpringDashpot<Factor, true>;
-    pairs = pair_stage<Law, true>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu), dt, update, frozen);
-    if (box)
-      walls = wall_stage<Law, true>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu_wall), *box, dt, update, frozen,
-                                    n_owned);
-  } else {
-    using Law = SpringDashpot<Factor, false>;
-    pairs = pair_stage<Law, false>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), dt, update, frozen);
-    if (box)
-      walls =
-          wall_stage<Law, false>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), *box, dt, update, frozen, n_owned);
-  }
-}
-
-}  // namespace
-
 void Simulation::add_force_stages(StepGraph& g) {
-  const bool frozen = particles_.has_frozen();
   const bool walls = config_.container.has_value();
-  PairFn pair_fn;
-  std::function<double()> wall_fn;
-  if (config_.contact.law == LawKind::hooke)
-    make_contact_stages<HookeFactor>(config_.contact, friction_, particles_, pairs_, walls_, config_.container,
-                                     config_.dt, update_shear_, frozen, n_owned_, pair_fn, wall_fn);
-  else
-    make_contact_stages<HertzFactor>(config_.contact, friction_, particles_, pairs_, walls_, config_.container,
-                                     config_.dt, update_shear_, frozen, n_owned_, pair_fn, wall_fn);
-
+  const SceneKernels k = select_kernels(config_, {particles_, pairs_, walls_, n_owned_, update_shear_});
+  const auto& pair_fn = k.pairs;
+  const auto& wall_fn = k.walls;
   g.add({"neighbors", {}, {"positions"}, {"pair_list"}, [this] {
            bool rebuild = neighbors_.needs_rebuild(particles_);
            if (parallel()) rebuild = agree_on_rebuild(rebuild);
@@ -568,54 +440,17 @@ void Simulation::add_force_stages(StepGraph& g) {
            }});
   }
 
-  const bool body = config_.gravity != 0.0 || config_.drag != 0.0;
+  const bool body = static_cast<bool>(k.body_forces);
   std::vector<std::string> gather_out{"contact_forces"};
   if (!body) gather_out.push_back("forces");
-  std::function<void()> gather;
-  if (friction_ && walls)
-    gather = [this] { gather_forces<true, true>(particles_, pairs_, walls_, n_owned_); };
-  else if (friction_)
-    gather = [this] { gather_forces<true, false>(particles_, pairs_, walls_, n_owned_); };
-  else if (walls)
-    gather = [this] { gather_forces<false, true>(particles_, pairs_, walls_, n_owned_); };
-  else
-    gather = [this] { gather_forces<false, false>(particles_, pairs_, walls_, n_owned_); };
-  g.add({"gather", {"pair_contacts"}, {"wall_contacts"}, gather_out, [this, gather] {
+  g.add({"gather", {"pair_contacts"}, {"wall_contacts"}, gather_out, [this, gather = k.gather] {
            gather();
            max_overlap_ = std::max({pair_overlap_, interior_overlap_, wall_overlap_});
          }});
-  if (config_.contact.has_rolling()) {
-    // After the gather (it adds to the torques the gather wrote); beside the body forces,
-    // which write the forces only.
-    const auto& c = config_.contact;
-    const RollingResistance law(c.rolling_stiffness, c.rolling_damping, c.rolling_friction);
-    g.add({"rolling_resistance", {"contact_forces"}, {}, {"rolling_torques"}, [this, law] {
-             evaluate_rolling_pairs(particles_, pairs_, law, config_.dt, update_shear_);
-             if (!config_.container) {
-               add_rolling_torques<WallSet<>>(particles_, pairs_, walls_, nullptr, law, config_.dt, update_shear_,
-                                              n_owned_);
-               return;
-             }
-             config_.container->visit_walls([&](const auto& walls) {
-               add_rolling_torques(particles_, pairs_, walls_, &walls, law, config_.dt, update_shear_, n_owned_);
-             });
-           }});
-  }
-
-  if (body) {
-    const double gr = config_.gravity, b = config_.drag;
-    std::function<void()> fn;
-    std::string name;
-    if (gr != 0.0 && b != 0.0)
-      fn = [this, gr, b] { apply_body_forces<true, true>(particles_, gr, b, n_owned_); },
-      name = "body_forces(gravity,drag)";
-    else if (gr != 0.0)
-      fn = [this, gr, b] { apply_body_forces<true, false>(particles_, gr, b, n_owned_); },
-      name = "body_forces(gravity)";
-    else
-      fn = [this, gr, b] { apply_body_forces<false, true>(particles_, gr, b, n_owned_); }, name = "body_forces(drag)";
-    g.add({name, {"contact_forces"}, {}, {"forces"}, fn});
-  }
+  // After the gather (it adds to the torques the gather wrote); beside the body forces,
+  // which write the forces only.
+  if (k.rolling) g.add({"rolling_resistance", {"contact_forces"}, {}, {"rolling_torques"}, k.rolling});
+  if (body) g.add({k.body_forces_name, {"contact_forces"}, {}, {"forces"}, k.body_forces});
 }
 
 std::vector<std::pair<std::string, double>> Simulation::stage_seconds() const {
@@ -631,29 +466,12 @@ void Simulation::build_graph() {
     for (auto& st : graph_->stage_seconds()) retired_stage_seconds_.push_back(st);
   graph_ = std::make_unique<StepGraph>();
   force_graph_ = std::make_unique<StepGraph>();
-  const bool frozen = particles_.has_frozen();
-  const double dt = config_.dt;
-  const Container* box = config_.container ? &*config_.container : nullptr;
-
-  if (frozen)
-    graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] {
-                   integrate_first_half<true>(particles_, dt, n_owned_);
-                 }});
-  else
-    graph_->add({"initial_integrate", {}, {}, {"positions"}, [this, dt] {
-                   integrate_first_half<false>(particles_, dt, n_owned_);
-                 }});
+  const SceneKernels k = select_kernels(config_, {particles_, pairs_, walls_, n_owned_, update_shear_});
+  graph_->add({"initial_integrate", {}, {}, {"positions"}, k.first_half});
   add_force_stages(*graph_);
-  if (frozen)
-    graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities"}, [this, dt, box] {
-                   totals_ = integrate_second_half<true>(particles_, dt, box, config_.gravity, config_.drag, n_owned_,
-                                                         predicted_build_, rebuild_limit2(), kinetic_each_step_);
-                 }});
-  else
-    graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities"}, [this, dt, box] {
-                   totals_ = integrate_second_half<false>(particles_, dt, box, config_.gravity, config_.drag, n_owned_,
-                                                          predicted_build_, rebuild_limit2(), kinetic_each_step_);
-                 }});
+  graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities"}, [this, half = k.second_half] {
+                 totals_ = half(predicted_build_, rebuild_limit2(), kinetic_each_step_);
+               }});
   graph_->compile();
 
   add_force_stages(*force_graph_);

@@ -15,28 +15,13 @@
 #include "core/domain.hpp"
 #include "core/kernels.hpp"
 #include "core/neighbor.hpp"
+#include "core/scene_config.hpp"
 #include "core/observables.hpp"
 #include "core/particles.hpp"
 #include "core/step_graph.hpp"
 #include "core/thread_team.hpp"
 
 namespace granpack {
-
-struct SceneConfig {
-  ContactParams contact;
-  std::optional<Container> container;
-  double gravity = 1.0;
-  double drag = 0.0;  // Stokes coefficient b of -b v
-  double dt = 1.0e-4;
-  double skin = 0.2;         // Verlet skin, in d
-  double max_overlap = 0.2;  // an overlap beyond this (over d) stops the run
-  // A rank with fewer particles steps on one thread (its stages are too short to pay for
-  // waking another); 0: always on all of the arena's threads. No result depends on it.
-  size_t threads_from_particles = 2500;
-  // Steps on several threads use a ThreadTeam (core/thread_team.hpp) where the arena fits
-  // the machine's cores; off: TBB's loops and flow graph. No result depends on it.
-  bool thread_team = true;
-};
 
 // Energy bookkeeping since the particles were loaded or the campaign began: the work of
 // all forces integrated by the trapezoidal rule over the steps, with gravity's and

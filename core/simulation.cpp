@@ -1,6 +1,6 @@
 #include "core/simulation.hpp"
 
-#include <tbb/parallel_reduce.h>
+#include <tbb/blocked_range.h>
 
 #include <algorithm>
 #include <map>
@@ -28,10 +28,9 @@ Simulation::Simulation(SceneConfig config, ParticleStore particles, Domain* doma
   if (parallel() && domain_->rank() != 0) particles_.filter(std::vector<uint8_t>(particles_.size(), 0));
   n_owned_ = particles_.size();
   if (parallel()) predicted_build_ = &neighbors_.positions_at_build();
-  friction_ = config_.contact.has_friction();
   history_ = declared_history(config_.contact);
   // Rolling needs a contact that sticks: without friction nothing rolls rather than slides.
-  if (config_.contact.has_rolling() && !friction_)
+  if (config_.contact.has_rolling() && !config_.contact.has_friction())
     throw std::invalid_argument("rolling resistance needs sliding friction (mu or mu_wall > 0)");
   walls_.count = wall_count();
   enable_histories();

@@ -172,7 +172,6 @@ class Simulation {
   std::unique_ptr<ThreadTeam> team_;         // the steps' loops on several threads (step_team)
   ThreadTeam* step_team();
   SpringEnergy springs_;
-  bool friction_ = false;
   HistoryMask history_ = 0;  // the channels the scene's laws keep (declared_history)
   bool update_shear_ = true;
   bool set_up_ = false;

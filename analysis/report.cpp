@@ -123,7 +123,14 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
             "set label 1 'not saturated: no depth-independent region, no fit' at graph 0.35, graph 0.1 tc rgb 'red'\n";
       gp += curves + "\nunset label 1\n";
     } else {
-      gp += "plot 'stress.dat' u 1:2 w lp pt 7 ps 0.8 t 'simulation'\n";
+      // No fit at all (a pack too shallow for one): the report's reason on the figure.
+      if (f.contains("note") && f["note"].is_string()) {
+        std::string note = f["note"].get<std::string>();
+        for (size_t at = note.find('\''); at != std::string::npos; at = note.find('\'', at + 2))
+          note.insert(at, 1, '\'');  // a quote inside a gnuplot '...' string is doubled
+        gp += "set label 1 'no fit: " + note + "' at graph 0.97, graph 0.1 right tc rgb 'red'\n";
+      }
+      gp += "plot 'stress.dat' u 1:2 w lp pt 7 ps 0.8 t 'simulation'\nunset label 1\n";
     }
     gp +=
         "set output 'phi_radial.png'\nset xlabel 'r  [d]'\nset ylabel '{/Symbol f}(r)'\nunset key\n"

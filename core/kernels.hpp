@@ -55,9 +55,9 @@ constexpr size_t kGrain = 1024;
 inline double max_of(double a, double b) { return a > b ? a : b; }
 
 // Every loop over particles is cut the same way (parallel_parts, reduce_parts: on the
-// step's thread team, or TBB's static partitioner): the same particle ranges go to the
-// same threads in each stage and step, so the data stays in each core's cache (the
-// results do not depend on it: each particle's sums are fixed-order).
+// step's thread team, or TBB's static partitioner): each thread takes the same particle
+// ranges first in each stage and step, so the data stays in its core's cache (the
+// results do not depend on who takes what: each particle's sums are fixed-order).
 
 // Particles (storage indices) whose pairs as i one pair evaluation covers: under MPI, those
 // with or without ghost partners.

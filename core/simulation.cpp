@@ -376,9 +376,8 @@ void Simulation::set_drag(double b) {
   build_graph();
 }
 
-void Simulation::add_force_stages(StepGraph& g) {
+void Simulation::add_force_stages(StepGraph& g, const SceneKernels& k) {
   const bool walls = config_.container.has_value();
-  const SceneKernels k = select_kernels(config_, {particles_, pairs_, walls_, n_owned_, update_shear_});
   const auto& pair_fn = k.pairs;
   const auto& wall_fn = k.walls;
   g.add({"neighbors", {}, {"positions"}, {"pair_list"}, [this] {
@@ -467,13 +466,13 @@ void Simulation::build_graph() {
   force_graph_ = std::make_unique<StepGraph>();
   const SceneKernels k = select_kernels(config_, {particles_, pairs_, walls_, n_owned_, update_shear_});
   graph_->add({"initial_integrate", {}, {}, {"positions"}, k.first_half});
-  add_force_stages(*graph_);
+  add_force_stages(*graph_, k);
   graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities"}, [this, half = k.second_half] {
                  totals_ = half(predicted_build_, rebuild_limit2(), kinetic_each_step_);
                }});
   graph_->compile();
 
-  add_force_stages(*force_graph_);
+  add_force_stages(*force_graph_, k);
   force_graph_->compile();
 }
 

@@ -16,6 +16,7 @@
 #include "core/kernels.hpp"
 #include "core/neighbor.hpp"
 #include "core/scene_config.hpp"
+#include "core/scene_kernels.hpp"
 #include "core/observables.hpp"
 #include "core/particles.hpp"
 #include "core/step_graph.hpp"
@@ -158,7 +159,7 @@ class Simulation {
 
  private:
   void build_graph();
-  void add_force_stages(StepGraph& g);
+  void add_force_stages(StepGraph& g, const SceneKernels& kernels);
   void check_sound(bool finite_and_inside) const;
 
   SceneConfig config_;

@@ -8,8 +8,9 @@
 // (2 threads ran 2,000 spheres at 0.8 of 1 thread's rate, docs/BENCHMARKS.md). A team
 // keeps its helpers spinning between the stages of a run of steps, gives each thread the
 // same block of every loop first (each particle's data stays in one core's cache) and
-// what is left to whoever is free, and combines reductions in chunk order. The helpers sleep after a short idle spin,
-// so a phase of I/O or a rebuild on TBB's threads does not compete with them for long.
+// what is left to whoever is free, and combines reductions in chunk order. The helpers
+// sleep after a short idle spin, so a phase of I/O or a rebuild on TBB's threads does
+// not compete with them for long.
 //
 // The loops run on the team set for the calling thread (TeamScope), else on TBB with the
 // static partitioner, as before. No result depends on which: each particle's sums are

@@ -3,6 +3,8 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <map>
 #include <random>
 
@@ -297,6 +299,28 @@ TEST(Analyze, UntrustedFitsAreNullWithAReason) {
   EXPECT_TRUE(r["fits"]["saturation_depth_over_R"].is_null());
   EXPECT_TRUE(r["zeta"]["regions"].contains("saturated_reason"));
   EXPECT_TRUE(r["zeta"]["regions"].contains("hydrostatic_reason"));
+}
+
+}  // namespace
+}  // namespace granpack::analysis
+
+namespace granpack::analysis {
+namespace {
+
+// A pack too shallow for any fit: its stress figure says why (the report's note), not a
+// bare curve.
+TEST(Analyze, TheStressFigureOfAPackTooShallowForAFitGivesTheReason) {
+  const auto s = cubic_lattice(8.0, 7.0, 4);
+  const auto r = analyze({s}, Options{});
+  ASSERT_FALSE(r["fits"].contains("rho_g")) << "expected a pack without any fit";
+  ASSERT_TRUE(r["fits"]["note"].is_string());
+  const auto dir = (std::filesystem::temp_directory_path() / "granpack-shallow-figure-test").string();
+  std::filesystem::remove_all(dir);
+  write_report(r, {s}, dir, true);
+  std::ifstream in(dir + "/plots.gp");
+  ASSERT_TRUE(in) << "no plot script (is gnuplot installed?)";
+  const std::string script((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(script.find("no fit: " + r["fits"]["note"].get<std::string>()), std::string::npos) << script;
 }
 
 }  // namespace

@@ -101,7 +101,7 @@ TEST(ThreadTeam, HelpersThatSleptWakeForTheNextJob) {
     std::vector<std::thread::id> by(64);
     auto fn = [&](unsigned c) {
       by[c] = std::this_thread::get_id();
-      std::this_thread::sleep_for(std::chrono::microseconds(200));  // long enough to share
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));  // 64 ms: time for a woken helper
     };
     team.run(64, fn);
     bool helper_ran = false;

@@ -12,7 +12,12 @@ namespace granpack {
 class ExactSum {
  public:
   void add(double x) {
-    const double scaled = std::nearbyint(std::fmax(std::fmin(x, kLimit), -kLimit) * kScale);
+    // Clamped as fmax(fmin(x, limit), -limit) would (a NaN gives +limit), by comparisons:
+    // fmin and fmax are calls into the C library, which cost the second half-kick's loop
+    // its registers.
+    const double below = x < kLimit ? x : kLimit;
+    const double clamped = below > -kLimit ? below : -kLimit;
+    const double scaled = std::nearbyint(clamped * kScale);
     // Terms below 2^63 once scaled (below 0.5 before: a particle's kinetic energy in any
     // settled or slow scene) convert in one instruction; the rest through the 128-bit
     // conversion of the runtime library. Both give the same integer.

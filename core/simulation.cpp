@@ -23,11 +23,11 @@ Simulation::Simulation(SceneConfig config, ParticleStore particles, Domain* doma
       particles_(std::move(particles)),
       neighbors_(config_.skin),
       springs_(config_.contact),
-      domain_(domain) {
-  // Under MPI, rank 0 starts with every particle; the first rebuild distributes them.
-  if (parallel() && domain_->rank() != 0) particles_.filter(std::vector<uint8_t>(particles_.size(), 0));
+      domain_(domain),
+      share_(make_run_share(domain, config_.skin)) {
+  share_->keep_initial_share(particles_);
   n_owned_ = particles_.size();
-  if (parallel()) predicted_build_ = &neighbors_.positions_at_build();
+  predicted_build_ = share_->rebuild_prediction(neighbors_);
   history_ = declared_history(config_.contact);
   // Rolling needs a contact that sticks: without friction nothing rolls rather than slides.
   if (config_.contact.has_rolling() && !config_.contact.has_friction())
@@ -51,14 +51,8 @@ void Simulation::enable_histories() {
 // What the last step agreed for the next (the rebuild decision, its kinetic energy) no
 // longer holds once the particles changed between steps; every rank forgets it together.
 void Simulation::forget_step_agreement() {
-  agreed_rebuild_.reset();
+  share_->forget_agreement();
   kinetic_ = {};
-}
-
-void Simulation::drop_ghosts() {
-  std::vector<uint8_t> keep(particles_.size(), 0);
-  std::fill(keep.begin(), keep.begin() + static_cast<long>(n_owned_), 1);
-  particles_.filter(keep);
 }
 
 void Simulation::particles_changed() {
@@ -79,20 +73,11 @@ int64_t Simulation::remove_particles_below(double z_cut) {
       leaving[k] = 1;
       removed += k < n_owned_;
     }
-  if (parallel()) removed = domain_->sum(removed);
+  removed = share_->sum(removed);
   if (removed == 0) return 0;
   book_removal(leaving);
   forget_step_agreement();
-  if (parallel()) {
-    refresh_decomposition(&leaving);
-  } else {
-    const std::vector<PairHistory> history = touching_pair_history(&leaving);
-    std::vector<uint8_t> keep(n);
-    for (size_t k = 0; k < n; ++k) keep[k] = !leaving[k];
-    particles_.filter(keep);
-    n_owned_ = particles_.size();
-    neighbors_.rebuild(particles_, pairs_, SIZE_MAX, &history);
-  }
+  share_->remove(data(), leaving);
   walls_.reset_from_history(particles_);
   return removed;
 }
@@ -135,8 +120,7 @@ void Simulation::insert(const std::vector<ParticleStore::NewParticle>& added) {
   // owned, before its ghosts) and the next rebuild, which the size change forces,
   // moves them to their slabs (every rank decides it anew).
   forget_step_agreement();
-  if (parallel() && domain_->rank() != 0) return;
-  if (parallel()) drop_ghosts();
+  if (!share_->take_new_particles(data())) return;
   for (const auto& a : added) {
     particles_.append(a);
     Vec3& f = particles_.force.back();
@@ -154,121 +138,21 @@ void Simulation::insert(const std::vector<ParticleStore::NewParticle>& added) {
   neighbors_.invalidate();  // rebuild (and, under MPI, redistribute) at the next step
 }
 
-// The cost model of the balance, in units of half the cost of checking one listed pair
-// (each pair is shared by its two particles), from stage timings on one thread of the
-// shared settled pack: a listed pair that does not touch costs 4.8 ns (from the change
-// with the skin: 3.4 more pairs per particle at skin 0.6 than at 0.2), a touching pair
-// about 41 ns, a particle's own stages (integration, walls, body forces) about 23 ns.
-constexpr int64_t kParticleCost = 10;      // 2 x 23 / 4.8
-constexpr int64_t kListedPairCost = 1;     // per particle of the pair
-constexpr int64_t kTouchingPairExtra = 7;  // per particle, beyond the listed cost (41 / 4.8 - 1)
-constexpr int64_t kWallContactCost = 17;   // a whole contact, one particle: 2 x 41 / 4.8
-
-// The history of the touching pairs by id pair (what a rebuild carries), without the
-// pairs of particles flagged in `leaving` (indices of this rank's store).
-std::vector<PairHistory> Simulation::touching_pair_history(const std::vector<uint8_t>* leaving) const {
-  std::vector<PairHistory> history;
-  if (!pairs_.keeps_history()) return history;
-  for (size_t k = 0; k < pairs_.size(); ++k) {
-    if (!pairs_.touching[k]) continue;
-    const uint32_t a = pairs_.i[k], b = pairs_.j[k];
-    if (leaving && ((*leaving)[a] || (*leaving)[b])) continue;
-    history.push_back(
-        {particles_.id[a], particles_.id[b], particles_.position[a].z, particles_.position[b].z, pairs_.history_of(k)});
-  }
-  return history;
-}
-
-// Migration, balancing and new ghosts at a rebuild: the history of every touching pair
-// travels by id pair, the owned particles are sorted by cell, the ghosts appended behind.
-// With `leaving` (between steps), the flagged particles are removed first.
-void Simulation::refresh_decomposition(const std::vector<uint8_t>* leaving) {
-  std::vector<PairHistory> history = touching_pair_history(leaving);
-  // Each owned particle's cost: itself, its share of the pairs of the old list (more for
-  // those touching), and its wall contacts.
-  std::vector<int64_t> cost(n_owned_, kParticleCost);
-  auto pair_cost = [&](uint32_t e) { return kListedPairCost + kTouchingPairExtra * pairs_.touching[e]; };
-  if (pairs_.i_offsets.size() == particles_.size() + 1 && pairs_.j_offsets.size() == particles_.size() + 1)
-    for (size_t k = 0; k < n_owned_; ++k) {
-      for (uint32_t e = pairs_.i_offsets[k]; e < pairs_.i_offsets[k + 1]; ++e) cost[k] += pair_cost(e);
-      for (uint32_t e = pairs_.j_offsets[k]; e < pairs_.j_offsets[k + 1]; ++e)
-        cost[k] += pair_cost(pairs_.j_entries[e]);
-    }
-  if (walls_.size() == particles_.size())
-    for (size_t w = 0; w < walls_.count; ++w)
-      for (size_t k = 0; k < n_owned_; ++k) cost[k] += kWallContactCost * walls_.touching[w][k];
-  drop_ghosts();
-  if (leaving) {
-    std::vector<uint8_t> keep(n_owned_);
-    for (size_t k = 0; k < n_owned_; ++k) keep[k] = !(*leaving)[k];
-    particles_.filter(keep);
-    size_t w = 0;
-    for (size_t k = 0; k < n_owned_; ++k)
-      if (keep[k]) cost[w++] = cost[k];
-    cost.resize(w);
-  }
-  domain_->balance(particles_, cost);
-  // A removal runs between steps: the next half kick reads the migrants' forces.
-  domain_->migrate(particles_, history, leaving ? kAllFields : kMigrantFields);
-  double dmax = 0.0;
-  for (double d : particles_.diameter) dmax = std::max(dmax, d);
-  dmax = domain_->max(dmax);
-  sort_by_cell(particles_, std::max(dmax + config_.skin, 1e-12));
-  n_owned_ = particles_.size();
-  domain_->build_ghosts(particles_, dmax + config_.skin);
-  neighbors_.rebuild(particles_, pairs_, n_owned_, &history);
-  split_rows_at_ghosts();
-}
-
-// Under MPI every rank rebuilds or none does. The decision was agreed at the end of the
-// last step from the predicted positions, unless something changed the particles since
-// (then it is agreed now, one more reduction). The local check must agree with the
-// prediction: a rank that moved too far while the others were told it would not is a
-// bug, and it stops the run rather than miss a contact.
-bool Simulation::agree_on_rebuild(bool local) {
-  const std::optional<bool> agreed = agreed_rebuild_;
-  agreed_rebuild_.reset();
-  if (!agreed) return domain_->any(local);
-  if (local && !*agreed)
-    throw std::logic_error("a particle moved past half the skin although the step's prediction said none would");
-  return *agreed;
-}
-
-void Simulation::split_rows_at_ghosts() {
-  interior_rows_.clear();
-  boundary_rows_.clear();
-  for (size_t a = 0; a < particles_.size(); ++a) {
-    const uint32_t first = pairs_.i_offsets[a], last = pairs_.i_offsets[a + 1];
-    if (first == last) continue;  // no pairs as i: its partial sums stay zero
-    bool ghost = a >= n_owned_;
-    for (uint32_t k = first; k < last && !ghost; ++k) ghost = pairs_.j[k] >= n_owned_;
-    (ghost ? boundary_rows_ : interior_rows_).push_back(static_cast<uint32_t>(a));
-  }
-}
-
-int64_t Simulation::global_particle_count() const {
-  return domain_ ? domain_->sum(static_cast<int64_t>(owned_count())) : static_cast<int64_t>(particles_.size());
-}
+int64_t Simulation::global_particle_count() const { return share_->sum(static_cast<int64_t>(owned_count())); }
 
 int64_t Simulation::global_max_id() const {
   int64_t m = 0;
   for (size_t k = 0; k < owned_count(); ++k) m = std::max(m, particles_.id[k]);
-  return domain_ ? domain_->max_int(m) : m;
+  return share_->max(m);
 }
 
 ParticleStore Simulation::particles_between(double zlo, double zhi) const {
-  if (domain_) return domain_->gather_near(particles_, owned_count(), zlo, zhi);
-  ParticleStore out;
-  for (size_t k = 0; k < particles_.size(); ++k)
-    if (particles_.position[k].z >= zlo && particles_.position[k].z < zhi)
-      out.append({particles_.id[k], particles_.position[k], particles_.velocity[k], particles_.angular_velocity[k],
-                  particles_.diameter[k], particles_.mass[k], particles_.is_frozen(k)});
-  return out;
+  return share_->particles_between(particles_, owned_count(), zlo, zhi);
 }
 
 void Simulation::replace_particles(ParticleStore particles) {
   particles_ = std::move(particles);
-  if (parallel() && domain_->rank() != 0) particles_.filter(std::vector<uint8_t>(particles_.size(), 0));
+  share_->keep_initial_share(particles_);
   n_owned_ = particles_.size();
   energy_ = EnergyLedger{};  // the books start again with the loaded state
   pairs_ = PairList{};
@@ -305,15 +189,12 @@ void Simulation::restore_contact_history(const std::vector<ContactRecord>& recor
   if (config_.container) walls_.reset_from_history(particles_);  // the loaded wall histories touch
   // Under MPI this rank's list holds all its particles without ghosts: the next step
   // distributes them, carrying this history.
-  if (parallel()) {
-    neighbors_.invalidate();
-    forget_step_agreement();
-  }
+  share_->particles_replaced(data(), false);
+  forget_step_agreement();
 }
 
 // The gathered state of a run on several ranks, in id order, on rank 0.
-SimulationState Simulation::capture_parallel() const {
-  GatheredContacts g = gather_in_id_order(*domain_, view());
+SimulationState Simulation::gathered_state(GatheredContacts g) const {
   SimulationState s;
   s.particles = std::move(g.particles);
   s.pairs = std::move(g.pairs);
@@ -327,7 +208,7 @@ SimulationState Simulation::capture_parallel() const {
 }
 
 SimulationState Simulation::capture() const {
-  if (parallel()) return capture_parallel();
+  if (std::optional<GatheredContacts> g = share_->gather(view())) return gathered_state(std::move(*g));
   SimulationState s;
   s.particles = particles_;
   s.pairs = pairs_;
@@ -344,7 +225,6 @@ SimulationState Simulation::capture() const {
 void Simulation::restore(SimulationState s) {
   const bool frozen = particles_.has_frozen() || s.particles.has_frozen();
   particles_ = std::move(s.particles);
-  if (parallel() && frozen) particles_.enable_frozen();  // same features on every rank
   n_owned_ = particles_.size();
   pairs_ = std::move(s.pairs);
   walls_ = std::move(s.walls);
@@ -353,7 +233,7 @@ void Simulation::restore(SimulationState s) {
     walls_.count = wall_count();
     walls_.reset_from_history(particles_);
   }
-  if (parallel()) neighbors_.invalidate();  // distribute the particles at the first step
+  share_->particles_replaced(data(), frozen);  // under MPI the first step distributes them
   forget_step_agreement();
   step_ = s.step;
   config_.drag = s.drag;
@@ -377,73 +257,20 @@ void Simulation::set_drag(double b) {
 }
 
 void Simulation::add_force_stages(StepGraph& g, const SceneKernels& k) {
-  const bool walls = config_.container.has_value();
-  const auto& pair_fn = k.pairs;
-  const auto& wall_fn = k.walls;
   g.add({"neighbors", {}, {"positions"}, {"pair_list"}, [this] {
-           bool rebuild = neighbors_.needs_rebuild(particles_);
-           if (parallel()) rebuild = agree_on_rebuild(rebuild);
-           if (rebuild) {
-             if (parallel())
-               refresh_decomposition();
-             else
-               neighbors_.rebuild(particles_, pairs_);
-             // The rebuild reordered the particles: wall results start afresh (the wall
-             // history moved with the particles; touching contacts are recomputed now).
+           // A rebuild reorders the particles: wall results start afresh (the wall history
+           // moved with the particles; touching contacts are recomputed now).
+           if (share_->refresh_neighbors(data()) || walls_.size() != particles_.size())
              walls_.reset_from_history(particles_);
-           } else if (parallel()) {
-             domain_->begin_ghost_update(particles_);  // finished by ghost_exchange
-             ghost_update_pending_ = true;
-           }
-           if (walls_.size() != particles_.size()) walls_.reset_from_history(particles_);
          }});
-  // Walls after the pairs (optional need) rather than beside them: two loops sharing the
-  // cores lose the cache affinity of the static partition (16.1 against 13.3 M
-  // particle-steps/s at 2 threads on the shared packing, docs/BENCHMARKS.md).
-  if (!parallel()) {
-    g.add({"pair_forces", {"pair_list"}, {}, {"pair_contacts"}, [this, pair_fn] {
-             pair_overlap_ = pair_fn(std::nullopt);
-           }});
-    if (walls)
-      g.add({"wall_forces", {"pair_list"}, {"pair_contacts"}, {"wall_contacts"}, [this, wall_fn] {
-               wall_overlap_ = wall_fn();
-             }});
-  } else {
-    // The ghost update travels while the pairs among owned particles and the walls are
-    // evaluated; the pairs with ghosts follow once it has arrived. The split changes no
-    // sum: each particle's pairs as i stay together, in the same order.
-    g.add({"pair_forces(interior)", {"pair_list"}, {}, {"interior_contacts"}, [this, pair_fn] {
-             // In slices, with a poke at MPI between them: a transport moves a large message
-             // only inside an MPI call, so the ghost update travels during the slices.
-             constexpr size_t kSlices = 4;
-             const size_t n = interior_rows_.size();
-             interior_overlap_ = 0.0;
-             for (size_t s = 0; s < kSlices; ++s) {
-               const size_t lo = n * s / kSlices, hi = n * (s + 1) / kSlices;
-               interior_overlap_ = std::max(interior_overlap_, pair_fn(Rows(interior_rows_).subspan(lo, hi - lo)));
-               if (ghost_update_pending_) domain_->progress_ghost_update();
-             }
-           }});
-    if (walls)
-      g.add({"wall_forces", {"pair_list"}, {"interior_contacts"}, {"wall_contacts"}, [this, wall_fn] {
-               wall_overlap_ = wall_fn();
-             }});
-    g.add({"ghost_exchange", {"pair_list"}, {"interior_contacts", "wall_contacts"}, {"ghosts"}, [this] {
-             if (!ghost_update_pending_) return;  // a rebuild step sent whole ghosts
-             domain_->finish_ghost_update(particles_, n_owned_);
-             ghost_update_pending_ = false;
-           }});
-    g.add({"pair_forces(boundary)", {"ghosts"}, {}, {"pair_contacts"}, [this, pair_fn] {
-             pair_overlap_ = pair_fn(Rows(boundary_rows_));
-           }});
-  }
+  share_->add_contact_stages(g, k, config_.container.has_value(), overlaps_, data());
 
   const bool body = static_cast<bool>(k.body_forces);
   std::vector<std::string> gather_out{"contact_forces"};
   if (!body) gather_out.push_back("forces");
   g.add({"gather", {"pair_contacts"}, {"wall_contacts"}, gather_out, [this, gather = k.gather] {
            gather();
-           max_overlap_ = std::max({pair_overlap_, interior_overlap_, wall_overlap_});
+           max_overlap_ = overlaps_.deepest();
          }});
   // After the gather (it adds to the torques the gather wrote); beside the body forces,
   // which write the forces only.
@@ -503,7 +330,7 @@ void Simulation::setup() {
   }
   update_shear_ = true;
   set_up_ = true;
-  if (parallel()) max_overlap_ = domain_->max(max_overlap_);
+  max_overlap_ = share_->max(max_overlap_);
   check_sound(true);  // nothing moved; only the (agreed) overlap can fail
   const StepTotals t = step_power(particles_, config_.gravity, config_.drag, n_owned_);
   if (!energy_.started) {
@@ -535,18 +362,7 @@ void Simulation::step(int64_t n) {
       graph_->run();
     }
     ++step_;
-    if (parallel()) {
-      // Every rank stops together, with the same message source: the overlap and the
-      // soundness are agreed first, and the next step's rebuild with them (one reduction).
-      StepAgreement a{max_overlap_, totals_.ok ? 0.0 : 1.0, totals_.will_move_past_skin ? 1.0 : 0.0, totals_.kinetic,
-                      totals_.mobile};
-      domain_->agree(a);
-      max_overlap_ = a.max_overlap;
-      totals_.ok = a.unsound == 0.0;
-      agreed_rebuild_ = a.rebuild != 0.0;
-      totals_.kinetic = a.kinetic;
-      totals_.mobile = a.mobile;
-    }
+    share_->agree_step(totals_, max_overlap_);
     // The kinetic energy of this step, for whoever asks before the next (relax, the log).
     if (kinetic_each_step_)
       kinetic_ = {step_, totals_.kinetic, totals_.mobile};
@@ -561,18 +377,14 @@ void Simulation::step(int64_t n) {
   }
 }
 
-double Simulation::elastic_energy() const {
-  const double e = springs_.total(view());
-  return parallel() ? domain_->sum(e) : e;
-}
+double Simulation::elastic_energy() const { return share_->sum(springs_.total(view())); }
 
 // Each rank books its own particles' work; the run's ledger has the sums (one reduction).
 EnergyLedger Simulation::ledger_over_ranks() const {
   EnergyLedger l = energy_;
-  if (!parallel()) return l;
   double v[] = {l.work,         l.work_gravity, l.work_drag,       l.inserted_kinetic, l.last_power,
                 l.last_gravity, l.last_drag,    l.removed_kinetic, l.removed_elastic};
-  domain_->sum(v, 9);
+  share_->sum(v, 9);
   l.work = v[0], l.work_gravity = v[1], l.work_drag = v[2], l.inserted_kinetic = v[3];
   l.last_power = v[4], l.last_gravity = v[5], l.last_drag = v[6];
   l.removed_kinetic = v[7], l.removed_elastic = v[8];
@@ -620,7 +432,7 @@ double Simulation::kinetic_energy() const {
         return acc;
       },
       [](ExactSum a, const ExactSum& b) { return a += b; });
-  return parallel() ? domain_->sum(sum).value() : sum.value();
+  return share_->sum(sum).value();
 }
 
 double Simulation::kinetic_energy_per_particle() const {
@@ -629,7 +441,7 @@ double Simulation::kinetic_energy_per_particle() const {
     n = kinetic_.mobile;
   } else {
     for (size_t k = 0; k < n_owned_; ++k) n += !particles_.is_frozen(k);
-    if (parallel()) n = domain_->sum(n);
+    n = share_->sum(n);
   }
   return n == 0 ? 0.0 : kinetic_energy() / static_cast<double>(n);
 }
@@ -638,12 +450,10 @@ std::vector<ContactRecord> Simulation::contacts() const { return contact_records
 
 RunObservables Simulation::observables() const {
   LocalObservables o = local_observables(view());
-  if (parallel()) {
-    o.max_v2 = domain_->max(o.max_v2);
-    o.pile_top = domain_->max(o.pile_top);
-    o.mobile = domain_->sum(o.mobile);
-    o.contact_ends = domain_->sum(o.contact_ends);
-  }
+  o.max_v2 = share_->max(o.max_v2);
+  o.pile_top = share_->max(o.pile_top);
+  o.mobile = share_->sum(o.mobile);
+  o.contact_ends = share_->sum(o.contact_ends);
   const double coordination = o.mobile > 0 ? static_cast<double>(o.contact_ends) / static_cast<double>(o.mobile) : 0.0;
   return {std::sqrt(o.max_v2), coordination, o.pile_top};
 }

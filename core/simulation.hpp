@@ -19,6 +19,7 @@
 #include "core/scene_kernels.hpp"
 #include "core/observables.hpp"
 #include "core/particles.hpp"
+#include "core/run_share.hpp"
 #include "core/step_graph.hpp"
 #include "core/thread_team.hpp"
 
@@ -79,8 +80,8 @@ class Simulation {
   const SceneConfig& config() const { return config_; }
   // The local particles: the owned ones [0, owned_count()), then ghosts.
   const ParticleStore& particles() const { return particles_; }
-  size_t owned_count() const { return parallel() ? n_owned_ : particles_.size(); }
-  bool parallel() const { return domain_ && domain_->parallel(); }
+  size_t owned_count() const { return n_owned_; }
+  bool parallel() const { return share_->parallel(); }
   Domain* domain() const { return domain_; }
   // Over all ranks.
   int64_t global_particle_count() const;
@@ -137,7 +138,7 @@ class Simulation {
   void restore(SimulationState state);
   // The state in id order with only the touching pairs, as a run on several ranks writes
   // it (needs a domain; on one rank it is the same data in another order).
-  SimulationState capture_canonical() const { return capture_parallel(); }
+  SimulationState capture_canonical() const { return gathered_state(gather_in_id_order(*domain_, view())); }
 
   int64_t step_count() const { return step_; }
   double time() const { return static_cast<double>(step_) * config_.dt; }
@@ -178,22 +179,16 @@ class Simulation {
   bool set_up_ = false;
   StepTotals totals_;
   Domain* domain_ = nullptr;
+  std::unique_ptr<RunShare> share_;  // the whole run, or this rank's slab of it
   size_t n_owned_ = 0;
-  void refresh_decomposition(const std::vector<uint8_t>* leaving = nullptr);
+  RankData data() { return {particles_, pairs_, walls_, neighbors_, n_owned_}; }
   void enable_histories();
-  std::vector<PairHistory> touching_pair_history(const std::vector<uint8_t>* leaving) const;
   void book_removal(const std::vector<uint8_t>& leaving);
   // The rank's contacts for the observables (core/observables.hpp).
   ContactView view() const { return {particles_, pairs_, walls_, config_.container, n_owned_}; }
-  void split_rows_at_ghosts();
-  bool agree_on_rebuild(bool local);
   void forget_step_agreement();
-  void drop_ghosts();  // keeps the owned particles only
   EnergyLedger ledger_over_ranks() const;
   double rebuild_limit2() const { return 0.25 * config_.skin * config_.skin; }  // as NeighborFinder
-  // Under MPI: the next step's rebuild as agreed at the end of the last (none: agree anew),
-  // and the positions of the last rebuild the prediction compares with.
-  std::optional<bool> agreed_rebuild_;
   // The kinetic energy summed by the last step's integration (step -1: none), agreed over
   // the ranks with the step's other totals, so that relax needs no pass and no reduction.
   struct KineticSum {
@@ -202,14 +197,12 @@ class Simulation {
     int64_t mobile = 0;
   } kinetic_;
   bool kinetic_each_step_ = true;
+  // The positions the end of a step predicts the next rebuild from (RunShare).
   const std::vector<Vec3>* predicted_build_ = nullptr;
-  SimulationState capture_parallel() const;
+  SimulationState gathered_state(GatheredContacts g) const;
   EnergyLedger energy_;
-  double pair_overlap_ = 0.0, interior_overlap_ = 0.0, wall_overlap_ = 0.0, max_overlap_ = 0.0;
-  // Under MPI: particles whose pairs as i involve no ghost (evaluated while the ghost
-  // update is in flight) and the others with pairs (evaluated once it has arrived).
-  std::vector<uint32_t> interior_rows_, boundary_rows_;
-  bool ghost_update_pending_ = false;
+  ContactOverlaps overlaps_;  // the contact stages', read by the gather
+  double max_overlap_ = 0.0;
   int64_t step_ = 0;
   std::vector<std::pair<std::string, double>> retired_stage_seconds_;
 };

@@ -22,11 +22,13 @@ granpack_test(core_tests
           core/step_graph_test.cpp core/thread_team_test.cpp core/observables_test.cpp core/determinism_test.cpp core/guards_test.cpp core/io_test.cpp
           core/checkpoint_test.cpp core/energy_test.cpp core/stiff_test.cpp core/decomposition_test.cpp
           core/walls_test.cpp core/rolling_test.cpp core/simd_pairs_test.cpp core/contact_history_test.cpp
+          core/run_share_test.cpp
   LIBS granpack::core)
 granpack_test(protocols_tests
   SOURCES protocols/campaign_test.cpp protocols/pour_test.cpp protocols/sediment_test.cpp
           protocols/relax_test.cpp protocols/bad_campaigns_test.cpp protocols/extreme_test.cpp
           protocols/sweep_test.cpp protocols/discharge_test.cpp protocols/phase_progress_test.cpp
+          protocols/runner_parts_test.cpp
   LIBS granpack::protocols)
 granpack_test(analysis_tests
   SOURCES analysis/geometry_test.cpp analysis/fits_test.cpp analysis/analyze_test.cpp analysis/study_test.cpp

@@ -1,0 +1,276 @@
+#include "core/run_share.hpp"
+
+#include <algorithm>
+#include <stdexcept>
+
+namespace granpack {
+
+std::vector<PairHistory> touching_pair_history(const ParticleStore& p, const PairList& pairs,
+                                               const std::vector<uint8_t>* leaving) {
+  std::vector<PairHistory> history;
+  if (!pairs.keeps_history()) return history;
+  for (size_t k = 0; k < pairs.size(); ++k) {
+    if (!pairs.touching[k]) continue;
+    const uint32_t a = pairs.i[k], b = pairs.j[k];
+    if (leaving && ((*leaving)[a] || (*leaving)[b])) continue;
+    history.push_back({p.id[a], p.id[b], p.position[a].z, p.position[b].z, pairs.history_of(k)});
+  }
+  return history;
+}
+
+// The cost model of the balance, in units of half the cost of checking one listed pair
+// (each pair is shared by its two particles), from stage timings on one thread of the
+// shared settled pack: a listed pair that does not touch costs 4.8 ns (from the change
+// with the skin: 3.4 more pairs per particle at skin 0.6 than at 0.2), a touching pair
+// about 41 ns, a particle's own stages (integration, walls, body forces) about 23 ns.
+constexpr int64_t kParticleCost = 10;      // 2 x 23 / 4.8
+constexpr int64_t kListedPairCost = 1;     // per particle of the pair
+constexpr int64_t kTouchingPairExtra = 7;  // per particle, beyond the listed cost (41 / 4.8 - 1)
+constexpr int64_t kWallContactCost = 17;   // a whole contact, one particle: 2 x 41 / 4.8
+
+std::vector<int64_t> particle_costs(const ParticleStore& p, const PairList& pairs, const WallContacts& walls,
+                                    size_t n_owned) {
+  std::vector<int64_t> cost(n_owned, kParticleCost);
+  auto pair_cost = [&](uint32_t e) { return kListedPairCost + kTouchingPairExtra * pairs.touching[e]; };
+  if (pairs.i_offsets.size() == p.size() + 1 && pairs.j_offsets.size() == p.size() + 1)
+    for (size_t k = 0; k < n_owned; ++k) {
+      for (uint32_t e = pairs.i_offsets[k]; e < pairs.i_offsets[k + 1]; ++e) cost[k] += pair_cost(e);
+      for (uint32_t e = pairs.j_offsets[k]; e < pairs.j_offsets[k + 1]; ++e) cost[k] += pair_cost(pairs.j_entries[e]);
+    }
+  if (walls.size() == p.size())
+    for (size_t w = 0; w < walls.count; ++w)
+      for (size_t k = 0; k < n_owned; ++k) cost[k] += kWallContactCost * walls.touching[w][k];
+  return cost;
+}
+
+namespace {
+
+// Keeps the particles not flagged in `leaving` (of the first leaving.size() or fewer).
+void drop_flagged(ParticleStore& p, const std::vector<uint8_t>& leaving, size_t n) {
+  std::vector<uint8_t> keep(n);
+  for (size_t k = 0; k < n; ++k) keep[k] = !leaving[k];
+  p.filter(keep);
+}
+
+// The whole run in one process: every particle owned, no ghosts, nothing to agree on.
+class WholeRun final : public RunShare {
+ public:
+  bool parallel() const override { return false; }
+  void keep_initial_share(ParticleStore&) const override {}
+  bool take_new_particles(RankData) const override { return true; }
+  const std::vector<Vec3>* rebuild_prediction(const NeighborFinder&) const override { return nullptr; }
+
+  bool refresh_neighbors(RankData d) override {
+    if (!d.neighbors.needs_rebuild(d.particles)) return false;
+    d.neighbors.rebuild(d.particles, d.pairs);
+    return true;
+  }
+  void remove(RankData d, const std::vector<uint8_t>& leaving) override {
+    const std::vector<PairHistory> history = touching_pair_history(d.particles, d.pairs, &leaving);
+    drop_flagged(d.particles, leaving, d.particles.size());
+    d.n_owned = d.particles.size();
+    d.neighbors.rebuild(d.particles, d.pairs, SIZE_MAX, &history);
+  }
+  void particles_replaced(RankData, bool) const override {}
+
+  void add_contact_stages(StepGraph& g, const SceneKernels& k, bool has_walls, ContactOverlaps& o, RankData) override {
+    g.add({"pair_forces", {"pair_list"}, {}, {"pair_contacts"}, [&o, pairs = k.pairs] {
+             o.pairs = pairs(std::nullopt);
+           }});
+    // Walls after the pairs (optional need) rather than beside them: two loops sharing the
+    // cores lose the cache affinity of the static partition (16.1 against 13.3 M
+    // particle-steps/s at 2 threads on the shared packing, docs/BENCHMARKS.md).
+    if (has_walls)
+      g.add({"wall_forces", {"pair_list"}, {"pair_contacts"}, {"wall_contacts"}, [&o, walls = k.walls] {
+               o.walls = walls();
+             }});
+  }
+  void agree_step(StepTotals&, double&) override {}
+  void forget_agreement() override {}
+
+  ParticleStore particles_between(const ParticleStore& p, size_t, double zlo, double zhi) const override {
+    ParticleStore out;
+    for (size_t k = 0; k < p.size(); ++k)
+      if (p.position[k].z >= zlo && p.position[k].z < zhi)
+        out.append(
+            {p.id[k], p.position[k], p.velocity[k], p.angular_velocity[k], p.diameter[k], p.mass[k], p.is_frozen(k)});
+    return out;
+  }
+  std::optional<GatheredContacts> gather(const ContactView&) const override { return std::nullopt; }
+
+  double max(double x) const override { return x; }
+  int64_t max(int64_t x) const override { return x; }
+  double sum(double x) const override { return x; }
+  int64_t sum(int64_t x) const override { return x; }
+  ExactSum sum(const ExactSum& x) const override { return x; }
+  void sum(double*, int) const override {}
+};
+
+// One slab of the run among MPI ranks (core/domain.hpp).
+class SlabShare final : public RunShare {
+ public:
+  SlabShare(Domain& domain, double skin) : domain_(domain), skin_(skin) {}
+
+  bool parallel() const override { return true; }
+  void keep_initial_share(ParticleStore& p) const override {
+    if (domain_.rank() != 0) p.filter(std::vector<uint8_t>(p.size(), 0));
+  }
+  bool take_new_particles(RankData d) const override {
+    if (domain_.rank() != 0) return false;
+    drop_ghosts(d);
+    return true;
+  }
+  const std::vector<Vec3>* rebuild_prediction(const NeighborFinder& n) const override {
+    return &n.positions_at_build();
+  }
+
+  bool refresh_neighbors(RankData d) override {
+    if (agree_on_rebuild(d.neighbors.needs_rebuild(d.particles))) {
+      refresh(d, nullptr);
+      return true;
+    }
+    domain_.begin_ghost_update(d.particles);  // finished by the ghost_exchange stage
+    ghost_update_pending_ = true;
+    return false;
+  }
+  void remove(RankData d, const std::vector<uint8_t>& leaving) override { refresh(d, &leaving); }
+  void particles_replaced(RankData d, bool frozen_anywhere) const override {
+    if (frozen_anywhere) d.particles.enable_frozen();  // the same features on every rank
+    d.neighbors.invalidate();                          // distribute the particles at the next step
+  }
+
+  void add_contact_stages(StepGraph& g, const SceneKernels& k, bool has_walls, ContactOverlaps& o, RankData d) override;
+  void agree_step(StepTotals& t, double& max_overlap) override {
+    // Every rank stops together, with the same message source: the overlap and the
+    // soundness are agreed first, and the next step's rebuild with them (one reduction).
+    StepAgreement a{max_overlap, t.ok ? 0.0 : 1.0, t.will_move_past_skin ? 1.0 : 0.0, t.kinetic, t.mobile};
+    domain_.agree(a);
+    max_overlap = a.max_overlap;
+    t.ok = a.unsound == 0.0;
+    agreed_rebuild_ = a.rebuild != 0.0;
+    t.kinetic = a.kinetic;
+    t.mobile = a.mobile;
+  }
+  void forget_agreement() override { agreed_rebuild_.reset(); }
+
+  ParticleStore particles_between(const ParticleStore& p, size_t n_owned, double zlo, double zhi) const override {
+    return domain_.gather_near(p, n_owned, zlo, zhi);
+  }
+  std::optional<GatheredContacts> gather(const ContactView& v) const override { return gather_in_id_order(domain_, v); }
+
+  double max(double x) const override { return domain_.max(x); }
+  int64_t max(int64_t x) const override { return domain_.max_int(x); }
+  double sum(double x) const override { return domain_.sum(x); }
+  int64_t sum(int64_t x) const override { return domain_.sum(x); }
+  ExactSum sum(const ExactSum& x) const override { return domain_.sum(x); }
+  void sum(double* values, int n) const override { domain_.sum(values, n); }
+
+ private:
+  static void drop_ghosts(RankData d) {
+    std::vector<uint8_t> keep(d.particles.size(), 0);
+    std::fill(keep.begin(), keep.begin() + static_cast<long>(d.n_owned), 1);
+    d.particles.filter(keep);
+  }
+  // Every rank rebuilds or none does. The decision was agreed at the end of the last step
+  // from the predicted positions, unless something changed the particles since (then it
+  // is agreed now, one more reduction). The local check must agree with the prediction:
+  // a rank that moved too far while the others were told it would not is a bug, and it
+  // stops the run rather than miss a contact.
+  bool agree_on_rebuild(bool local) {
+    const std::optional<bool> agreed = agreed_rebuild_;
+    agreed_rebuild_.reset();
+    if (!agreed) return domain_.any(local);
+    if (local && !*agreed)
+      throw std::logic_error("a particle moved past half the skin although the step's prediction said none would");
+    return *agreed;
+  }
+  void refresh(RankData d, const std::vector<uint8_t>* leaving);
+  void split_rows_at_ghosts(const RankData& d);
+
+  Domain& domain_;
+  double skin_;
+  std::optional<bool> agreed_rebuild_;  // the next step's rebuild, agreed at the end of the last
+  // Particles whose pairs as i involve no ghost (evaluated while the ghost update is in
+  // flight) and the others with pairs (evaluated once it has arrived).
+  std::vector<uint32_t> interior_rows_, boundary_rows_;
+  bool ghost_update_pending_ = false;
+};
+
+// Migration, balancing and new ghosts at a rebuild: the history of every touching pair
+// travels by id pair, the owned particles are sorted by cell, the ghosts appended behind.
+// With `leaving` (between steps), the flagged particles are removed first.
+void SlabShare::refresh(RankData d, const std::vector<uint8_t>* leaving) {
+  std::vector<PairHistory> history = touching_pair_history(d.particles, d.pairs, leaving);
+  std::vector<int64_t> cost = particle_costs(d.particles, d.pairs, d.walls, d.n_owned);
+  drop_ghosts(d);
+  if (leaving) {
+    drop_flagged(d.particles, *leaving, d.n_owned);
+    size_t w = 0;
+    for (size_t k = 0; k < d.n_owned; ++k)
+      if (!(*leaving)[k]) cost[w++] = cost[k];
+    cost.resize(w);
+  }
+  domain_.balance(d.particles, cost);
+  // A removal runs between steps: the next half kick reads the migrants' forces.
+  domain_.migrate(d.particles, history, leaving ? kAllFields : kMigrantFields);
+  double dmax = 0.0;
+  for (double dia : d.particles.diameter) dmax = std::max(dmax, dia);
+  dmax = domain_.max(dmax);
+  sort_by_cell(d.particles, std::max(dmax + skin_, 1e-12));
+  d.n_owned = d.particles.size();
+  domain_.build_ghosts(d.particles, dmax + skin_);
+  d.neighbors.rebuild(d.particles, d.pairs, d.n_owned, &history);
+  split_rows_at_ghosts(d);
+}
+
+void SlabShare::split_rows_at_ghosts(const RankData& d) {
+  interior_rows_.clear();
+  boundary_rows_.clear();
+  for (size_t a = 0; a < d.particles.size(); ++a) {
+    const uint32_t first = d.pairs.i_offsets[a], last = d.pairs.i_offsets[a + 1];
+    if (first == last) continue;  // no pairs as i: its partial sums stay zero
+    bool ghost = a >= d.n_owned;
+    for (uint32_t k = first; k < last && !ghost; ++k) ghost = d.pairs.j[k] >= d.n_owned;
+    (ghost ? boundary_rows_ : interior_rows_).push_back(static_cast<uint32_t>(a));
+  }
+}
+
+void SlabShare::add_contact_stages(StepGraph& g, const SceneKernels& k, bool has_walls, ContactOverlaps& o,
+                                   RankData d) {
+  // The ghost update travels while the pairs among owned particles and the walls are
+  // evaluated; the pairs with ghosts follow once it has arrived. The split changes no
+  // sum: each particle's pairs as i stay together, in the same order.
+  g.add({"pair_forces(interior)", {"pair_list"}, {}, {"interior_contacts"}, [this, &o, pairs = k.pairs] {
+           // In slices, with a poke at MPI between them: a transport moves a large message
+           // only inside an MPI call, so the ghost update travels during the slices.
+           constexpr size_t kSlices = 4;
+           const size_t n = interior_rows_.size();
+           o.interior_pairs = 0.0;
+           for (size_t s = 0; s < kSlices; ++s) {
+             const size_t lo = n * s / kSlices, hi = n * (s + 1) / kSlices;
+             o.interior_pairs = std::max(o.interior_pairs, pairs(Rows(interior_rows_).subspan(lo, hi - lo)));
+             if (ghost_update_pending_) domain_.progress_ghost_update();
+           }
+         }});
+  if (has_walls)
+    g.add({"wall_forces", {"pair_list"}, {"interior_contacts"}, {"wall_contacts"}, [&o, walls = k.walls] {
+             o.walls = walls();
+           }});
+  g.add({"ghost_exchange", {"pair_list"}, {"interior_contacts", "wall_contacts"}, {"ghosts"}, [this, d] {
+           if (!ghost_update_pending_) return;  // a rebuild step sent whole ghosts
+           domain_.finish_ghost_update(d.particles, d.n_owned);
+           ghost_update_pending_ = false;
+         }});
+  g.add({"pair_forces(boundary)", {"ghosts"}, {}, {"pair_contacts"}, [this, &o, pairs = k.pairs] {
+           o.pairs = pairs(Rows(boundary_rows_));
+         }});
+}
+
+}  // namespace
+
+std::unique_ptr<RunShare> make_run_share(Domain* domain, double skin) {
+  if (domain && domain->parallel()) return std::make_unique<SlabShare>(*domain, skin);
+  return std::make_unique<WholeRun>();
+}
+
+}  // namespace granpack

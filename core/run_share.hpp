@@ -1,0 +1,104 @@
+#pragma once
+// What of the run this process holds, and how it agrees with the other processes: the
+// whole run (WholeRun, one process) or one slab of it among MPI ranks (SlabShare: the
+// owned particles then the ghosts, migration and balance at a rebuild, the ghost update
+// overlapped with the pairs that need no ghost, the step's totals agreed in one
+// reduction). Simulation calls it wherever the two differ, so that its own code has no
+// branch on the number of ranks.
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "core/domain.hpp"
+#include "core/exact_sum.hpp"
+#include "core/kernels.hpp"
+#include "core/neighbor.hpp"
+#include "core/observables.hpp"
+#include "core/particles.hpp"
+#include "core/scene_kernels.hpp"
+#include "core/state_gather.hpp"
+#include "core/step_graph.hpp"
+
+namespace granpack {
+
+// One rank's data, the Simulation's, as the share works on it: the particles (owned ones
+// [0, n_owned), then ghosts), the pair list, the wall contacts, the neighbour finder.
+struct RankData {
+  ParticleStore& particles;
+  PairList& pairs;
+  WallContacts& walls;
+  NeighborFinder& neighbors;
+  size_t& n_owned;
+};
+
+// The deepest overlap over d each contact stage found, which the gather combines.
+struct ContactOverlaps {
+  double pairs = 0.0, interior_pairs = 0.0, walls = 0.0;
+  double deepest() const { return std::max({pairs, interior_pairs, walls}); }
+};
+
+// The history of the touching pairs by id pair (what a rebuild carries), without the
+// pairs of the particles flagged in `leaving` (indices of this store).
+std::vector<PairHistory> touching_pair_history(const ParticleStore& p, const PairList& pairs,
+                                               const std::vector<uint8_t>* leaving);
+
+// Each owned particle's share of a step's work, as the slab balance weighs it: itself,
+// its share of the pairs of the current list (more for those touching), its wall
+// contacts (units and their measurement in core/run_share.cpp).
+std::vector<int64_t> particle_costs(const ParticleStore& p, const PairList& pairs, const WallContacts& walls,
+                                    size_t n_owned);
+
+class RunShare {
+ public:
+  virtual ~RunShare() = default;
+  virtual bool parallel() const = 0;
+
+  // The particles this process starts from, given every particle of the run: all of them
+  // in one process; under MPI rank 0 keeps them (the first rebuild distributes them).
+  virtual void keep_initial_share(ParticleStore& p) const = 0;
+  // Whether new particles enter here (every rank computes the same insertion; under MPI
+  // rank 0 takes them in, its ghosts dropped first, and the next rebuild distributes them).
+  virtual bool take_new_particles(RankData d) const = 0;
+  // The positions the end of a step compares with to decide the next step's rebuild (under
+  // MPI, so that the ranks agree on it with the step's other totals); null: decided at
+  // the step itself.
+  virtual const std::vector<Vec3>* rebuild_prediction(const NeighborFinder& n) const = 0;
+
+  // The neighbour stage of a step: whether the list is rebuilt (on every rank or on none),
+  // and the rebuild; without one, under MPI, the ghosts' update sets off.
+  virtual bool refresh_neighbors(RankData d) = 0;
+  // Removes the flagged particles (indices of this rank's store) between steps and
+  // rebuilds the list.
+  virtual void remove(RankData d, const std::vector<uint8_t>& leaving) = 0;
+  // The particles were replaced or restored from outside: under MPI the next step
+  // distributes them; frozen_anywhere gives every rank the frozen handling.
+  virtual void particles_replaced(RankData d, bool frozen_anywhere) const = 0;
+
+  // The stages that evaluate the pairs and the walls (has_walls) into g, their overlaps
+  // into `overlaps` (which must outlive the graph).
+  virtual void add_contact_stages(StepGraph& g, const SceneKernels& k, bool has_walls, ContactOverlaps& overlaps,
+                                  RankData d) = 0;
+  // The end of a step: the totals that steer the run and the deepest overlap, agreed over
+  // the ranks (with the next step's rebuild decision).
+  virtual void agree_step(StepTotals& totals, double& max_overlap) = 0;
+  // What the last step agreed for the next no longer holds: the particles changed.
+  virtual void forget_agreement() = 0;
+
+  // Every rank's owned particles with zlo <= z < zhi, on every rank (for insertion).
+  virtual ParticleStore particles_between(const ParticleStore& p, size_t n_owned, double zlo, double zhi) const = 0;
+  // Under MPI the whole run's contacts gathered on rank 0 in id order; none in one process.
+  virtual std::optional<GatheredContacts> gather(const ContactView& v) const = 0;
+
+  // Over the ranks (the value itself in one process).
+  virtual double max(double x) const = 0;
+  virtual int64_t max(int64_t x) const = 0;
+  virtual double sum(double x) const = 0;  // not exact: for reports only
+  virtual int64_t sum(int64_t x) const = 0;
+  virtual ExactSum sum(const ExactSum& x) const = 0;
+  virtual void sum(double* values, int n) const = 0;  // element-wise, in place
+};
+
+// A SlabShare when domain spans several ranks, else a WholeRun.
+std::unique_ptr<RunShare> make_run_share(Domain* domain, double skin);
+
+}  // namespace granpack

@@ -274,22 +274,40 @@ void apply_body_forces(ParticleStore& p, double g, double b, size_t n_owned) {
   });
 }
 
+// The half-kick factors dt / 2m and dt / 2I (I = 0.4 m R^2) of particles [k, k + n), n at
+// most kBlock, in one loop the compiler vectorizes: one at a time, their two divisions
+// were most of a half-kick's cost. The same divisions, so the same bits.
+struct KickFactors {
+  static constexpr size_t kBlock = 16;
+  double linear[kBlock], angular[kBlock];
+  void fill(const ParticleStore& p, size_t k, size_t n, double dtf, double dtfrotate) {
+    for (size_t l = 0; l < n; ++l) {
+      linear[l] = dtf / p.mass[k + l];
+      const double rad = 0.5 * p.diameter[k + l];
+      angular[l] = dtfrotate / (rad * rad * p.mass[k + l]);
+    }
+  }
+};
+
 // Velocity Verlet as LAMMPS nve/sphere: half kick of v, drift of x, half kick of w.
 template <bool kFrozen>
 void integrate_first_half(ParticleStore& p, double dt, size_t n_owned) {
   const double dtf = 0.5 * dt;
   const double dtfrotate = dtf / 0.4;
   parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
-    for (size_t k = r.begin(); k < r.end(); ++k) {
-      if constexpr (kFrozen) {
-        if (p.frozen[k]) continue;
+    KickFactors f;
+    for (size_t b = r.begin(); b < r.end(); b += KickFactors::kBlock) {
+      const size_t n = std::min(KickFactors::kBlock, r.end() - b);
+      f.fill(p, b, n, dtf, dtfrotate);
+      for (size_t l = 0; l < n; ++l) {
+        const size_t k = b + l;
+        if constexpr (kFrozen) {
+          if (p.frozen[k]) continue;
+        }
+        p.velocity[k] += f.linear[l] * p.force[k];
+        p.position[k] += dt * p.velocity[k];
+        p.angular_velocity[k] += f.angular[l] * p.torque[k];
       }
-      const double dtfm = dtf / p.mass[k];
-      p.velocity[k] += dtfm * p.force[k];
-      p.position[k] += dt * p.velocity[k];
-      const double rad = 0.5 * p.diameter[k];
-      const double dtirotate = dtfrotate / (rad * rad * p.mass[k]);
-      p.angular_velocity[k] += dtirotate * p.torque[k];
     }
   });
 }
@@ -345,15 +363,17 @@ StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* b
   return reduce_parts(
       tbb::blocked_range<size_t>(0, n_owned, kGrain), StepTotals{},
       [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
+        KickFactors f;
         for (size_t k = r.begin(); k < r.end(); ++k) {
+          const size_t l = (k - r.begin()) % KickFactors::kBlock;
+          if (l == 0) f.fill(p, k, std::min(KickFactors::kBlock, r.end() - k), dtf, dtfrotate);
           if constexpr (kFrozen) {
             if (p.frozen[k]) continue;
           }
-          const double dtfm = dtf / p.mass[k];
+          const double dtfm = f.linear[l];
           p.velocity[k] += dtfm * p.force[k];
           const double rad = 0.5 * p.diameter[k];
-          const double dtirotate = dtfrotate / (rad * rad * p.mass[k]);
-          p.angular_velocity[k] += dtirotate * p.torque[k];
+          p.angular_velocity[k] += f.angular[l] * p.torque[k];
           const Vec3& x = p.position[k];
           const double sum = x.x + x.y + x.z + p.velocity[k].x + p.velocity[k].y + p.velocity[k].z +
                              p.angular_velocity[k].x + p.angular_velocity[k].y + p.angular_velocity[k].z;

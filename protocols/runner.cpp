@@ -25,6 +25,8 @@
 #include "protocols/json_reader.hpp"
 #include "protocols/rough_base.hpp"
 #include "protocols/phase.hpp"
+#include "protocols/resume.hpp"
+#include "protocols/run_log.hpp"
 #include "protocols/trajectory.hpp"
 
 namespace granpack {
@@ -54,7 +56,8 @@ class Runner {
         sim_(scene_of(c, o), ParticleStore{}, o.domain),
         root_(!o.domain || o.domain->rank() == 0),
         store_((fs::path(o.out_dir) / "checkpoints").string(), static_cast<int>(c.checkpoint_keep)),
-        trajectory_(o.out_dir, c.trajectory_every) {
+        trajectory_(o.out_dir, c.trajectory_every),
+        log_((fs::path(o.out_dir) / "log.jsonl").string()) {
     if (sim_.parallel()) o_.progress_line = false;  // its figures would need collectives at random times
   }
 
@@ -72,7 +75,7 @@ class Runner {
       std::optional<Checkpoint> ck;
       on_root([&] {
         ck = store_.load_newest_valid([&](const std::string& m) { note(m); },
-                                      [&](const Checkpoint& c) { check_resumable(c); });
+                                      [&](const Checkpoint& c) { check_resumable(c, c_); });
       });
       const bool found = o_.domain ? o_.domain->broadcast(ck.has_value()) : ck.has_value();
       if (found) {
@@ -84,20 +87,20 @@ class Runner {
                            ": its checkpoints belong to a different campaign (or one with other "
                            "settings); resume with the campaign that wrote them");
         if (!root_) ck.emplace();
-        if (o_.domain && o_.domain->parallel()) share_checkpoint(*ck);
+        if (o_.domain && o_.domain->parallel()) share_checkpoint(*ck, *o_.domain);
         sim_.restore(std::move(ck->state));
         first_phase = static_cast<size_t>(ck->meta.phase_index);
         phase_progress = json::parse(ck->meta.phase_progress);
-        const json runner = json::parse(ck->meta.runner_state);
-        summary_phases_ = runner.at("phases");
-        wall_before_ = runner.at("wall_seconds");
-        particle_steps_before_ = runner.at("particle_steps");
-        timed_out_ = runner.at("relax_timed_out");
-        restored_entry_ = runner.at("current");
+        const RunnerState books = RunnerState::parse(ck->meta.runner_state);
+        summary_phases_ = books.phases;
+        wall_before_ = books.wall_seconds;
+        particle_steps_before_ = books.particle_steps;
+        timed_out_ = books.relax_timed_out;
+        restored_entry_ = books.current;
         resumed_mid_phase = true;
         resumed_from_ = sim_.step_count();
         on_root([&] {
-          trim_log(sim_.step_count());
+          log_.trim_after(sim_.step_count());
           trajectory_.resume_at(sim_.step_count());
         });
         note("resumed from the checkpoint at step " + std::to_string(sim_.step_count()) + " (phase " +
@@ -107,8 +110,7 @@ class Runner {
       }
     }
     if (!resumed_mid_phase) {
-      std::error_code ec;
-      if (root_) fs::remove(fs::path(o_.out_dir) / "log.jsonl", ec);  // rank 0 alone owns the files
+      if (root_) log_.start_fresh();  // rank 0 alone owns the files
       on_root([&] { trajectory_.start_fresh(); });
       if (c_.container && c_.container->rough) {
         sim_.insert(settle_rough_layer(c_));
@@ -118,8 +120,7 @@ class Runner {
     }
     on_root([&] {
       write_file_atomically((fs::path(o_.out_dir) / "campaign.json").string(), campaign_text);
-      log_.open(fs::path(o_.out_dir) / "log.jsonl", std::ios::app);
-      if (!log_) throw RunError(with_system_reason(o_.out_dir + "/log.jsonl: cannot write"));
+      log_.open();
     });
     // A summary that says "running" from the start: a run killed before its first phase
     // ends leaves that, never the summary of an earlier run in the same folder.
@@ -167,33 +168,6 @@ class Runner {
     throw InputError(o_.out_dir + " holds the outputs of another run (" + name +
                      ", or one with other settings); give this run another --out (or output.dir), or remove "
                      "that folder first");
-  }
-
-  // Throws, with the reason, when a checkpoint that verified cannot be continued from:
-  // its phase index, its phase's progress or the runner's state do not fit this campaign.
-  // The store then falls back to an older one instead of the run failing.
-  void check_resumable(const Checkpoint& c) {
-    const auto& m = c.meta;
-    if (m.phase_index < 0 || static_cast<size_t>(m.phase_index) >= c_.phases.size())
-      throw std::runtime_error("its phase index " + std::to_string(m.phase_index) + " is not one of the campaign's " +
-                               std::to_string(c_.phases.size()) + " phases");
-    const json runner = json::parse(m.runner_state);  // throws when damaged
-    auto need = [&](const json& j, const char* key, bool (json::*is)() const noexcept) -> const json& {
-      if (!j.is_object() || !j.contains(key) || !(j[key].*is)())
-        throw std::runtime_error(std::string("its runner state lacks a valid `") + key + "`");
-      return j[key];
-    };
-    need(runner, "phases", &json::is_array);
-    need(runner, "wall_seconds", &json::is_number);
-    need(runner, "particle_steps", &json::is_number);
-    need(runner, "relax_timed_out", &json::is_boolean);
-    if (!runner.contains("current")) throw std::runtime_error("its runner state lacks `current`");
-    const json& entry = runner["current"];
-    if (!entry.is_null())
-      for (const char* key : {"start_step", "wall_at_start", "max_overlap", "particle_steps"})
-        need(entry, key, &json::is_number);
-    // The phase checks its own progress; the one resumed from restores it.
-    c_.phases[static_cast<size_t>(m.phase_index)]->check_progress(json::parse(m.phase_progress));
   }
 
   // Rank 0's file work, its outcome agreed by every rank (a failure stops them all).
@@ -330,38 +304,6 @@ class Runner {
     return new_phase_entry(index, ph);
   }
 
-  // Rank 0's checkpoint meta and state scalars on every rank (the particles stay on rank
-  // 0; the first step's rebuild distributes them).
-  void share_checkpoint(Checkpoint& ck) const {
-    auto& m = ck.meta;
-    auto& st = ck.state;
-    std::string scalars;
-    if (root_)
-      scalars = json{{"step", st.step},
-                     {"drag", st.drag},
-                     {"max_overlap", st.max_overlap},
-                     {"set_up", st.set_up},
-                     {"kinetic_start", st.energy.kinetic_start},
-                     {"elastic_start", st.energy.elastic_start},
-                     {"started", st.energy.started},
-                     {"frozen", st.particles.has_frozen()},
-                     {"phase_index", m.phase_index}}
-                    .dump(-1, ' ', false, json::error_handler_t::strict);
-    for (std::string* t : {&scalars, &m.phase_progress, &m.runner_state, &m.campaign}) o_.domain->broadcast(*t);
-    if (root_) return;
-    const json j = json::parse(scalars);
-    st.step = j["step"];
-    st.drag = j["drag"];
-    st.max_overlap = j["max_overlap"];
-    st.set_up = j["set_up"];
-    st.energy.kinetic_start = j["kinetic_start"];
-    st.energy.elastic_start = j["elastic_start"];
-    st.energy.started = j["started"];
-    if (j["frozen"].get<bool>()) st.particles.enable_frozen();
-    m.step = st.step;
-    m.phase_index = j["phase_index"];
-  }
-
   // Collective under MPI: every rank takes part in the gather; rank 0 writes.
   void checkpoint(const Phase& ph, const json& entry) {
     auto c = std::make_shared<Checkpoint>();
@@ -373,12 +315,8 @@ class Runner {
     c->meta.step = sim_.step_count();
     c->meta.phase_index = static_cast<int64_t>(phase_index_);
     c->meta.phase_progress = ph.save().dump();
-    json runner = {{"phases", summary_phases_},
-                   {"wall_seconds", wall_seconds()},
-                   {"particle_steps", particle_steps_before_},
-                   {"relax_timed_out", timed_out_},
-                   {"current", entry}};
-    c->meta.runner_state = runner.dump();
+    c->meta.runner_state =
+        RunnerState{summary_phases_, wall_seconds(), particle_steps_before_, timed_out_, entry}.dump();
     c->meta.campaign = c_.filled.dump();
     store_.submit(std::move(c));
     stop_on_checkpoint_errors();
@@ -443,27 +381,7 @@ class Runner {
       line["imbalance"] = sim_.domain()->imbalance();
       line["imbalance_particles"] = sim_.domain()->particle_imbalance();
     }
-    errno = 0;
-    log_ << line.dump() << "\n";
-    log_.flush();
-    if (!log_) throw RunError(with_system_reason(o_.out_dir + "/log.jsonl: cannot write"));
-  }
-
-  // Drops log lines written after the checkpoint a resumed run continues from.
-  void trim_log(int64_t step) {
-    const fs::path path = fs::path(o_.out_dir) / "log.jsonl";
-    std::ifstream in(path);
-    if (!in) return;
-    std::string kept, line;
-    while (std::getline(in, line)) {
-      try {
-        if (json::parse(line).at("step").get<int64_t>() <= step) kept += line + "\n";
-      } catch (...) {
-        // a torn last line from the interruption
-      }
-    }
-    in.close();
-    write_file_atomically(path.string(), kept);
+    log_.write(line);
   }
 
   void progress_line(const Phase& ph, const PhaseContext& ctx, int64_t start_step) {
@@ -606,7 +524,7 @@ class Runner {
   int64_t particles_now_ = 0;
   CheckpointStore store_;
   TrajectoryWriter trajectory_;
-  std::ofstream log_;
+  RunLog log_;
   Clock::time_point start_;
   std::optional<int64_t> resumed_from_;  // the step of the checkpoint this run resumed from
   double wall_before_ = 0;

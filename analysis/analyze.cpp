@@ -615,7 +615,42 @@ json fit_entry(const std::vector<std::pair<std::string, Estimate>>& params, doub
   return j;
 }
 
-json fits_json(const StressFits& f, const Scene& sc) {
+// Which fits can be trusted ("" where one can, else why not) and where the stress
+// saturates, decided once from the fits: the report and the mobilization's regions read
+// the same verdicts.
+struct FitVerdicts {
+  std::string janssen, modified_janssen, vanel_clement;
+  std::optional<double> saturation_depth;        // where the fitted curve reaches 95 % of its asymptote
+  std::optional<double> depth_independent_from;  // 90 %: where P(zeta) is measured
+  std::string saturation_from;                   // the fit that places them
+};
+
+FitVerdicts judge_fits(const StressFits& f) {
+  FitVerdicts v;
+  if (!f.fitted) {
+    v.janssen = v.modified_janssen = v.vanel_clement = f.note;
+    return v;
+  }
+  // Janssen's length is the asymptote itself, and so is the modified form's lbar: only a
+  // depth-independent bottom measures them.
+  v.janssen = f.saturated ? distrust(f, true, {f.janssen.l, f.sat.error / f.rho_g}) : f.note;
+  v.modified_janssen = f.saturated ? distrust(f, f.modified.converged, f.modified.l) : f.note;
+  v.vanel_clement = distrust(f, f.vanel.converged, f.vanel.l, f.vanel.a.value);
+  // The Vanel-Clement form needs no asymptote from the data, so it is used first.
+  if (v.vanel_clement.empty()) {
+    const double a = f.vanel.a.value, l = f.vanel.l.value;
+    // rho g l exp(-(h - a)/l) = (1 - q) rho g (a + l)
+    auto depth = [&](double q) { return a + l * std::max(0.0, std::log(l / ((1.0 - q) * (a + l)))); };
+    v.saturation_depth = depth(0.95), v.depth_independent_from = depth(0.90), v.saturation_from = "vanel_clement";
+  } else if (v.modified_janssen.empty()) {
+    v.saturation_depth = f.modified.l.value * std::log(20.0);
+    v.depth_independent_from = f.modified.l.value * std::log(10.0);
+    v.saturation_from = "modified_janssen";
+  }
+  return v;
+}
+
+json fits_json(const StressFits& f, const FitVerdicts& verdicts, const Scene& sc) {
   json fits;
   fits["base_region_height"] = f.base_region;
   fits["base_region_from"] = f.base_region_from_data ? "profile" : "bottom_exclusion";
@@ -639,35 +674,17 @@ json fits_json(const StressFits& f, const Scene& sc) {
   fits["saturated"] = f.saturated;
   if (!f.note.empty()) fits["note"] = f.note;
   // Janssen: l = lbar, from the asymptote, whose error it carries.
-  {
-    // Its length is the asymptote itself: only a depth-independent bottom measures it.
-    const Estimate l{f.janssen.l, f.sat.error / f.rho_g};
-    fits["janssen"] = fit_entry({{"l", l}}, f.janssen.chi2, f.saturated ? distrust(f, true, l) : f.note, sc);
-  }
-  {
-    // lbar is the asymptote: as for Janssen, only a depth-independent bottom sets it.
-    const auto& m = f.modified;
-    fits["modified_janssen"] = fit_entry({{"l", m.l}, {"lbar", {m.lbar, f.sat.error / f.rho_g}}}, m.chi2,
-                                         f.saturated ? distrust(f, m.converged, m.l) : f.note, sc);
-  }
-  {
-    const auto& v = f.vanel;
-    fits["vanel_clement"] = fit_entry({{"l", v.l}, {"a", v.a}}, v.chi2, distrust(f, v.converged, v.l, v.a.value), sc);
-    fits["vanel_clement"]["a_at_bound"] = v.a_at_bound;
-  }
-  // Where the stress saturates: the depth at which the fitted curve reaches 95 % of its
-  // asymptote (the depth-independent region, where P(zeta) is measured, from 90 %). The
-  // Vanel-Clement form needs no asymptote from the data, so it is used first.
-  std::optional<double> h95, h90;
-  std::string from;
-  if (fits["vanel_clement"]["trusted"].get<bool>()) {
-    const double a = f.vanel.a.value, l = f.vanel.l.value;
-    // rho g l exp(-(h - a)/l) = (1 - q) rho g (a + l)
-    auto depth = [&](double q) { return a + l * std::max(0.0, std::log(l / ((1.0 - q) * (a + l)))); };
-    h95 = depth(0.95), h90 = depth(0.90), from = "vanel_clement";
-  } else if (fits["modified_janssen"]["trusted"].get<bool>()) {
-    h95 = f.modified.l.value * std::log(20.0), h90 = f.modified.l.value * std::log(10.0), from = "modified_janssen";
-  }
+  fits["janssen"] = fit_entry({{"l", {f.janssen.l, f.sat.error / f.rho_g}}}, f.janssen.chi2, verdicts.janssen, sc);
+  const auto& m = f.modified;
+  fits["modified_janssen"] =
+      fit_entry({{"l", m.l}, {"lbar", {m.lbar, f.sat.error / f.rho_g}}}, m.chi2, verdicts.modified_janssen, sc);
+  const auto& v = f.vanel;
+  fits["vanel_clement"] = fit_entry({{"l", v.l}, {"a", v.a}}, v.chi2, verdicts.vanel_clement, sc);
+  fits["vanel_clement"]["a_at_bound"] = v.a_at_bound;
+  // Where the stress saturates: 95 % of the fitted curve's asymptote (the depth-independent
+  // region, where P(zeta) is measured, from 90 %).
+  const std::optional<double> h95 = verdicts.saturation_depth, h90 = verdicts.depth_independent_from;
+  const std::string& from = verdicts.saturation_from;
   fits["saturation_depth"] = number_or_null(h95);
   fits["saturation_depth_over_R"] = h95 ? json(*h95 / sc.R) : json(nullptr);
   fits["saturation_from"] = h95 ? json(from) : json(nullptr);
@@ -687,16 +704,16 @@ struct ZetaRegions {
   std::string saturated_reason, hydrostatic_reason;
 };
 
-ZetaRegions zeta_regions(const StressFits& f, const json& fits, const Scene& sc, const Options& opt) {
+ZetaRegions zeta_regions(const StressFits& f, const FitVerdicts& verdicts, const Scene& sc, const Options& opt) {
   ZetaRegions z;
   z.base_top = sc.base + f.base_region;
-  if (fits.contains("depth_independent_from") && fits["depth_independent_from"].is_number())
-    z.saturated_min = fits["depth_independent_from"].get<double>();
+  const std::optional<double>& from = verdicts.depth_independent_from;
+  if (from && std::isfinite(*from))
+    z.saturated_min = *from;
   else
     z.saturated_reason = "no trusted fit to say where the stress is depth-independent";
-  const auto& vc = fits["vanel_clement"];
-  if (vc.value("trusted", false) && vc["a"].is_number()) {
-    const double a = vc["a"].get<double>();
+  if (verdicts.vanel_clement.empty() && std::isfinite(f.vanel.a.value)) {
+    const double a = f.vanel.a.value;
     if (a > opt.loose_surface) {
       z.hydrostatic_min = opt.loose_surface;
       z.hydrostatic_max = a;
@@ -894,8 +911,9 @@ json analyze(const std::vector<Snapshot>& snaps, const Options& opt) {
   const StressProfile sp = stress_profile(snaps, opt.slab, sc.base);
   // The stress is a whole-section average: its density is the whole section's.
   const StressFits fits = fit_stress(sp, sc, pack.height, phi_section * sc.density * sc.g, opt);
-  const json fits_report = fits_json(fits, sc);
-  const ZetaRegions regions = zeta_regions(fits, fits_report, sc, opt);
+  const FitVerdicts verdicts = judge_fits(fits);
+  const json fits_report = fits_json(fits, verdicts, sc);
+  const ZetaRegions regions = zeta_regions(fits, verdicts, sc, opt);
 
   json r;
   r["snapshots"] = snaps.size();

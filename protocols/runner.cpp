@@ -20,13 +20,13 @@
 #include "core/fsync.hpp"
 #include "core/random.hpp"
 #include "core/snapshot.hpp"
-#include "granpack/version.hpp"
 #include "protocols/insertion.hpp"
 #include "protocols/json_reader.hpp"
 #include "protocols/rough_base.hpp"
 #include "protocols/phase.hpp"
 #include "protocols/resume.hpp"
 #include "protocols/run_log.hpp"
+#include "protocols/run_summary.hpp"
 #include "protocols/trajectory.hpp"
 
 namespace granpack {
@@ -440,8 +440,7 @@ class Runner {
     const json over_ranks = collective && sim_.parallel() ? stage_seconds_over_ranks() : json();
     // Not through on_root: the run is stopping with this error already, whatever the disk says.
     if (root_)
-      write_small_file_even_when_full((fs::path(o_.out_dir) / "summary.json").string(),
-                                      summary_text(false, over_ranks));
+      write_small_file_even_when_full((fs::path(o_.out_dir) / "summary.json").string(), summary_now(false, over_ranks));
   }
 
   void write_summary(bool final) {
@@ -478,43 +477,28 @@ class Runner {
 
   void write_summary_file(bool final, const json& stage_seconds_over_ranks) {
     write_file_atomically((fs::path(o_.out_dir) / "summary.json").string(),
-                          summary_text(final, stage_seconds_over_ranks));
+                          summary_now(final, stage_seconds_over_ranks));
   }
 
-  std::string summary_text(bool final, const json& stage_seconds_over_ranks) {
-    double total_steps = 0, max_overlap = 0;
-    for (const auto& p : summary_phases_) {
-      total_steps += p["steps"].get<double>();
-      max_overlap = std::max(max_overlap, p["max_overlap"].get<double>());
-    }
-    const double wall = wall_seconds();
-    json s = {{"campaign", c_.name},
-              {"version", kVersionString},
-              {"status", final ? (timed_out_ ? "relax_time_limit" : "completed") : status_},
-              {"phases", summary_phases_},
-              {"totals",
-               {{"steps", total_steps},
-                {"time", sim_.time()},
-                {"wall_seconds", wall},
-                {"particles", particles_now_},
-                {"ranks", o_.domain ? o_.domain->size() : 1},
-                {"particle_steps_per_second", wall > 0 ? particle_steps_before_ / wall : 0.0},
-                {"max_overlap_over_d", max_overlap},
-                {"state_bytes", sim_.state_bytes()},
-                {"neighbor_rebuilds", sim_.neighbor_rebuilds()},
-                {"peak_rss_bytes", peak_rss_bytes()},
-                {"stages", sim_.stage_names()},
-                {"stage_seconds", stage_seconds_json()},
-                {"threads", o_.threads}}},
-              {"notes", notes_}};
-    if (!stage_seconds_over_ranks.is_null()) s["totals"]["stage_seconds_over_ranks"] = stage_seconds_over_ranks;
-    return s.dump(2) + "\n";
-  }
-
-  json stage_seconds_json() const {
-    json j = json::object();
-    for (const auto& [name, sec] : sim_.stage_seconds()) j[name] = sec;
-    return j;
+  std::string summary_now(bool final, const json& stage_seconds_over_ranks) {
+    RunFigures f;
+    f.campaign = c_.name;
+    f.status = final ? (timed_out_ ? "relax_time_limit" : "completed") : status_;
+    f.phases = summary_phases_;
+    f.notes = notes_;
+    f.time = sim_.time();
+    f.wall_seconds = wall_seconds();
+    f.particle_steps = particle_steps_before_;
+    f.particles = particles_now_;
+    f.ranks = o_.domain ? o_.domain->size() : 1;
+    f.threads = o_.threads;
+    f.state_bytes = sim_.state_bytes();
+    f.neighbor_rebuilds = sim_.neighbor_rebuilds();
+    f.peak_rss_bytes = peak_rss_bytes();
+    f.stages = sim_.stage_names();
+    f.stage_seconds = sim_.stage_seconds();
+    f.stage_seconds_over_ranks = stage_seconds_over_ranks;
+    return summary_text(f);
   }
 
   const CampaignConfig& c_;

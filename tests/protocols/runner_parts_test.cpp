@@ -1,4 +1,4 @@
-// The runner's parts that stand alone: the run log (lines kept across a resume, a torn
+// The runner's parts that stand alone: the summary's totals, the run log (lines kept across a resume, a torn
 // line dropped, a refused write reported), the runner's books at a checkpoint (written
 // and read back, refused with the key that is wrong), and whether a checkpoint fits the
 // campaign it is resumed with. The whole runner: tests/apps/resume_test.cpp.
@@ -12,6 +12,7 @@
 #include "core/errors.hpp"
 #include "protocols/resume.hpp"
 #include "protocols/run_log.hpp"
+#include "protocols/run_summary.hpp"
 
 namespace granpack {
 namespace {
@@ -126,6 +127,47 @@ TEST(CheckResumable, RefusesAPhaseIndexOrAProgressThatIsNotTheCampaigns) {
   ck.meta.runner_state = RunnerState{}.dump();
   ck.meta.phase_progress = "{\"unexpected\": true}";
   EXPECT_THROW(check_resumable(ck, c), std::exception);
+}
+
+TEST(RunSummary, TotalsThePhasesAndCarriesTheFiguresItIsGiven) {
+  RunFigures f;
+  f.campaign = "sum";
+  f.status = "running";
+  f.phases = json::array({json{{"type", "pour"}, {"steps", 10}, {"max_overlap", 0.001}},
+                          json{{"type", "relax"}, {"steps", 20}, {"max_overlap", 0.003}}});
+  f.notes = {"resumed from the checkpoint at step 10"};
+  f.time = 0.003;
+  f.wall_seconds = 2.0;
+  f.particle_steps = 3000.0;
+  f.particles = 100;
+  f.ranks = 2;
+  f.threads = 1;
+  f.stages = {"initial_integrate", "pair_forces"};
+  f.stage_seconds = {{"initial_integrate", 0.25}, {"pair_forces", 1.5}};
+  const std::string text = summary_text(f);
+  ASSERT_FALSE(text.empty());
+  EXPECT_EQ(text.back(), '\n');
+  const json s = json::parse(text);
+  EXPECT_EQ(s["campaign"], "sum");
+  EXPECT_EQ(s["status"], "running");
+  EXPECT_TRUE(s["version"].is_string() && !s["version"].get<std::string>().empty());
+  EXPECT_EQ(s["phases"], f.phases);
+  EXPECT_EQ(s["notes"][0], f.notes[0]);
+  const json& t = s["totals"];
+  EXPECT_EQ(t["steps"].get<double>(), 30.0);
+  EXPECT_EQ(t["max_overlap_over_d"].get<double>(), 0.003);
+  EXPECT_EQ(t["particle_steps_per_second"].get<double>(), 1500.0);
+  EXPECT_EQ(t["particles"], 100);
+  EXPECT_EQ(t["ranks"], 2);
+  EXPECT_EQ(t["stage_seconds"]["pair_forces"].get<double>(), 1.5);
+  EXPECT_EQ(t["stages"].size(), 2u);
+  EXPECT_FALSE(t.contains("stage_seconds_over_ranks"));  // one rank
+
+  f.wall_seconds = 0.0;  // written at the very start
+  f.stage_seconds_over_ranks = json{{"pair_forces", {{"min", 1.0}, {"mean", 1.5}, {"max", 2.0}}}};
+  const json again = json::parse(summary_text(f));
+  EXPECT_EQ(again["totals"]["particle_steps_per_second"].get<double>(), 0.0);
+  EXPECT_EQ(again["totals"]["stage_seconds_over_ranks"]["pair_forces"]["max"].get<double>(), 2.0);
 }
 
 }  // namespace

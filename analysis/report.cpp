@@ -118,9 +118,13 @@ void write_report(const json& report, const std::vector<Snapshot>&, const std::s
       if (std::isfinite(lv))
         curves += ", '' u 1:6 w l lw 2 dt 2 t 'Vanel-Clement, a = " + pm(av, f["vanel_clement"]["a_error"]) +
                   " d, l = " + pm(lv, f["vanel_clement"]["l_error"]) + " d'";
-      if (!f.value("saturated", false))
-        gp +=
-            "set label 1 'not saturated: no depth-independent region, no fit' at graph 0.35, graph 0.1 tc rgb 'red'\n";
+      // Not saturated: the Janssen forms, which need the asymptote, are not drawn; a trusted
+      // Vanel-Clement curve (it needs none) still is, and the label must not deny it.
+      if (!f.value("saturated", false)) {
+        const std::string what = std::isfinite(lv) ? "deepest slabs still rising: Janssen forms not fitted"
+                                                   : "not saturated: no depth-independent region, no fit";
+        gp += "set label 1 '" + what + "' at graph 0.35, graph 0.1 tc rgb 'red'\n";
+      }
       gp += curves + "\nunset label 1\n";
     } else {
       // No fit at all (a pack too shallow for one): the report's reason on the figure.

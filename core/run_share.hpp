@@ -5,6 +5,7 @@
 // overlapped with the pairs that need no ghost, the step's totals agreed in one
 // reduction). Simulation calls it wherever the two differ, so that its own code has no
 // branch on the number of ranks.
+#include <algorithm>
 #include <memory>
 #include <optional>
 #include <vector>

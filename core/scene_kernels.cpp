@@ -10,12 +10,12 @@ namespace {
 using PairFn = std::function<double(std::optional<Rows> rows)>;
 
 template <class Law, bool kFriction>
-PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, const bool& update, bool frozen) {
+PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, bool update, bool frozen) {
   if (frozen)
-    return [&p, &pl, law, dt, &update](std::optional<Rows> rows) {
+    return [&p, &pl, law, dt, update](std::optional<Rows> rows) {
       return evaluate_pairs<Law, kFriction, true>(p, pl, law, dt, update, rows);
     };
-  return [&p, &pl, law, dt, &update](std::optional<Rows> rows) {
+  return [&p, &pl, law, dt, update](std::optional<Rows> rows) {
     // A frictional scene's pairs take the vector kernel where the build has one; it
     // reproduces the scalar kernel's results to the bit.
     if constexpr (kSimdPairs && kFriction) {
@@ -27,14 +27,14 @@ PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, const bool
 
 template <class Law, bool kFriction>
 std::function<double()> wall_stage(ParticleStore& p, WallContacts& w, Law law, Container box, double dt,
-                                   const bool& update, bool frozen, const size_t& n) {
+                                   bool update, bool frozen, const size_t& n) {
   // One instantiation per kind of container; which one runs is decided once per step.
   if (frozen)
-    return [&p, &w, law, box, dt, &update, &n] {
+    return [&p, &w, law, box, dt, update, &n] {
       return box.visit_walls(
           [&](const auto& walls) { return evaluate_walls<Law, kFriction, true>(p, w, law, walls, dt, update, n); });
     };
-  return [&p, &w, law, box, dt, &update, &n] {
+  return [&p, &w, law, box, dt, update, &n] {
     return box.visit_walls([&](const auto& walls) {
       // The law in vector lanes where the build has them; the same bits as the scalar kernel.
       if constexpr (kSimdPairs && kFriction) return evaluate_walls_simd(p, w, law, walls, dt, update, n);
@@ -45,7 +45,7 @@ std::function<double()> wall_stage(ParticleStore& p, WallContacts& w, Law law, C
 
 template <class Factor>
 void make_contact_stages(const ContactParams& c, bool friction, ParticleStore& p, PairList& pl, WallContacts& w,
-                         const std::optional<Container>& box, double dt, const bool& update, bool frozen,
+                         const std::optional<Container>& box, double dt, bool update, bool frozen,
                          const size_t& n_owned, PairFn& pairs, std::function<double()>& walls) {
   if (friction) {
     using Law = SpringDashpot<Factor, true>;
@@ -70,7 +70,7 @@ SceneKernels select_kernels(const SceneConfig& scene, KernelData d) {
   PairList& pl = d.pairs;
   WallContacts& w = d.walls;
   const size_t& n = d.n_owned;
-  const bool& update = d.update_history;
+  bool update = d.update_history;
   const bool frozen = p.has_frozen();
   const bool friction = scene.contact.has_friction();
   const bool walls = scene.container.has_value();
@@ -95,7 +95,7 @@ SceneKernels select_kernels(const SceneConfig& scene, KernelData d) {
     const auto& c = scene.contact;
     const RollingResistance law(c.rolling_stiffness, c.rolling_damping, c.rolling_friction);
     const std::optional<Container> box = scene.container;
-    k.rolling = [&p, &pl, &w, &n, &update, law, box, dt] {
+    k.rolling = [&p, &pl, &w, &n, update, law, box, dt] {
       evaluate_rolling_pairs(p, pl, law, dt, update);
       if (!box) {
         add_rolling_torques<WallSet<>>(p, pl, w, nullptr, law, dt, update, n);

@@ -14,14 +14,14 @@
 namespace granpack {
 
 // What the kernels read and write: one rank's particles (the owned ones [0, n_owned)),
-// its pair list and wall contacts, and whether this evaluation advances the springs (a
-// setup's evaluation leaves them). Referenced, not copied: they must outlive the kernels.
+// its pair list and wall contacts (referenced, not copied: they must outlive the kernels),
+// and whether the kernels advance the springs (a setup's force evaluation leaves them).
 struct KernelData {
   ParticleStore& particles;
   PairList& pairs;
   WallContacts& walls;
   const size_t& n_owned;
-  const bool& update_history;
+  bool update_history;
 };
 
 struct SceneKernels {

@@ -256,7 +256,7 @@ void Simulation::set_drag(double b) {
   build_graph();
 }
 
-void Simulation::add_force_stages(StepGraph& g, const SceneKernels& k) {
+void Simulation::add_force_stages(StepGraph& g, const SceneKernels& k, StepProducts& out) {
   g.add({"neighbors", {}, {"positions"}, {"pair_list"}, [this] {
            // A rebuild reorders the particles: wall results start afresh (the wall history
            // moved with the particles; touching contacts are recomputed now).
@@ -266,11 +266,11 @@ void Simulation::add_force_stages(StepGraph& g, const SceneKernels& k) {
   share_->add_contact_stages(g, k, config_.container.has_value(), overlaps_, data());
 
   const bool body = static_cast<bool>(k.body_forces);
-  std::vector<std::string> gather_out{"contact_forces"};
+  std::vector<std::string> gather_out{"contact_forces", "deepest_overlap"};
   if (!body) gather_out.push_back("forces");
-  g.add({"gather", {"pair_contacts"}, {"wall_contacts"}, gather_out, [this, gather = k.gather] {
+  g.add({"gather", {"pair_contacts"}, {"wall_contacts"}, gather_out, [this, &out, gather = k.gather] {
            gather();
-           max_overlap_ = overlaps_.deepest();
+           out.deepest_overlap = overlaps_.deepest();
          }});
   // After the gather (it adds to the torques the gather wrote); beside the body forces,
   // which write the forces only.
@@ -291,15 +291,19 @@ void Simulation::build_graph() {
     for (auto& st : graph_->stage_seconds()) retired_stage_seconds_.push_back(st);
   graph_ = std::make_unique<StepGraph>();
   force_graph_ = std::make_unique<StepGraph>();
-  const SceneKernels k = select_kernels(config_, {particles_, pairs_, walls_, n_owned_, update_shear_});
+  const SceneKernels k = select_kernels(config_, {particles_, pairs_, walls_, n_owned_, true});
   graph_->add({"initial_integrate", {}, {}, {"positions"}, k.first_half});
-  add_force_stages(*graph_, k);
-  graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities"}, [this, half = k.second_half] {
-                 totals_ = half(predicted_build_, rebuild_limit2(), kinetic_each_step_);
+  add_force_stages(*graph_, k, products_);
+  graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities", "step_totals"},
+               [this, half = k.second_half] {
+                 products_.totals = half(predicted_build_, rebuild_limit2(), kinetic_each_step_);
                }});
   graph_->compile();
 
-  add_force_stages(*force_graph_, k);
+  // The setup's forces leave the springs where they are: the same stages, kernels that
+  // do not advance the history.
+  const SceneKernels hold = select_kernels(config_, {particles_, pairs_, walls_, n_owned_, false});
+  add_force_stages(*force_graph_, hold, products_);
   force_graph_->compile();
 }
 
@@ -321,16 +325,14 @@ ThreadTeam* Simulation::step_team() {
 }
 
 void Simulation::setup() {
-  update_shear_ = false;
   if (ThreadTeam* team = step_team()) {
     TeamScope scope(team);
     force_graph_->run_in_order();
   } else {
     force_graph_->run();
   }
-  update_shear_ = true;
   set_up_ = true;
-  max_overlap_ = share_->max(max_overlap_);
+  max_overlap_ = share_->max(products_.deepest_overlap);
   check_sound(true);  // nothing moved; only the (agreed) overlap can fail
   const StepTotals t = step_power(particles_, config_.gravity, config_.drag, n_owned_);
   if (!energy_.started) {
@@ -362,18 +364,20 @@ void Simulation::step(int64_t n) {
       graph_->run();
     }
     ++step_;
-    share_->agree_step(totals_, max_overlap_);
+    StepTotals& totals = products_.totals;
+    share_->agree_step(totals, products_.deepest_overlap);
+    max_overlap_ = products_.deepest_overlap;
     // The kinetic energy of this step, for whoever asks before the next (relax, the log).
     if (kinetic_each_step_)
-      kinetic_ = {step_, totals_.kinetic, totals_.mobile};
+      kinetic_ = {step_, totals.kinetic, totals.mobile};
     else
       kinetic_.step = -1;  // summed on demand
-    check_sound(totals_.ok);
-    energy_.work += half_dt * (energy_.last_power + totals_.power);
-    energy_.work_gravity += half_dt * (energy_.last_gravity + totals_.gravity_power);
-    energy_.work_drag += half_dt * (energy_.last_drag + totals_.drag_power);
-    energy_.last_power = totals_.power, energy_.last_gravity = totals_.gravity_power;
-    energy_.last_drag = totals_.drag_power;
+    check_sound(totals.ok);
+    energy_.work += half_dt * (energy_.last_power + totals.power);
+    energy_.work_gravity += half_dt * (energy_.last_gravity + totals.gravity_power);
+    energy_.work_drag += half_dt * (energy_.last_drag + totals.drag_power);
+    energy_.last_power = totals.power, energy_.last_gravity = totals.gravity_power;
+    energy_.last_drag = totals.drag_power;
   }
 }
 

@@ -159,8 +159,15 @@ class Simulation {
   size_t state_bytes() const { return particles_.bytes() + pairs_.bytes(); }
 
  private:
+  // What the stages hand to the step loop, declared to the graph as their products
+  // "step_totals" (the second half-kick) and "deepest_overlap" (the gather): written by
+  // those stages, read by step() and setup() once the graph has run.
+  struct StepProducts {
+    StepTotals totals;
+    double deepest_overlap = 0.0;
+  };
   void build_graph();
-  void add_force_stages(StepGraph& g, const SceneKernels& kernels);
+  void add_force_stages(StepGraph& g, const SceneKernels& kernels, StepProducts& out);
   void check_sound(bool finite_and_inside) const;
 
   SceneConfig config_;
@@ -175,9 +182,8 @@ class Simulation {
   ThreadTeam* step_team();
   SpringEnergy springs_;
   HistoryMask history_ = 0;  // the channels the scene's laws keep (declared_history)
-  bool update_shear_ = true;
   bool set_up_ = false;
-  StepTotals totals_;
+  StepProducts products_;
   Domain* domain_ = nullptr;
   std::unique_ptr<RunShare> share_;  // the whole run, or this rank's slab of it
   size_t n_owned_ = 0;

@@ -26,8 +26,8 @@ PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, bool updat
 }
 
 template <class Law, bool kFriction>
-std::function<double()> wall_stage(ParticleStore& p, WallContacts& w, Law law, Container box, double dt,
-                                   bool update, bool frozen, const size_t& n) {
+std::function<double()> wall_stage(ParticleStore& p, WallContacts& w, Law law, Container box, double dt, bool update,
+                                   bool frozen, const size_t& n) {
   // One instantiation per kind of container; which one runs is decided once per step.
   if (frozen)
     return [&p, &w, law, box, dt, update, &n] {

@@ -294,10 +294,10 @@ void Simulation::build_graph() {
   const SceneKernels k = select_kernels(config_, {particles_, pairs_, walls_, n_owned_, true});
   graph_->add({"initial_integrate", {}, {}, {"positions"}, k.first_half});
   add_force_stages(*graph_, k, products_);
-  graph_->add({"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities", "step_totals"},
-               [this, half = k.second_half] {
-                 products_.totals = half(predicted_build_, rebuild_limit2(), kinetic_each_step_);
-               }});
+  graph_->add(
+      {"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities", "step_totals"}, [this, half = k.second_half] {
+         products_.totals = half(predicted_build_, rebuild_limit2(), kinetic_each_step_);
+       }});
   graph_->compile();
 
   // The setup's forces leave the springs where they are: the same stages, kernels that

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "core/domain.hpp"
+#include "core/simulation.hpp"
 #include "protocols/json_reader.hpp"
 
 namespace granpack {
@@ -33,5 +35,26 @@ struct RunFigures {
 // The summary's text (JSON, 2-space indented, a final newline): the figures, plus the
 // totals of the phases (steps summed, the largest overlap) and the rate.
 std::string summary_text(const RunFigures& f);
+
+// What a phase did, for its summary entry.
+struct PhaseOutcome {
+  int64_t steps = 0;
+  double time = 0.0;            // simulated, tau
+  double wall_seconds = 0.0;    // this phase's, over the runs that made it
+  double particle_steps = 0.0;  // over all ranks
+  int64_t particles = 0;        // at the phase's end
+  double max_overlap = 0.0;     // over d, the phase's largest
+  EnergyBalance energy;         // at the phase's end
+  json extra = json::object();  // the phase's own figures (PhaseResult::extra)
+};
+
+// The summary entry of a finished phase: the entry it started with (index, type, label;
+// its running books dropped) with the outcome, its errors (overlap, energy balance, and
+// the force balance where the phase measured one) and the phase's own figures.
+json finished_phase_entry(json started, const PhaseOutcome& o);
+
+// Seconds per stage over the ranks, min, mean and max (rank 0's stages; a rank without
+// one counts zero): the spread is the imbalance in time. Collective.
+json stage_seconds_over_ranks(const Domain& d, const std::vector<std::pair<std::string, double>>& mine);
 
 }  // namespace granpack

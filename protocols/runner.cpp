@@ -8,10 +8,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <functional>
-#include <map>
 #include <iostream>
 #include <optional>
-#include <sstream>
 
 #include "core/checkpoint.hpp"
 #include "core/errors.hpp"
@@ -22,7 +20,9 @@
 #include "protocols/json_reader.hpp"
 #include "protocols/rough_base.hpp"
 #include "protocols/phase.hpp"
+#include "protocols/progress_line.hpp"
 #include "protocols/resume.hpp"
+#include "protocols/run_checkpoints.hpp"
 #include "protocols/run_log.hpp"
 #include "protocols/run_summary.hpp"
 #include "protocols/trajectory.hpp"
@@ -53,7 +53,7 @@ class Runner {
         o_(o),
         sim_(scene_of(c, o), ParticleStore{}, o.domain),
         root_(!o.domain || o.domain->rank() == 0),
-        store_((fs::path(o.out_dir) / "checkpoints").string(), static_cast<int>(c.checkpoint_keep)),
+        checkpoints_(o.out_dir, c, o.domain),
         trajectory_(o.out_dir, c.trajectory_every),
         log_((fs::path(o.out_dir) / "log.jsonl").string()) {
     if (sim_.parallel()) o_.progress_line = false;  // its figures would need collectives at random times
@@ -69,23 +69,8 @@ class Runner {
     bool resumed_mid_phase = false;
     json phase_progress;
     if (o_.resume) {
-      // Rank 0 reads; every rank learns what it found.
-      std::optional<Checkpoint> ck;
-      on_root([&] {
-        ck = store_.load_newest_valid([&](const std::string& m) { note(m); },
-                                      [&](const Checkpoint& c) { check_resumable(c, c_); });
-      });
-      const bool found = o_.domain ? o_.domain->broadcast(ck.has_value()) : ck.has_value();
-      if (found) {
-        // The same campaign, even when written by a version with fewer keys (filled alike).
-        const bool foreign =
-            root_ && ck->meta.campaign != c_.filled.dump() && !same_campaign(json::parse(ck->meta.campaign), c_.filled);
-        if (o_.domain ? o_.domain->broadcast(foreign) : foreign)
-          throw InputError(o_.out_dir +
-                           ": its checkpoints belong to a different campaign (or one with other "
-                           "settings); resume with the campaign that wrote them");
-        if (!root_) ck.emplace();
-        if (o_.domain && o_.domain->parallel()) share_checkpoint(*ck, *o_.domain);
+      std::optional<Checkpoint> ck = checkpoints_.load_for_resume([&](const std::string& m) { note(m); });
+      if (ck) {
         sim_.restore(std::move(ck->state));
         first_phase = static_cast<size_t>(ck->meta.phase_index);
         phase_progress = json::parse(ck->meta.phase_progress);
@@ -104,7 +89,7 @@ class Runner {
         note("resumed from the checkpoint at step " + std::to_string(sim_.step_count()) + " (phase " +
              std::to_string(first_phase) + ", " + c_.phases[first_phase]->label() + ")");
       } else {
-        note("no usable checkpoint in " + store_.dir() + "; starting from the beginning");
+        note("no usable checkpoint in " + checkpoints_.dir() + "; starting from the beginning");
       }
     }
     if (!resumed_mid_phase) {
@@ -138,8 +123,9 @@ class Runner {
     } catch (const std::bad_alloc&) {
       throw RunError(record_stop("failed", "out of memory", false));
     }
-    store_.drain();
-    report_checkpoint_errors();
+    checkpoints_.drain();
+    // After the last phase a failed checkpoint costs nothing: the results are written.
+    for (const auto& e : checkpoints_.take_errors()) note(e);
     write_summary(true);
     if (o_.progress_line) std::fprintf(stderr, "\n");
     return timed_out_ ? 4 : 0;
@@ -181,7 +167,7 @@ class Runner {
   void write_trajectory_frame() {
     const Snapshot snap = take_snapshot(sim_, c_.filled.dump(), "trajectory");
     on_root([&] {
-      store_.drain();
+      checkpoints_.drain();
       trajectory_.write(snap);
     });
   }
@@ -195,6 +181,11 @@ class Runner {
     std::fprintf(stderr, "granpack: %s\n", m.c_str());
   }
 
+  static void show(const std::string& line) {
+    std::fprintf(stderr, "%s", line.c_str());
+    std::fflush(stderr);
+  }
+
   void run_phase(size_t index, PhaseContext& ctx, const json* progress) {
     Phase& ph = *c_.phases[index];
     phase_index_ = index;
@@ -206,7 +197,7 @@ class Runner {
     if (progress)
       ph.restore(*progress);
     else {
-      store_.drain();  // the writer is the only thread on HDF5 while it runs
+      checkpoints_.drain();  // the writer is the only thread on HDF5 while it runs
       ph.begin(ctx);
     }
     phase_label_ = ph.label();
@@ -240,11 +231,11 @@ class Runner {
       }
       if (trajectory_.due(step)) write_trajectory_frame();
       if (o_.progress_line && Clock::now() - last_progress > std::chrono::milliseconds(500)) {
-        progress_line(ph, ctx, start_step);
+        show(live_progress_line(progress_figures(ph, ctx, start_step)));
         last_progress = Clock::now();
       } else if (!o_.progress_line && o_.progress_every_seconds > 0 && root_ &&
                  std::chrono::duration<double>(Clock::now() - last_progress).count() >= o_.progress_every_seconds) {
-        plain_progress_line(ph, ctx, start_step);
+        show(plain_progress_line(progress_figures(ph, ctx, start_step)));
         last_progress = Clock::now();
       }
     }
@@ -256,31 +247,16 @@ class Runner {
     const int64_t steps = sim_.step_count() - start_step;
     if (o_.domain) particle_steps_phase_ = o_.domain->sum(particle_steps_phase_);
     particles_now_ = sim_.global_particle_count();
-    const double wall = wall_seconds() - wall_at_start;
-    entry.erase("wall_at_start");
-    entry.erase("start_step");
-    entry["steps"] = steps;
-    entry["time"] = static_cast<double>(steps) * c_.timestep;
-    entry["wall_seconds"] = wall;
-    entry["particle_steps"] = particle_steps_phase_;
-    entry["particle_steps_per_second"] = wall > 0 ? particle_steps_phase_ / wall : 0.0;
-    entry["particles"] = particles_now_;
-    entry["max_overlap"] = std::max(phase_overlap, sim_.max_overlap());
-    const EnergyBalance e = sim_.energy_balance();
-    entry["energy"] = {{"kinetic", e.kinetic},
-                       {"elastic", e.elastic},
-                       {"dissipated_contacts", e.dissipated_contacts},
-                       {"dissipated_drag", e.dissipated_drag},
-                       {"gravity_work", e.gravity_work},
-                       {"inserted_kinetic", e.inserted_kinetic},
-                       {"initial", e.initial},
-                       {"removed", e.removed},
-                       {"residual", e.residual}};
-    entry["errors"] = {{"max_overlap_over_d", entry["max_overlap"]}, {"energy_balance_residual", e.relative_residual}};
-    if (result.extra.contains("force_balance"))
-      entry["errors"]["force_balance_residual"] = result.extra["force_balance"]["residual"];
-    for (auto it = result.extra.begin(); it != result.extra.end(); ++it) entry[it.key()] = it.value();
-    summary_phases_.push_back(entry);
+    PhaseOutcome outcome;
+    outcome.steps = steps;
+    outcome.time = static_cast<double>(steps) * c_.timestep;
+    outcome.wall_seconds = wall_seconds() - wall_at_start;
+    outcome.particle_steps = particle_steps_phase_;
+    outcome.particles = particles_now_;
+    outcome.max_overlap = std::max(phase_overlap, sim_.max_overlap());
+    outcome.energy = sim_.energy_balance();
+    outcome.extra = result.extra;
+    summary_phases_.push_back(finished_phase_entry(entry, outcome));
     particle_steps_before_ += particle_steps_phase_;
     particle_steps_phase_ = 0;
     current_entry_ = json();
@@ -316,40 +292,19 @@ class Runner {
     c->meta.runner_state =
         RunnerState{summary_phases_, wall_seconds(), particle_steps_before_, timed_out_, entry}.dump();
     c->meta.campaign = c_.filled.dump();
-    store_.submit(std::move(c));
-    stop_on_checkpoint_errors();
-  }
-
-  // A checkpoint that could not be written ends the run: it would go on unable to resume.
-  void stop_on_checkpoint_errors() {
-    const auto errors = store_.take_errors();
-    if (!errors.empty()) throw RunError(errors.front());
-  }
-
-  // After the last phase a failed checkpoint costs nothing: the results are written.
-  void report_checkpoint_errors() {
-    for (const auto& e : store_.take_errors()) note(e);
+    checkpoints_.submit(std::move(c));
   }
 
   // A run that stops: pending checkpoints (earlier, sound states) land first, then the
   // summary records the status and why, with what a resume continues from. collective:
   // false where this rank may be failing alone (out of memory). Returns the reason.
   std::string record_stop(const char* status, const std::string& what, bool collective = true) {
-    store_.drain();
-    const std::string why = what + "; " + resume_point();
+    checkpoints_.drain();
+    const std::string why = what + "; " + checkpoints_.resume_point(resumed_from_);
     status_ = status;
     notes_.push_back(why);
     write_summary_even_when_full(collective);
     return why;
-  }
-
-  // What a stopped run can be resumed from, as the user should be told.
-  std::string resume_point() {
-    std::optional<int64_t> step = store_.newest_written_step();
-    if (resumed_from_) step = std::max(step.value_or(*resumed_from_), *resumed_from_);
-    if (!step) return "no checkpoint was written: a new run starts from the beginning";
-    return "the checkpoint at step " + std::to_string(*step) + " in " + store_.dir() +
-           " is kept: `--resume` continues from it";
   }
 
   // Collective under MPI (every rank calls it at the same steps); rank 0 writes.
@@ -382,49 +337,24 @@ class Runner {
     log_.write(line);
   }
 
-  void progress_line(const Phase& ph, const PhaseContext& ctx, int64_t start_step) {
-    const double wall = wall_seconds();
-    const std::string left = time_left_text(ph, ctx, start_step);
-    std::ostringstream s;
-    s << "\r[" << phase_index_ + 1 << "/" << c_.phases.size() << " " << ph.label() << "] step " << sim_.step_count()
-      << "  " << ph.progress(ctx);
-    const double steps_done = static_cast<double>(sim_.step_count() - start_step);
-    const double rate = steps_done / std::max(1e-9, wall - phase_wall_start());
-    s << "  " << static_cast<long>(rate) << " steps/s";
-    if (!left.empty()) s << "  " << left;
-    s << "   ";
-    std::fprintf(stderr, "%s", s.str().c_str());
-    std::fflush(stderr);
-  }
-  // For a log or a batch job: one line at a time, rank 0 only, from what this rank knows
-  // (under MPI the phase's own figures would need the other ranks, so they are left out).
-  void plain_progress_line(const Phase& ph, const PhaseContext& ctx, int64_t start_step) {
-    const double wall = wall_seconds();
-    const double steps_done = static_cast<double>(sim_.step_count() - start_step);
-    const double rate = steps_done / std::max(1e-9, wall - phase_wall_start());
-    std::ostringstream s;
-    s << "granpack: [" << phase_index_ + 1 << "/" << c_.phases.size() << " " << ph.label() << "] step "
-      << sim_.step_count() << ", t = " << sim_.time() << " tau";
-    if (!sim_.parallel()) s << ", " << ph.progress(ctx);
-    s << ", " << static_cast<long>(rate) << " steps/s, " << static_cast<long>(wall) << " s so far";
+  // What this rank knows of the phase's progress (under MPI the phase's own figures
+  // would need the other ranks, so they are left out).
+  ProgressFigures progress_figures(const Phase& ph, const PhaseContext& ctx, int64_t start_step) const {
+    ProgressFigures f;
+    f.phase_index = phase_index_;
+    f.phases = c_.phases.size();
+    f.label = ph.label();
+    f.step = sim_.step_count();
+    f.time = sim_.time();
+    f.phase_steps = static_cast<double>(sim_.step_count() - start_step);
+    f.run_wall = wall_seconds();
+    f.phase_wall = f.run_wall - phase_wall_start();
+    f.timestep = c_.timestep;
     if (!sim_.parallel()) {
-      const std::string left = time_left_text(ph, ctx, start_step);
-      if (!left.empty()) s << ", " << left;
+      f.phase_progress = ph.progress(ctx);
+      f.left = ph.time_left(ctx);
     }
-    s << "\n";
-    std::fprintf(stderr, "%s", s.str().c_str());
-    std::fflush(stderr);
-  }
-  // "~N s left" from the phase's simulated time left and this phase's wall seconds per
-  // simulated tau so far; "(a guess)" when the phase can only guess its time left.
-  std::string time_left_text(const Phase& ph, const PhaseContext& ctx, int64_t start_step) const {
-    const auto left = ph.time_left(ctx);
-    const double tau_done = static_cast<double>(sim_.step_count() - start_step) * c_.timestep;
-    const double wall_done = wall_seconds() - phase_wall_start();
-    if (!left || tau_done <= 0.0 || wall_done <= 0.0) return "";
-    std::ostringstream s;
-    s << "~" << static_cast<long>(left->tau * wall_done / tau_done) << " s left" << (left->guess ? " (a guess)" : "");
-    return s.str();
+    return f;
   }
 
   double phase_wall_start() const {
@@ -435,42 +365,16 @@ class Runner {
 
   // Collective under MPI (every rank calls it at the same points); rank 0 writes.
   void write_summary_even_when_full(bool collective) {
-    const json over_ranks = collective && sim_.parallel() ? stage_seconds_over_ranks() : json();
+    const json over_ranks =
+        collective && sim_.parallel() ? stage_seconds_over_ranks(*o_.domain, sim_.stage_seconds()) : json();
     // Not through on_root: the run is stopping with this error already, whatever the disk says.
     if (root_)
       write_small_file_even_when_full((fs::path(o_.out_dir) / "summary.json").string(), summary_now(false, over_ranks));
   }
 
   void write_summary(bool final) {
-    const json over_ranks = sim_.parallel() ? stage_seconds_over_ranks() : json();
+    const json over_ranks = sim_.parallel() ? stage_seconds_over_ranks(*o_.domain, sim_.stage_seconds()) : json();
     on_root([&] { write_summary_file(final, over_ranks); });
-  }
-
-  // Seconds per stage over the ranks, min, mean and max: the spread is the imbalance in
-  // time (the log's `imbalance` is the one in cost), and ghost_exchange is the waiting.
-  json stage_seconds_over_ranks() const {
-    const Domain& d = *o_.domain;
-    const auto mine = sim_.stage_seconds();
-    std::string names;  // rank 0's stages; a rank without one counts zero
-    for (const auto& [name, sec] : mine) names += name + "\n";
-    d.broadcast(names);
-    std::vector<std::string> list;
-    for (size_t a = 0, b; (b = names.find('\n', a)) != std::string::npos; a = b + 1)
-      list.push_back(names.substr(a, b - a));
-    const std::map<std::string, double> seconds(mine.begin(), mine.end());
-    const int n = static_cast<int>(list.size());
-    std::vector<double> hi(n, 0.0), neg_lo(n, 0.0), total(n, 0.0);
-    for (int k = 0; k < n; ++k) {
-      const auto it = seconds.find(list[k]);
-      const double v = it == seconds.end() ? 0.0 : it->second;
-      hi[k] = v, neg_lo[k] = -v, total[k] = v;
-    }
-    d.max(hi.data(), n);
-    d.max(neg_lo.data(), n);
-    d.sum(total.data(), n);
-    json j = json::object();
-    for (int k = 0; k < n; ++k) j[list[k]] = {{"min", -neg_lo[k]}, {"mean", total[k] / d.size()}, {"max", hi[k]}};
-    return j;
   }
 
   void write_summary_file(bool final, const json& stage_seconds_over_ranks) {
@@ -504,7 +408,7 @@ class Runner {
   Simulation sim_;
   bool root_ = true;
   int64_t particles_now_ = 0;
-  CheckpointStore store_;
+  RunCheckpoints checkpoints_;
   TrajectoryWriter trajectory_;
   RunLog log_;
   Clock::time_point start_;

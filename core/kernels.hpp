@@ -175,12 +175,27 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, const W
 
 // Sums each particle's contact forces and torques in canonical order: its pairs as j
 // (by partner id), then its pairs as i (summed by the pair kernel), then the walls.
+//
+// The pairs as j are read through j_entries, scattered over the rows of the few hundred
+// particles around k; each such result is asked of the memory kGatherAhead entries
+// before it is summed, so that the reads overlap: once the result array outgrows the
+// last-level cache (64,000 spheres) the gather waited for each (docs/BENCHMARKS.md).
+constexpr uint32_t kGatherAhead = 64;
+
+inline void prefetch_result(const ContactForce* c) {
+  const char* first = reinterpret_cast<const char*>(c);
+  __builtin_prefetch(first);
+  __builtin_prefetch(first + sizeof(ContactForce) - 1);  // a record may span two lines
+}
+
 template <bool kFriction, bool kWalls>
 void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, size_t n_owned) {
+  const auto entries = static_cast<uint32_t>(pl.j_entries.size());
   parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t k = r.begin(); k < r.end(); ++k) {
       Vec3 f, t;
       for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) {
+        if (e + kGatherAhead < entries) prefetch_result(&pl.result[pl.j_entries[e + kGatherAhead]]);
         const ContactForce& c = pl.result[pl.j_entries[e]];
         f -= c.force;
         if constexpr (kFriction) t += c.n_cross_ft;

@@ -33,6 +33,9 @@ struct PairList {
   // With rolling resistance only (the kRolling channel): the rolling torque on i of the
   // last evaluation, and per particle the sum of those of its pairs as i.
   std::vector<Vec3> roll_torque, partial_roll;
+  // The largest |i - j| of a pair (build_pair_entries): every partner of particle a lies
+  // within a +- partner_span in storage order.
+  size_t partner_span = 0;
 
   size_t size() const { return i.size(); }
   bool keeps(size_t c) const { return has_channel(channels, c); }  // c: a HistoryChannel

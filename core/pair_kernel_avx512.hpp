@@ -265,14 +265,46 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
       [&](unsigned l) -> Vec3& { return pl.history[kSliding][t.k[q + l]]; });
 }
 
+// The fields of the particles a pair range's rows will meet as partners, asked of memory
+// ahead of them: a row's partners lie up to the list's partner span beyond it in storage
+// order, and those ahead of the rows read so far are first read there, too far ahead
+// for the processor's own stream prefetch. Each stretch asks for the fields up to a
+// span past its last row (at 64,000 spheres the pair stage 4.23 -> 3.87 s per 1,000
+// steps, at 8,000 1.73 -> 1.69 s per 5,000; docs/BENCHMARKS.md).
+class PartnerLead {
+ public:
+  PartnerLead(const ParticleStore& p, const PairList& pl, uint32_t k0, uint32_t k1)
+      : p_(p), pl_(pl), done_(k0 < k1 ? std::min(p.size(), pl.i[k0] + pl.partner_span) : p.size()) {}
+
+  // Before the stretch that ends with pair `last`.
+  void reach(uint32_t last) {
+    const size_t to = std::min(p_.size(), pl_.i[last] + pl_.partner_span + 1);
+    if (to <= done_) return;
+    ask(p_.position, to), ask(p_.velocity, to), ask(p_.angular_velocity, to), ask(p_.diameter, to), ask(p_.mass, to);
+    done_ = to;
+  }
+
+ private:
+  template <class T>
+  void ask(const std::vector<T>& field, size_t to) const {
+    const char* end = reinterpret_cast<const char*>(field.data() + to);
+    for (const char* a = reinterpret_cast<const char*>(field.data() + done_); a < end; a += 64) __builtin_prefetch(a);
+  }
+  const ParticleStore& p_;
+  const PairList& pl_;
+  size_t done_;  // the fields of particles [0, done_) have been asked for
+};
+
 // The pairs [k0, k1) of the list, in stretches: the contact test eight pairs at a time,
 // then the law on the touching ones, packed eight at a time.
 template <class Factor>
 void pair_range(const ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
                 bool update_shear, uint32_t k0, uint32_t k1, V& best) {
   Touching t;
+  PartnerLead lead(p, pl, k0, k1);
   for (uint32_t c = k0; c < k1; c += Touching::kStretch) {
     const uint32_t c1 = std::min<uint32_t>(k1, c + Touching::kStretch);
+    lead.reach(c1 - 1);
     t.n = 0;
     for (uint32_t k = c; k < c1; k += 8) {
       const unsigned lanes = std::min<uint32_t>(8, c1 - k);

@@ -84,6 +84,13 @@ TEST(Neighbor, PairsAreIndexedByParticleInPartnerIdOrder) {
   }
   EXPECT_EQ(listed_i, l.size());
   EXPECT_EQ(listed_j, l.size());
+  // The partner span is the farthest any pair reaches in storage order (the pair
+  // kernel asks for the partners' fields that far ahead of its rows).
+  size_t farthest = 0;
+  for (size_t k = 0; k < l.size(); ++k)
+    farthest = std::max<size_t>(farthest, l.i[k] > l.j[k] ? l.i[k] - l.j[k] : l.j[k] - l.i[k]);
+  EXPECT_GT(farthest, 0u);
+  EXPECT_EQ(l.partner_span, farthest);
 }
 
 TEST(Neighbor, RebuildNeededOnlyAfterHalfTheSkin) {

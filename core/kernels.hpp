@@ -182,20 +182,28 @@ double evaluate_walls(ParticleStore& p, WallContacts& w, const Law& law, const W
 // last-level cache (64,000 spheres) the gather waited for each (docs/BENCHMARKS.md).
 constexpr uint32_t kGatherAhead = 64;
 
+// Whether the pair arrays are large enough for prefetching to pay: below 2 MiB of
+// results they stay in the caches, and the prefetches cost more than they save (a
+// 600-sphere pour: its gather 1.51 -> 1.79 s with them). The shared 8,000-sphere pack
+// (2.5 MB) and up prefetch.
+inline bool pairs_outgrow_caches(const PairList& pl) { return pl.result.size() * sizeof(ContactForce) > (2u << 20); }
+
 inline void prefetch_result(const ContactForce* c) {
   const char* first = reinterpret_cast<const char*>(c);
   __builtin_prefetch(first);
   __builtin_prefetch(first + sizeof(ContactForce) - 1);  // a record may span two lines
 }
 
-template <bool kFriction, bool kWalls>
-void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, size_t n_owned) {
+template <bool kFriction, bool kWalls, bool kAhead>
+void gather_rows(ParticleStore& p, const PairList& pl, const WallContacts& w, size_t n_owned) {
   const auto entries = static_cast<uint32_t>(pl.j_entries.size());
   parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t k = r.begin(); k < r.end(); ++k) {
       Vec3 f, t;
       for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) {
-        if (e + kGatherAhead < entries) prefetch_result(&pl.result[pl.j_entries[e + kGatherAhead]]);
+        if constexpr (kAhead) {
+          if (e + kGatherAhead < entries) prefetch_result(&pl.result[pl.j_entries[e + kGatherAhead]]);
+        }
         const ContactForce& c = pl.result[pl.j_entries[e]];
         f -= c.force;
         if constexpr (kFriction) t += c.n_cross_ft;
@@ -215,6 +223,16 @@ void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, 
         p.torque[k] = Vec3{};
     }
   });
+}
+
+template <bool kFriction, bool kWalls>
+void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, size_t n_owned) {
+  // Without the prefetch where the arrays stay in the caches (even its untaken branch
+  // costs a small scene's gather some 10 %).
+  if (pairs_outgrow_caches(pl))
+    gather_rows<kFriction, kWalls, true>(p, pl, w, n_owned);
+  else
+    gather_rows<kFriction, kWalls, false>(p, pl, w, n_owned);
 }
 
 // Rolling resistance, a stage of its own after the gather (only scenes with

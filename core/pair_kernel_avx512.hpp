@@ -270,11 +270,14 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
 // order, and those ahead of the rows read so far are first read there, too far ahead
 // for the processor's own stream prefetch. Each stretch asks for the fields up to a
 // span past its last row (at 64,000 spheres the pair stage 4.23 -> 3.87 s per 1,000
-// steps, at 8,000 1.73 -> 1.69 s per 5,000; docs/BENCHMARKS.md).
+// steps, at 8,000 1.73 -> 1.69 s per 5,000; docs/BENCHMARKS.md); nothing where the
+// pair arrays stay in the caches (pairs_outgrow_caches).
 class PartnerLead {
  public:
   PartnerLead(const ParticleStore& p, const PairList& pl, uint32_t k0, uint32_t k1)
-      : p_(p), pl_(pl), done_(k0 < k1 ? std::min(p.size(), pl.i[k0] + pl.partner_span) : p.size()) {}
+      : p_(p),
+        pl_(pl),
+        done_(k0 < k1 && pairs_outgrow_caches(pl) ? std::min(p.size(), pl.i[k0] + pl.partner_span) : p.size()) {}
 
   // Before the stretch that ends with pair `last`.
   void reach(uint32_t last) {

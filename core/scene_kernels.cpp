@@ -70,7 +70,7 @@ SceneKernels select_kernels(const SceneConfig& scene, KernelData d) {
   PairList& pl = d.pairs;
   WallContacts& w = d.walls;
   const size_t& n = d.n_owned;
-  bool update = d.update_history;
+  const bool update = d.update_history;
   const bool frozen = p.has_frozen();
   const bool friction = scene.contact.has_friction();
   const bool walls = scene.container.has_value();

@@ -228,7 +228,7 @@ void gather_rows(ParticleStore& p, const PairList& pl, const WallContacts& w, si
 template <bool kFriction, bool kWalls>
 void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, size_t n_owned) {
   // Without the prefetch where the arrays stay in the caches (even its untaken branch
-  // costs a small scene's gather some 10 %).
+  // cost a 600-sphere pour's gather 15 %).
   if (pairs_outgrow_caches(pl))
     gather_rows<kFriction, kWalls, true>(p, pl, w, n_owned);
   else

@@ -294,12 +294,12 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned,
 void build_pair_entries(const ParticleStore& p, PairList& pairs) {
   const size_t n = p.size();
   const size_t total = pairs.size();
-  for (size_t k = 1; k < total; ++k)
-    if (pairs.i[k] < pairs.i[k - 1]) throw std::invalid_argument("pair list not sorted by i");
   pairs.partner_span = 0;
-  for (size_t k = 0; k < total; ++k)
-    pairs.partner_span = std::max<size_t>(pairs.partner_span,
-                                          pairs.i[k] > pairs.j[k] ? pairs.i[k] - pairs.j[k] : pairs.j[k] - pairs.i[k]);
+  for (size_t k = 0; k < total; ++k) {
+    if (k > 0 && pairs.i[k] < pairs.i[k - 1]) throw std::invalid_argument("pair list not sorted by i");
+    const uint32_t a = pairs.i[k], b = pairs.j[k];
+    pairs.partner_span = std::max<size_t>(pairs.partner_span, a > b ? a - b : b - a);
+  }
   pairs.i_offsets.assign(n + 1, 0);
   pairs.j_offsets.assign(n + 1, 0);
   // Counted and filled in parallel: each particle's j entries arrive in any order, and

@@ -70,6 +70,7 @@ using Rows = std::span<const uint32_t>;
 template <class Law, bool kFriction, bool kFrozen>
 double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt, bool update_shear,
                       std::optional<Rows> rows = std::nullopt) {
+  pl.close.valid = false;  // every pair's flag changes here: the gather reads the whole list
   // Track the smallest (r / radsum)^2: monotone in the overlap ratio, no square root per pair.
   const double closest = reduce_parts(
       tbb::blocked_range<size_t>(0, rows ? rows->size() : p.size(), 256), 1.0,
@@ -194,17 +195,21 @@ inline void prefetch_result(const ContactForce* c) {
   __builtin_prefetch(first + sizeof(ContactForce) - 1);  // a record may span two lines
 }
 
+// With the close pairs valid, only those (every other pair's result is zero).
 template <bool kFriction, bool kWalls, bool kAhead>
 void gather_rows(ParticleStore& p, const PairList& pl, const WallContacts& w, size_t n_owned) {
-  const auto entries = static_cast<uint32_t>(pl.j_entries.size());
+  const bool close = pl.close.valid;
+  const uint32_t* offsets = close ? pl.close.j_offsets.data() : pl.j_offsets.data();
+  const uint32_t* j_entries = close ? pl.close.j_entries.data() : pl.j_entries.data();
+  const auto entries = static_cast<uint32_t>(close ? pl.close.j_entries.size() : pl.j_entries.size());
   parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t k = r.begin(); k < r.end(); ++k) {
       Vec3 f, t;
-      for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) {
+      for (uint32_t e = offsets[k]; e < offsets[k + 1]; ++e) {
         if constexpr (kAhead) {
-          if (e + kGatherAhead < entries) prefetch_result(&pl.result[pl.j_entries[e + kGatherAhead]]);
+          if (e + kGatherAhead < entries) prefetch_result(&pl.result[j_entries[e + kGatherAhead]]);
         }
-        const ContactForce& c = pl.result[pl.j_entries[e]];
+        const ContactForce& c = pl.result[j_entries[e]];
         f -= c.force;
         if constexpr (kFriction) t += c.n_cross_ft;
       }

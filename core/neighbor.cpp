@@ -20,7 +20,12 @@ size_t PairList::bytes() const {
   size_t h = 0;
   for (const auto& channel : history) h += b(channel);
   return b(i) + b(j) + h + b(result) + b(touching) + b(i_offsets) + b(j_offsets) + b(j_entries) + b(partial_force) +
-         b(partial_torque) + b(roll_torque) + b(partial_roll);
+         b(partial_torque) + b(roll_torque) + b(partial_roll) + close.bytes();
+}
+
+size_t ClosePairs::bytes() const {
+  auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
+  return b(i) + b(j) + b(k) + b(touching) + b(offsets) + b(j_offsets) + b(j_entries) + b(x_ref);
 }
 
 ContactHistory PairList::history_of(size_t k) const {
@@ -325,6 +330,7 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs) {
       std::sort(pairs.j_entries.begin() + pairs.j_offsets[a], pairs.j_entries.begin() + pairs.j_offsets[a + 1],
                 [&](uint32_t x, uint32_t y) { return p.id[pairs.i[x]] < p.id[pairs.i[y]]; });
   });
+  pairs.close = ClosePairs{};
   pairs.partial_force.assign(n, Vec3{});
   pairs.partial_torque.assign(n, Vec3{});
   // A list restored without some channel's history starts that channel at rest.
@@ -334,6 +340,98 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs) {
     pairs.roll_torque.assign(total, Vec3{});
     pairs.partial_roll.assign(n, Vec3{});
   }
+}
+
+namespace {
+
+// Whether some particle lies further than `limit` from where the close pairs were sorted
+// out (a position that is not a number counts as moved).
+bool moved_since(const ParticleStore& p, const std::vector<Vec3>& x_ref, double limit) {
+  if (x_ref.size() != p.size()) return true;
+  const double limit2 = limit * limit;
+  return tbb::parallel_reduce(
+      tbb::blocked_range<size_t>(0, p.size(), 4096), false,
+      [&](const tbb::blocked_range<size_t>& r, bool moved) {
+        for (size_t k = r.begin(); k < r.end() && !moved; ++k) moved = !(norm2(p.position[k] - x_ref[k]) <= limit2);
+        return moved;
+      },
+      [](bool a, bool b) { return a || b; });
+}
+
+// The close pairs of the list at the present positions: within `gap` of touching (a
+// distance that is not a number counts as close, as the kernel's test counts it as
+// touching); those left out are apart, and lose what they held as a contact.
+void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap) {
+  const size_t n = p.size(), m = pl.size();
+  ClosePairs& c = pl.close;
+  std::vector<uint8_t> is_close(m);
+  c.offsets.assign(n + 1, 0);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 512), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t a = r.begin(); a < r.end(); ++a) {
+      uint32_t count = 0;
+      for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
+        const uint32_t b = pl.j[k];
+        const double reach = 0.5 * (p.diameter[a] + p.diameter[b]) + gap;
+        is_close[k] = !(norm2(p.position[a] - p.position[b]) >= reach * reach);
+        count += is_close[k];
+        if (!is_close[k] && pl.touching[k]) {
+          pl.touching[k] = 0;
+          pl.result[k] = ContactForce{};
+          if (pl.keeps(kSliding)) pl.history[kSliding][k] = Vec3{};  // the other channels' stages clear theirs
+        }
+      }
+      c.offsets[a + 1] = count;
+    }
+  });
+  std::partial_sum(c.offsets.begin(), c.offsets.end(), c.offsets.begin());
+  const size_t total = c.offsets[n];
+  c.i.resize(total), c.j.resize(total), c.k.resize(total), c.touching.resize(total);
+  c.j_offsets.assign(n + 1, 0);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 512), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t a = r.begin(); a < r.end(); ++a) {
+      uint32_t q = c.offsets[a];
+      for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
+        if (!is_close[k]) continue;
+        c.i[q] = pl.i[k], c.j[q] = pl.j[k], c.k[q] = k, c.touching[q] = pl.touching[k];
+        ++q;
+      }
+      uint32_t as_j = 0;
+      for (uint32_t e = pl.j_offsets[a]; e < pl.j_offsets[a + 1]; ++e) as_j += is_close[pl.j_entries[e]];
+      c.j_offsets[a + 1] = as_j;
+    }
+  });
+  std::partial_sum(c.j_offsets.begin(), c.j_offsets.end(), c.j_offsets.begin());
+  c.j_entries.resize(total);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 512), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t a = r.begin(); a < r.end(); ++a) {
+      uint32_t q = c.j_offsets[a];
+      for (uint32_t e = pl.j_offsets[a]; e < pl.j_offsets[a + 1]; ++e)
+        if (is_close[pl.j_entries[e]]) c.j_entries[q++] = pl.j_entries[e];
+    }
+  });
+  c.x_ref = p.position;
+  c.gap = gap;
+  c.evaluations = 0;
+  ++c.builds;
+  c.valid = true;
+}
+
+}  // namespace
+
+bool use_close_pairs(const ParticleStore& p, PairList& pairs, double gap) {
+  ClosePairs& c = pairs.close;
+  if (c.off || !(gap > 0.0) || pairs.i_offsets.size() != p.size() + 1) return c.valid = false;
+  if (c.valid && c.gap == gap && !moved_since(p, c.x_ref, 0.49 * gap)) {
+    ++c.evaluations;
+    return true;
+  }
+  if (c.valid && c.evaluations < kCloseMinEvaluations) {
+    c.off = true;
+    return c.valid = false;
+  }
+  sort_out_close_pairs(p, pairs, gap);
+  ++c.evaluations;
+  return true;
 }
 
 std::vector<std::pair<int64_t, int64_t>> brute_force_pairs(const ParticleStore& p, double skin) {

@@ -18,6 +18,27 @@ namespace granpack {
 // The pair kernel sums those itself (partial_force/torque); the gather adds, for each
 // particle, the pairs in which it is j, listed in j_entries by the partner's id. Both
 // orders are fixed by the ids, so the sums do not depend on the thread count.
+// The pairs of a list that were within `gap` of touching when last sorted out
+// (use_close_pairs), in the list's order. While no particle has moved gap/2 from where it
+// was then, no other pair can touch: the vector kernel tests only these, and the gather
+// sums only these (every other result is zero, and adding +0 changes no sum: the same
+// bits). In the shared settled pack two pairs in three of the list are close at a gap of
+// a tenth of the skin (docs/BENCHMARKS.md, "Close pairs").
+struct ClosePairs {
+  bool valid = false;
+  bool off = false;               // went stale too soon after its build: unused until the list's next rebuild
+  double gap = 0.0;               // the gap it was sorted out at
+  long evaluations = 0;           // since then
+  long builds = 0;                // since the list's last rebuild
+  std::vector<uint32_t> i, j, k;  // k: the pair's index in the list
+  std::vector<uint8_t> touching;  // the list's flag of pair k[q], kept in step with it
+  std::vector<uint32_t> offsets;  // per particle, its close pairs as i: [offsets[a], offsets[a+1])
+  std::vector<uint32_t> j_offsets, j_entries;  // per particle, its close pairs as j (list indices), by partner id
+  std::vector<Vec3> x_ref;                     // the positions it was sorted out at
+  size_t size() const { return k.size(); }
+  size_t bytes() const;
+};
+
 struct PairList {
   std::vector<uint32_t> i, j;  // storage indices; id[i] < id[j]
   // The history channels the scene's laws keep (contact_history.hpp), one value per pair
@@ -36,6 +57,7 @@ struct PairList {
   // The largest |i - j| of a pair (build_pair_entries): every partner of particle a lies
   // within a +- partner_span in storage order.
   size_t partner_span = 0;
+  ClosePairs close;  // reset by build_pair_entries
 
   size_t size() const { return i.size(); }
   bool keeps(size_t c) const { return has_channel(channels, c); }  // c: a HistoryChannel
@@ -81,6 +103,18 @@ void sort_by_cell(ParticleStore& p, double cell);
 // Rebuilds the per-particle indexing (i_offsets, j_offsets, j_entries) from the pairs,
 // which must be sorted by i; throws std::invalid_argument otherwise.
 void build_pair_entries(const ParticleStore& p, PairList& pairs);
+
+// Whether the pair kernel may test only the close pairs of `pairs` at a gap of `gap` (> 0):
+// sorts them out again where some particle has moved more than 0.49 gap since the last
+// time (the 2 % margin covers the rounding of the distances), or says no, until the
+// list's next rebuild, once a set went stale within kCloseMinEvaluations evaluations (a
+// pour's falling spheres: sorting out costs about a third of a pair evaluation). A pair
+// left out that still touched at the last evaluation is apart now: its result, history
+// and flag are cleared, as the kernel's test would.
+constexpr long kCloseMinEvaluations = 16;
+// The close gap the kernels use, as a share of the skin.
+constexpr double kCloseShareOfSkin = 0.1;
+bool use_close_pairs(const ParticleStore& p, PairList& pairs, double gap);
 
 // Brute-force O(N^2) list of pairs closer than cutoff + skin; the oracle for tests.
 std::vector<std::pair<int64_t, int64_t>> brute_force_pairs(const ParticleStore& p, double skin);

@@ -77,13 +77,27 @@ struct Touching {
   unsigned n = 0;
 };
 
-// Lanes [k, k + 8) of the list: the contact test, the touching flags (and the clearing of
+// The pairs a pass runs over: the whole list (a pair's place q in it is its index k), or
+// its close pairs (k read from the close set, whose flags copy the list's: a change is
+// written through).
+struct PairSpan {
+  const uint32_t* i;
+  const uint32_t* j;
+  uint8_t* touching;
+  const uint32_t* k;  // null: the whole list
+  static PairSpan whole(PairList& pl) { return {pl.i.data(), pl.j.data(), pl.touching.data(), nullptr}; }
+  static PairSpan close(ClosePairs& c) { return {c.i.data(), c.j.data(), c.touching.data(), c.k.data()}; }
+  uint32_t index(uint32_t q) const { return k ? k[q] : q; }
+};
+
+// Lanes [q, q + 8) of the span: the contact test, the touching flags (and the clearing of
 // contacts that opened), and the touching lanes appended to `t`.
-inline void test_block(const ParticleStore& p, PairList& pl, uint32_t k, __mmask8 live, Touching& t) {
+inline void test_block(const ParticleStore& p, PairList& pl, const PairSpan& s, uint32_t q, __mmask8 live,
+                       Touching& t) {
   const V zero = _mm512_setzero_pd();
   const double* X = &p.position[0].x;
-  const __m256i ii = _mm256_maskz_loadu_epi32(live, pl.i.data() + k);
-  const __m256i jj = _mm256_maskz_loadu_epi32(live, pl.j.data() + k);
+  const __m256i ii = _mm256_maskz_loadu_epi32(live, s.i + q);
+  const __m256i jj = _mm256_maskz_loadu_epi32(live, s.j + q);
   const __m256i i3 = _mm256_add_epi32(ii, _mm256_add_epi32(ii, ii));
   const __m256i j3 = _mm256_add_epi32(jj, _mm256_add_epi32(jj, jj));
   auto g = [&](const double* base, __m256i idx) { return _mm512_mask_i32gather_pd(zero, live, idx, base, 8); };
@@ -95,14 +109,18 @@ inline void test_block(const ParticleStore& p, PairList& pl, uint32_t k, __mmask
   // Touching unless rsq >= radsum^2, as the scalar test (a NaN distance counts as touching).
   const __mmask8 touch = _mm512_mask_cmp_pd_mask(live, rsq, mul(radsum, radsum), _CMP_NGE_UQ);
 
-  const __m128i was = _mm_maskz_loadu_epi8(live, pl.touching.data() + k);
+  const __m128i was = _mm_maskz_loadu_epi8(live, s.touching + q);
   const unsigned had = _mm_mask_cmpneq_epi8_mask(live, was, _mm_setzero_si128());
-  _mm_mask_storeu_epi8(pl.touching.data() + k, live, _mm_maskz_set1_epi8(touch, 1));
+  _mm_mask_storeu_epi8(s.touching + q, live, _mm_maskz_set1_epi8(touch, 1));
   for (unsigned opened = had & ~static_cast<unsigned>(touch) & live; opened; opened &= opened - 1) {
-    const unsigned l = static_cast<unsigned>(__builtin_ctz(opened));
-    pl.result[k + l] = ContactForce{};
-    pl.history[kSliding][k + l] = Vec3{};
+    const uint32_t k = s.index(q + static_cast<unsigned>(__builtin_ctz(opened)));
+    pl.result[k] = ContactForce{};
+    pl.history[kSliding][k] = Vec3{};
+    if (s.k) pl.touching[k] = 0;
   }
+  if (s.k)
+    for (unsigned closed = touch & ~had; closed; closed &= closed - 1)
+      pl.touching[s.k[q + static_cast<unsigned>(__builtin_ctz(closed))]] = 1;
   if (!touch) return;
   const unsigned n = t.n;
   _mm512_storeu_pd(t.dx + n, _mm512_maskz_compress_pd(touch, dx));
@@ -112,7 +130,8 @@ inline void test_block(const ParticleStore& p, PairList& pl, uint32_t k, __mmask
   _mm512_storeu_pd(t.ra + n, _mm512_maskz_compress_pd(touch, ra));
   _mm512_storeu_pd(t.rb + n, _mm512_maskz_compress_pd(touch, rb));
   const __m256i kk =
-      _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(k)), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+      s.k ? _mm256_maskz_loadu_epi32(live, s.k + q)
+          : _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(q)), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
   _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.k + n), _mm256_maskz_compress_epi32(touch, kk));
   _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.i + n), _mm256_maskz_compress_epi32(touch, ii));
   _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.j + n), _mm256_maskz_compress_epi32(touch, jj));
@@ -274,14 +293,15 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
 // pair arrays stay in the caches (pairs_outgrow_caches).
 class PartnerLead {
  public:
-  PartnerLead(const ParticleStore& p, const PairList& pl, uint32_t k0, uint32_t k1)
+  PartnerLead(const ParticleStore& p, const PairList& pl, const PairSpan& s, uint32_t q0, uint32_t q1)
       : p_(p),
-        pl_(pl),
-        done_(k0 < k1 && pairs_outgrow_caches(pl) ? std::min(p.size(), pl.i[k0] + pl.partner_span) : p.size()) {}
+        i_(s.i),
+        span_(pl.partner_span),
+        done_(q0 < q1 && pairs_outgrow_caches(pl) ? std::min(p.size(), s.i[q0] + span_) : p.size()) {}
 
-  // Before the stretch that ends with pair `last`.
+  // Before the stretch that ends with the span's pair `last`.
   void reach(uint32_t last) {
-    const size_t to = std::min(p_.size(), pl_.i[last] + pl_.partner_span + 1);
+    const size_t to = std::min(p_.size(), i_[last] + span_ + 1);
     if (to <= done_) return;
     ask(p_.position, to), ask(p_.velocity, to), ask(p_.angular_velocity, to), ask(p_.diameter, to), ask(p_.mass, to);
     done_ = to;
@@ -294,24 +314,25 @@ class PartnerLead {
     for (const char* a = reinterpret_cast<const char*>(field.data() + done_); a < end; a += 64) __builtin_prefetch(a);
   }
   const ParticleStore& p_;
-  const PairList& pl_;
+  const uint32_t* i_;
+  size_t span_;
   size_t done_;  // the fields of particles [0, done_) have been asked for
 };
 
-// The pairs [k0, k1) of the list, in stretches: the contact test eight pairs at a time,
+// The pairs [q0, q1) of the span, in stretches: the contact test eight pairs at a time,
 // then the law on the touching ones, packed eight at a time.
 template <class Factor>
-void pair_range(const ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
-                bool update_shear, uint32_t k0, uint32_t k1, V& best) {
+void pair_range(const ParticleStore& p, PairList& pl, const PairSpan& s, const SpringDashpot<Factor, true>& law,
+                double dt, bool update_shear, uint32_t q0, uint32_t q1, V& best) {
   Touching t;
-  PartnerLead lead(p, pl, k0, k1);
-  for (uint32_t c = k0; c < k1; c += Touching::kStretch) {
-    const uint32_t c1 = std::min<uint32_t>(k1, c + Touching::kStretch);
+  PartnerLead lead(p, pl, s, q0, q1);
+  for (uint32_t c = q0; c < q1; c += Touching::kStretch) {
+    const uint32_t c1 = std::min<uint32_t>(q1, c + Touching::kStretch);
     lead.reach(c1 - 1);
     t.n = 0;
-    for (uint32_t k = c; k < c1; k += 8) {
-      const unsigned lanes = std::min<uint32_t>(8, c1 - k);
-      test_block(p, pl, k, static_cast<__mmask8>((1u << lanes) - 1u), t);
+    for (uint32_t q = c; q < c1; q += 8) {
+      const unsigned lanes = std::min<uint32_t>(8, c1 - q);
+      test_block(p, pl, s, q, static_cast<__mmask8>((1u << lanes) - 1u), t);
     }
     for (unsigned q = 0; q < t.n; q += 8) {
       const unsigned lanes = std::min(8u, t.n - q);
@@ -324,15 +345,17 @@ void pair_range(const ParticleStore& p, PairList& pl, const SpringDashpot<Factor
   }
 }
 
-// Particle a's pairs as i, summed in the list's order as evaluate_pairs does. Without its
-// test of `touching`: a pair apart has a zero result, and adding +0 leaves a sum that
-// starts at +0 unchanged (it is never -0), so the bits are those of skipping it, without
-// a branch the processor cannot predict.
-inline void sum_row(PairList& pl, size_t a) {
+// Particle a's pairs as i in the span (from its `offsets`), summed in the list's order as
+// evaluate_pairs does. Without its test of `touching`: a pair apart has a zero result,
+// and adding +0 leaves a sum that starts at +0 unchanged (it is never -0), so the bits
+// are those of skipping it, without a branch the processor cannot predict; for the same
+// reason the close pairs alone give the whole row's sum.
+inline void sum_row(PairList& pl, const PairSpan& s, const std::vector<uint32_t>& offsets, size_t a) {
   Vec3 fsum, tsum;
-  for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
-    fsum += pl.result[k].force;
-    tsum += pl.result[k].n_cross_ft;
+  for (uint32_t q = offsets[a]; q < offsets[a + 1]; ++q) {
+    const ContactForce& c = pl.result[s.index(q)];
+    fsum += c.force;
+    tsum += c.n_cross_ft;
   }
   pl.partial_force[a] = fsum;
   pl.partial_torque[a] = tsum;
@@ -350,10 +373,15 @@ inline double lowest_lane(V v) {
 
 // evaluate_pairs<Law, true, false> over every particle's pairs, or over those of `rows`
 // (ascending storage indices, as the MPI split makes them): rows whose pairs follow one
-// another in the list make one range of pairs for the vector loop.
+// another in the list make one range of pairs for the vector loop. Over every particle
+// with a close gap (> 0), only the close pairs where use_close_pairs allows.
 template <class Factor>
 double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
-                           bool update_shear, std::optional<Rows> rows = std::nullopt) {
+                           bool update_shear, std::optional<Rows> rows = std::nullopt, double close_gap = 0.0) {
+  const bool close = !rows && use_close_pairs(p, pl, close_gap);
+  if (rows) pl.close.valid = false;  // the gather then reads the whole list
+  const simd::PairSpan s = close ? simd::PairSpan::close(pl.close) : simd::PairSpan::whole(pl);
+  const std::vector<uint32_t>& offsets = close ? pl.close.offsets : pl.i_offsets;
   const size_t n_rows = rows ? rows->size() : p.size();
   auto row = [&](size_t q) -> size_t { return rows ? (*rows)[q] : q; };
   const double closest = reduce_parts(
@@ -362,9 +390,9 @@ double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<F
         simd::V vbest = simd::splat(1.0);
         for (size_t q = r.begin(); q < r.end();) {
           size_t last = q;  // the run [q, last] of rows with adjacent pair ranges
-          while (last + 1 < r.end() && pl.i_offsets[row(last) + 1] == pl.i_offsets[row(last + 1)]) ++last;
-          simd::pair_range(p, pl, law, dt, update_shear, pl.i_offsets[row(q)], pl.i_offsets[row(last) + 1], vbest);
-          for (size_t u = q; u <= last; ++u) simd::sum_row(pl, row(u));
+          while (last + 1 < r.end() && offsets[row(last) + 1] == offsets[row(last + 1)]) ++last;
+          simd::pair_range(p, pl, s, law, dt, update_shear, offsets[row(q)], offsets[row(last) + 1], vbest);
+          for (size_t u = q; u <= last; ++u) simd::sum_row(pl, s, offsets, row(u));
           q = last + 1;
         }
         return std::min(best, simd::lowest_lane(vbest));

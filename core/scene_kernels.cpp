@@ -10,16 +10,16 @@ namespace {
 using PairFn = std::function<double(std::optional<Rows> rows)>;
 
 template <class Law, bool kFriction>
-PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, bool update, bool frozen) {
+PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, bool update, bool frozen, double close_gap) {
   if (frozen)
     return [&p, &pl, law, dt, update](std::optional<Rows> rows) {
       return evaluate_pairs<Law, kFriction, true>(p, pl, law, dt, update, rows);
     };
-  return [&p, &pl, law, dt, update](std::optional<Rows> rows) {
+  return [&p, &pl, law, dt, update, close_gap](std::optional<Rows> rows) {
     // A frictional scene's pairs take the vector kernel where the build has one; it
-    // reproduces the scalar kernel's results to the bit.
+    // reproduces the scalar kernel's results to the bit, and tests only the close pairs where they hold.
     if constexpr (kSimdPairs && kFriction) {
-      if (pl.shear().size() == pl.size()) return evaluate_pairs_simd(p, pl, law, dt, update, rows);
+      if (pl.shear().size() == pl.size()) return evaluate_pairs_simd(p, pl, law, dt, update, rows, close_gap);
     }
     return evaluate_pairs<Law, kFriction, false>(p, pl, law, dt, update, rows);
   };
@@ -45,17 +45,17 @@ std::function<double()> wall_stage(ParticleStore& p, WallContacts& w, Law law, C
 
 template <class Factor>
 void make_contact_stages(const ContactParams& c, bool friction, ParticleStore& p, PairList& pl, WallContacts& w,
-                         const std::optional<Container>& box, double dt, bool update, bool frozen,
+                         const std::optional<Container>& box, double dt, bool update, bool frozen, double close_gap,
                          const size_t& n_owned, PairFn& pairs, std::function<double()>& walls) {
   if (friction) {
     using Law = SpringDashpot<Factor, true>;
-    pairs = pair_stage<Law, true>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu), dt, update, frozen);
+    pairs = pair_stage<Law, true>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu), dt, update, frozen, close_gap);
     if (box)
       walls = wall_stage<Law, true>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu_wall), *box, dt, update, frozen,
                                     n_owned);
   } else {
     using Law = SpringDashpot<Factor, false>;
-    pairs = pair_stage<Law, false>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), dt, update, frozen);
+    pairs = pair_stage<Law, false>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), dt, update, frozen, close_gap);
     if (box)
       walls =
           wall_stage<Law, false>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), *box, dt, update, frozen, n_owned);
@@ -75,12 +75,13 @@ SceneKernels select_kernels(const SceneConfig& scene, KernelData d) {
   const bool friction = scene.contact.has_friction();
   const bool walls = scene.container.has_value();
   const double dt = scene.dt;
+  const double close_gap = kCloseShareOfSkin * scene.skin;
   if (scene.contact.law == LawKind::hooke)
-    make_contact_stages<HookeFactor>(scene.contact, friction, p, pl, w, scene.container, dt, update, frozen, n, k.pairs,
-                                     k.walls);
+    make_contact_stages<HookeFactor>(scene.contact, friction, p, pl, w, scene.container, dt, update, frozen, close_gap,
+                                     n, k.pairs, k.walls);
   else
-    make_contact_stages<HertzFactor>(scene.contact, friction, p, pl, w, scene.container, dt, update, frozen, n, k.pairs,
-                                     k.walls);
+    make_contact_stages<HertzFactor>(scene.contact, friction, p, pl, w, scene.container, dt, update, frozen, close_gap,
+                                     n, k.pairs, k.walls);
 
   if (friction && walls)
     k.gather = [&p, &pl, &w, &n] { gather_forces<true, true>(p, pl, w, n); };

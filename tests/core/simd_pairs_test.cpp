@@ -36,13 +36,23 @@ Shaken shaken_pack(double shake) {
   return s;
 }
 
+// How the vector kernel used its close pairs over a comparison.
+struct CloseUse {
+  long evaluations = 0;  // that tested the close pairs only
+  long builds = 0;       // times they were sorted out
+  bool off = false;
+};
+
 // rows_split: evaluate in two calls over row subsets (as the MPI split does), alternating
-// runs of rows so that the vector kernel's ranges break.
+// runs of rows so that the vector kernel's ranges break. close_gap: the vector kernel's
+// (0: the whole list); the gather of each side is compared too.
 template <class Factor>
-void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_split = false) {
+void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_split = false, double close_gap = 0.0,
+                           CloseUse* close_use = nullptr) {
   if constexpr (!kSimdPairs) {
     GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
   } else {
+    CloseUse use;
     using Law = SpringDashpot<Factor, true>;
     const Law law(2.0e5, 2.0e5 * 2.0 / 7.0, 50.0, gamma_t, mu);
     Shaken a = shaken_pack(shake);
@@ -62,7 +72,10 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
                       evaluate_pairs_simd(b.p, b.pl, law, dt, update, Rows(second)));
       } else {
         oa = evaluate_pairs<Law, true, false>(a.p, a.pl, law, dt, update);
-        ob = evaluate_pairs_simd(b.p, b.pl, law, dt, update);
+        ob = evaluate_pairs_simd(b.p, b.pl, law, dt, update, std::nullopt, close_gap);
+        use.evaluations += b.pl.close.valid;
+        use.builds = std::max(use.builds, b.pl.close.builds);
+        use.off = use.off || b.pl.close.off;
       }
       ASSERT_EQ(std::memcmp(&oa, &ob, sizeof(double)), 0) << "step " << step;
       for (size_t k = 0; k < a.pl.size(); ++k) {
@@ -77,9 +90,14 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
         const Vec3 ft = a.pl.result[k].ft();
         if (a.pl.touching[k] && norm(ft) >= mu * norm(a.pl.result[k].fn) * (1 - 1e-12)) ++sliding;
       }
+      WallContacts none;
+      gather_forces<true, false>(a.p, a.pl, none, a.p.size());
+      gather_forces<true, false>(b.p, b.pl, none, b.p.size());
       for (size_t q = 0; q < a.p.size(); ++q) {
         ASSERT_TRUE(same_bits(a.pl.partial_force[q], b.pl.partial_force[q])) << "particle " << q;
         ASSERT_TRUE(same_bits(a.pl.partial_torque[q], b.pl.partial_torque[q])) << "particle " << q;
+        ASSERT_TRUE(same_bits(a.p.force[q], b.p.force[q])) << "particle " << q << " step " << step;
+        ASSERT_TRUE(same_bits(a.p.torque[q], b.p.torque[q])) << "particle " << q << " step " << step;
       }
       was = a.pl.touching;
       // Move both packs alike: contacts open and close between evaluations.
@@ -91,6 +109,7 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
     EXPECT_GT(sliding, 1000u);
     EXPECT_GT(opened, 100u);
     EXPECT_GT(closed, 100u);
+    if (close_use) *close_use = use;
   }
 }
 
@@ -173,6 +192,36 @@ TEST(SimdPairs, HookeWithTangentialDampingMatchesTheScalarKernel) {
 TEST(SimdPairs, HertzMatchesTheScalarKernelBitForBit) { expect_same_as_scalar<HertzFactor>(0.02, 10.0, 0.5); }
 TEST(SimdPairs, RowSubsetsAsTheMpiSplitMakesThemMatchTheScalarKernel) {
   expect_same_as_scalar<HookeFactor>(0.02, 10.0, 0.5, true);
+}
+
+// Close pairs only, sorted out again as the pack moves (at most 0.49 of the gap, 0.0039 d,
+// between sortings; the fastest spheres move about 2e-4 d per evaluation here): the
+// results, flags, histories and gathered forces those of the scalar kernel on the whole
+// list, through contacts that open and close.
+TEST(SimdPairs, CloseHookeMatchesTheScalarKernelBitForBit) {
+  if constexpr (!kSimdPairs) GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
+  CloseUse use;
+  expect_same_as_scalar<HookeFactor>(0.02, 10.0, 0.5, false, 0.008, &use);
+  EXPECT_EQ(use.evaluations, 60);
+  EXPECT_GE(use.builds, 2);
+  EXPECT_FALSE(use.off);
+}
+TEST(SimdPairs, CloseHertzMatchesTheScalarKernelBitForBit) {
+  if constexpr (!kSimdPairs) GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
+  CloseUse use;
+  expect_same_as_scalar<HertzFactor>(0.05, 25.0, 0.3, false, 0.02, &use);
+  EXPECT_EQ(use.evaluations, 60);
+  EXPECT_GE(use.builds, 2);
+}
+// A gap so small that the set goes stale within a few evaluations: the kernel gives the
+// close pairs up (until the list's next rebuild), with the same bits.
+TEST(SimdPairs, CloseSetStaleTooSoonIsGivenUpWithTheSameBits) {
+  if constexpr (!kSimdPairs) GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
+  CloseUse use;
+  expect_same_as_scalar<HookeFactor>(0.02, 10.0, 0.5, false, 0.001, &use);
+  EXPECT_TRUE(use.off);
+  EXPECT_GE(use.evaluations, 1);
+  EXPECT_LT(use.evaluations, kCloseMinEvaluations);
 }
 
 }  // namespace

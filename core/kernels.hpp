@@ -195,49 +195,52 @@ inline void prefetch_result(const ContactForce* c) {
   __builtin_prefetch(first + sizeof(ContactForce) - 1);  // a record may span two lines
 }
 
-// With the close pairs valid, only those (every other pair's result is zero).
+// The pairs as j of each particle are `entries` [offsets[k], offsets[k + 1]): the whole
+// list's, or with the close pairs valid only theirs (every other pair's result is zero).
 template <bool kFriction, bool kWalls, bool kAhead>
-void gather_rows(ParticleStore& p, const PairList& pl, const WallContacts& w, size_t n_owned) {
-  const bool close = pl.close.valid;
-  const uint32_t* offsets = close ? pl.close.j_offsets.data() : pl.j_offsets.data();
-  const uint32_t* j_entries = close ? pl.close.j_entries.data() : pl.j_entries.data();
-  const auto entries = static_cast<uint32_t>(close ? pl.close.j_entries.size() : pl.j_entries.size());
-  parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
-    for (size_t k = r.begin(); k < r.end(); ++k) {
-      Vec3 f, t;
-      for (uint32_t e = offsets[k]; e < offsets[k + 1]; ++e) {
-        if constexpr (kAhead) {
-          if (e + kGatherAhead < entries) prefetch_result(&pl.result[j_entries[e + kGatherAhead]]);
-        }
-        const ContactForce& c = pl.result[j_entries[e]];
-        f -= c.force;
-        if constexpr (kFriction) t += c.n_cross_ft;
-      }
-      f += pl.partial_force[k];
-      if constexpr (kFriction) t += pl.partial_torque[k];
-      if constexpr (kWalls) {
-        for (size_t i = 0; i < w.count; ++i) {
-          f += w.result[i][k].force;
-          if constexpr (kFriction) t += w.result[i][k].n_cross_ft;
-        }
-      }
-      p.force[k] = f;
-      if constexpr (kFriction)
-        p.torque[k] = -(0.5 * p.diameter[k]) * t;
-      else
-        p.torque[k] = Vec3{};
-    }
-  });
+void gather_rows(ParticleStore& p, const PairList& pl, const uint32_t* const offsets, const uint32_t* const entries,
+                 const uint32_t n_entries, const WallContacts& w, size_t n_owned) {
+  parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain),
+                 [&, offsets, entries](const tbb::blocked_range<size_t>& r) {
+                   for (size_t k = r.begin(); k < r.end(); ++k) {
+                     Vec3 f, t;
+                     for (uint32_t e = offsets[k]; e < offsets[k + 1]; ++e) {
+                       if constexpr (kAhead) {
+                         if (e + kGatherAhead < n_entries) prefetch_result(&pl.result[entries[e + kGatherAhead]]);
+                       }
+                       const ContactForce& c = pl.result[entries[e]];
+                       f -= c.force;
+                       if constexpr (kFriction) t += c.n_cross_ft;
+                     }
+                     f += pl.partial_force[k];
+                     if constexpr (kFriction) t += pl.partial_torque[k];
+                     if constexpr (kWalls) {
+                       for (size_t i = 0; i < w.count; ++i) {
+                         f += w.result[i][k].force;
+                         if constexpr (kFriction) t += w.result[i][k].n_cross_ft;
+                       }
+                     }
+                     p.force[k] = f;
+                     if constexpr (kFriction)
+                       p.torque[k] = -(0.5 * p.diameter[k]) * t;
+                     else
+                       p.torque[k] = Vec3{};
+                   }
+                 });
 }
 
 template <bool kFriction, bool kWalls>
 void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, size_t n_owned) {
+  const bool close = pl.close.valid;
+  const std::vector<uint32_t>& offsets = close ? pl.close.j_offsets : pl.j_offsets;
+  const std::vector<uint32_t>& entries = close ? pl.close.j_entries : pl.j_entries;
+  const auto n = static_cast<uint32_t>(entries.size());
   // Without the prefetch where the arrays stay in the caches (even its untaken branch
   // cost a 600-sphere pour's gather 15 %).
   if (pairs_outgrow_caches(pl))
-    gather_rows<kFriction, kWalls, true>(p, pl, w, n_owned);
+    gather_rows<kFriction, kWalls, true>(p, pl, offsets.data(), entries.data(), n, w, n_owned);
   else
-    gather_rows<kFriction, kWalls, false>(p, pl, w, n_owned);
+    gather_rows<kFriction, kWalls, false>(p, pl, offsets.data(), entries.data(), n, w, n_owned);
 }
 
 // Rolling resistance, a stage of its own after the gather (only scenes with

@@ -28,6 +28,20 @@ size_t ClosePairs::bytes() const {
   return b(i) + b(j) + b(k) + b(touching) + b(offsets) + b(j_offsets) + b(j_entries) + b(x_ref);
 }
 
+void ClosePairs::renew() {
+  if (gave_up) {
+    failures = std::min(failures + 1, 6);
+    lists_to_skip = 1 << failures;
+  } else if (builds > 0) {
+    failures = 0;
+  } else if (lists_to_skip > 0) {
+    --lists_to_skip;
+  }
+  valid = gave_up = false;
+  evaluations = builds = 0;
+  off = lists_to_skip > 0;
+}
+
 ContactHistory PairList::history_of(size_t k) const {
   ContactHistory h;
   for (size_t c = 0; c < kHistoryChannels; ++c)
@@ -330,7 +344,7 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs) {
       std::sort(pairs.j_entries.begin() + pairs.j_offsets[a], pairs.j_entries.begin() + pairs.j_offsets[a + 1],
                 [&](uint32_t x, uint32_t y) { return p.id[pairs.i[x]] < p.id[pairs.i[y]]; });
   });
-  pairs.close = ClosePairs{};
+  pairs.close.renew();
   pairs.partial_force.assign(n, Vec3{});
   pairs.partial_torque.assign(n, Vec3{});
   // A list restored without some channel's history starts that channel at rest.
@@ -426,7 +440,7 @@ bool use_close_pairs(const ParticleStore& p, PairList& pairs, double gap) {
     return true;
   }
   if (c.valid && c.evaluations < kCloseMinEvaluations) {
-    c.off = true;
+    c.off = c.gave_up = true;
     return c.valid = false;
   }
   sort_out_close_pairs(p, pairs, gap);

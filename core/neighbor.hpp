@@ -26,17 +26,24 @@ namespace granpack {
 // a tenth of the skin (docs/BENCHMARKS.md, "Close pairs").
 struct ClosePairs {
   bool valid = false;
-  bool off = false;               // went stale too soon after its build: unused until the list's next rebuild
-  double gap = 0.0;               // the gap it was sorted out at
-  long evaluations = 0;           // since then
-  long builds = 0;                // since the list's last rebuild
-  std::vector<uint32_t> i, j, k;  // k: the pair's index in the list
-  std::vector<uint8_t> touching;  // the list's flag of pair k[q], kept in step with it
-  std::vector<uint32_t> offsets;  // per particle, its close pairs as i: [offsets[a], offsets[a+1])
+  bool off = false;      // not used with the present list
+  bool gave_up = false;  // a set of the present list went stale too soon
+  double gap = 0.0;      // the gap it was sorted out at
+  long evaluations = 0;  // since then
+  long builds = 0;       // since the list's last rebuild
+  int failures = 0;      // lists in a row whose set went stale too soon (at most 6)
+  int lists_to_skip = 0;
+  std::vector<uint32_t> i, j, k;               // k: the pair's index in the list
+  std::vector<uint8_t> touching;               // the list's flag of pair k[q], kept in step with it
+  std::vector<uint32_t> offsets;               // per particle, its close pairs as i: [offsets[a], offsets[a+1])
   std::vector<uint32_t> j_offsets, j_entries;  // per particle, its close pairs as j (list indices), by partner id
   std::vector<Vec3> x_ref;                     // the positions it was sorted out at
   size_t size() const { return k.size(); }
   size_t bytes() const;
+  // For a rebuilt list: its set is sorted out afresh at the next evaluation, except that
+  // after one went stale too soon the next 2, 4, ... 64 lists do without (a pour's falling
+  // spheres stay fast over many rebuilds, and sorting out costs a third of an evaluation).
+  void renew();
 };
 
 struct PairList {
@@ -106,9 +113,9 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs);
 
 // Whether the pair kernel may test only the close pairs of `pairs` at a gap of `gap` (> 0):
 // sorts them out again where some particle has moved more than 0.49 gap since the last
-// time (the 2 % margin covers the rounding of the distances), or says no, until the
-// list's next rebuild, once a set went stale within kCloseMinEvaluations evaluations (a
-// pour's falling spheres: sorting out costs about a third of a pair evaluation). A pair
+// time (the 2 % margin covers the rounding of the distances), or says no, for the rest of
+// the list and some lists after it (ClosePairs::renew), once a set went stale within
+// kCloseMinEvaluations evaluations (a pour's falling spheres). A pair
 // left out that still touched at the last evaluation is apart now: its result, history
 // and flag are cleared, as the kernel's test would.
 constexpr long kCloseMinEvaluations = 16;

@@ -93,6 +93,30 @@ TEST(Neighbor, PairsAreIndexedByParticleInPartnerIdOrder) {
   EXPECT_EQ(l.partner_span, farthest);
 }
 
+// A set of close pairs that went stale too soon: the next 2, then 4, ... lists do without
+// one; a set that lasted clears the count.
+TEST(Neighbor, ClosePairsBackOffAfterSetsThatWentStaleTooSoon) {
+  ClosePairs c;
+  c.renew();
+  EXPECT_FALSE(c.off);
+  for (int failures = 1; failures <= 7; ++failures) {
+    c.gave_up = c.off = true;
+    c.renew();
+    const int skipped = 1 << std::min(failures, 6);
+    for (int l = 0; l < skipped; ++l) {
+      EXPECT_TRUE(c.off) << "failure " << failures << ", list " << l;
+      c.renew();
+    }
+    EXPECT_FALSE(c.off) << "failure " << failures;
+  }
+  c.builds = 1;  // this list's set lasted
+  c.renew();
+  EXPECT_EQ(c.failures, 0);
+  c.gave_up = c.off = true;
+  c.renew();
+  EXPECT_EQ(c.lists_to_skip, 2);
+}
+
 TEST(Neighbor, RebuildNeededOnlyAfterHalfTheSkin) {
   ParticleStore p = random_store(100, 5.0, 4, false, false);
   NeighborFinder f(0.2);

@@ -164,7 +164,9 @@ TEST(Runner, ASummarySaysRunningUntilTheRunEnds) {
   std::ofstream(campaign) << R"({"name": "long", "container": {"radius": 3.0},
       "phases": [{"type": "pour", "mode": "fixed", "count": 60, "height": 8.0, "fill_fraction": 0.3},
                  {"type": "run", "steps": 100000000}], "checkpoint": {"every_steps": 0}})";
-  const auto r = test::run_granpack({"run", campaign, "--out", out.string()}, 2000);  // killed
+  // Killed after 6 s: long enough for a loaded machine (both cores busy with other tests)
+  // to have started the run and written its summary.
+  const auto r = test::run_granpack({"run", campaign, "--out", out.string()}, 6000);
   EXPECT_NE(r.status, 0);
   std::ifstream in(out / "summary.json");
   const auto summary = nlohmann::json::parse(in);

@@ -54,16 +54,28 @@ void PairList::set_history(size_t k, const ContactHistory& h) {
     if (keeps(c)) history[c][k] = h[c];
 }
 
-bool NeighborFinder::needs_rebuild(const ParticleStore& p) const {
-  if (x_at_build_.size() != p.size()) return true;
-  const double limit2 = 0.25 * skin_ * skin_;
+namespace {
+
+// Whether some particle lies further than sqrt(limit2) from x_ref (as many positions);
+// where `nan_moves`, a position that is not a number counts as moved. On the step's
+// thread team, as the kernels' loops.
+bool some_moved_beyond(const ParticleStore& p, const std::vector<Vec3>& x_ref, double limit2, bool nan_moves) {
   return reduce_parts(
       tbb::blocked_range<size_t>(0, p.size(), 4096), false,
       [&](const tbb::blocked_range<size_t>& r, bool moved) {
-        for (size_t k = r.begin(); k < r.end() && !moved; ++k) moved = norm2(p.position[k] - x_at_build_[k]) > limit2;
+        for (size_t k = r.begin(); k < r.end() && !moved; ++k) {
+          const double d2 = norm2(p.position[k] - x_ref[k]);
+          moved = nan_moves ? !(d2 <= limit2) : d2 > limit2;
+        }
         return moved;
       },
       [](bool a, bool b) { return a || b; });
+}
+
+}  // namespace
+
+bool NeighborFinder::needs_rebuild(const ParticleStore& p) const {
+  return x_at_build_.size() != p.size() || some_moved_beyond(p, x_at_build_, 0.25 * skin_ * skin_, false);
 }
 
 namespace {
@@ -358,29 +370,16 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs) {
 
 namespace {
 
-// Whether some particle lies further than `limit` from where the close pairs were sorted
-// out (a position that is not a number counts as moved).
-bool moved_since(const ParticleStore& p, const std::vector<Vec3>& x_ref, double limit) {
-  if (x_ref.size() != p.size()) return true;
-  const double limit2 = limit * limit;
-  return tbb::parallel_reduce(
-      tbb::blocked_range<size_t>(0, p.size(), 4096), false,
-      [&](const tbb::blocked_range<size_t>& r, bool moved) {
-        for (size_t k = r.begin(); k < r.end() && !moved; ++k) moved = !(norm2(p.position[k] - x_ref[k]) <= limit2);
-        return moved;
-      },
-      [](bool a, bool b) { return a || b; });
-}
-
 // The close pairs of the list at the present positions: within `gap` of touching (a
 // distance that is not a number counts as close, as the kernel's test counts it as
-// touching); those left out are apart, and lose what they held as a contact.
+// touching); those left out are apart, and lose what they held as a contact. On the
+// step's thread team: it runs inside the pair stage.
 void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap) {
   const size_t n = p.size(), m = pl.size();
   ClosePairs& c = pl.close;
   std::vector<uint8_t> is_close(m);
   c.offsets.assign(n + 1, 0);
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 512), [&](const tbb::blocked_range<size_t>& r) {
+  parallel_parts(tbb::blocked_range<size_t>(0, n, 512), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t a = r.begin(); a < r.end(); ++a) {
       uint32_t count = 0;
       for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
@@ -401,7 +400,7 @@ void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap) {
   const size_t total = c.offsets[n];
   c.i.resize(total), c.j.resize(total), c.k.resize(total), c.touching.resize(total);
   c.j_offsets.assign(n + 1, 0);
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 512), [&](const tbb::blocked_range<size_t>& r) {
+  parallel_parts(tbb::blocked_range<size_t>(0, n, 512), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t a = r.begin(); a < r.end(); ++a) {
       uint32_t q = c.offsets[a];
       for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
@@ -416,7 +415,7 @@ void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap) {
   });
   std::partial_sum(c.j_offsets.begin(), c.j_offsets.end(), c.j_offsets.begin());
   c.j_entries.resize(total);
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 512), [&](const tbb::blocked_range<size_t>& r) {
+  parallel_parts(tbb::blocked_range<size_t>(0, n, 512), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t a = r.begin(); a < r.end(); ++a) {
       uint32_t q = c.j_offsets[a];
       for (uint32_t e = pl.j_offsets[a]; e < pl.j_offsets[a + 1]; ++e)
@@ -435,7 +434,8 @@ void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap) {
 bool use_close_pairs(const ParticleStore& p, PairList& pairs, double gap) {
   ClosePairs& c = pairs.close;
   if (c.off || !(gap > 0.0) || pairs.i_offsets.size() != p.size() + 1) return c.valid = false;
-  if (c.valid && c.gap == gap && !moved_since(p, c.x_ref, 0.49 * gap)) {
+  const double limit = 0.49 * gap;
+  if (c.valid && c.gap == gap && c.x_ref.size() == p.size() && !some_moved_beyond(p, c.x_ref, limit * limit, true)) {
     ++c.evaluations;
     return true;
   }

@@ -194,27 +194,27 @@ TEST(SimdPairs, RowSubsetsAsTheMpiSplitMakesThemMatchTheScalarKernel) {
   expect_same_as_scalar<HookeFactor>(0.02, 10.0, 0.5, true);
 }
 
-// Close pairs only, sorted out again as the pack moves (at most 0.49 of the gap, 0.0039 d,
-// between sortings; the fastest spheres move about 2e-4 d per evaluation here): the
+// Close pairs only, sorted out again as the pack moves (at most 0.49 of the gap between
+// sortings; the fastest spheres move about 2e-4 d per evaluation at a shake of 0.02): the
 // results, flags, histories and gathered forces those of the scalar kernel on the whole
-// list, through contacts that open and close.
-TEST(SimdPairs, CloseHookeMatchesTheScalarKernelBitForBit) {
+// list, through contacts that open and close, with the close pairs in use throughout.
+template <class Factor>
+void expect_close_pairs_match(double shake, double gamma_t, double mu, double gap) {
   if constexpr (!kSimdPairs) GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
   CloseUse use;
-  expect_same_as_scalar<HookeFactor>(0.02, 10.0, 0.5, false, 0.008, &use);
+  expect_same_as_scalar<Factor>(shake, gamma_t, mu, false, gap, &use);
   EXPECT_EQ(use.evaluations, 60);
   EXPECT_GE(use.builds, 2);
   EXPECT_FALSE(use.off);
 }
+TEST(SimdPairs, CloseHookeMatchesTheScalarKernelBitForBit) {
+  expect_close_pairs_match<HookeFactor>(0.02, 10.0, 0.5, 0.008);
+}
 TEST(SimdPairs, CloseHertzMatchesTheScalarKernelBitForBit) {
-  if constexpr (!kSimdPairs) GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
-  CloseUse use;
-  expect_same_as_scalar<HertzFactor>(0.05, 25.0, 0.3, false, 0.02, &use);
-  EXPECT_EQ(use.evaluations, 60);
-  EXPECT_GE(use.builds, 2);
+  expect_close_pairs_match<HertzFactor>(0.05, 25.0, 0.3, 0.02);
 }
 // A gap so small that the set goes stale within a few evaluations: the kernel gives the
-// close pairs up (until the list's next rebuild), with the same bits.
+// close pairs up (for this list and the next ones), with the same bits.
 TEST(SimdPairs, CloseSetStaleTooSoonIsGivenUpWithTheSameBits) {
   if constexpr (!kSimdPairs) GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
   CloseUse use;

@@ -200,33 +200,32 @@ inline void prefetch_result(const ContactForce* c) {
 template <bool kFriction, bool kWalls, bool kAhead>
 void gather_rows(ParticleStore& p, const PairList& pl, const uint32_t* const offsets, const uint32_t* const entries,
                  const uint32_t n_entries, const WallContacts& w, size_t n_owned) {
-  parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain),
-                 [&, offsets, entries](const tbb::blocked_range<size_t>& r) {
-                   for (size_t k = r.begin(); k < r.end(); ++k) {
-                     Vec3 f, t;
-                     for (uint32_t e = offsets[k]; e < offsets[k + 1]; ++e) {
-                       if constexpr (kAhead) {
-                         if (e + kGatherAhead < n_entries) prefetch_result(&pl.result[entries[e + kGatherAhead]]);
-                       }
-                       const ContactForce& c = pl.result[entries[e]];
-                       f -= c.force;
-                       if constexpr (kFriction) t += c.n_cross_ft;
-                     }
-                     f += pl.partial_force[k];
-                     if constexpr (kFriction) t += pl.partial_torque[k];
-                     if constexpr (kWalls) {
-                       for (size_t i = 0; i < w.count; ++i) {
-                         f += w.result[i][k].force;
-                         if constexpr (kFriction) t += w.result[i][k].n_cross_ft;
-                       }
-                     }
-                     p.force[k] = f;
-                     if constexpr (kFriction)
-                       p.torque[k] = -(0.5 * p.diameter[k]) * t;
-                     else
-                       p.torque[k] = Vec3{};
-                   }
-                 });
+  parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t k = r.begin(); k < r.end(); ++k) {
+      Vec3 f, t;
+      for (uint32_t e = offsets[k]; e < offsets[k + 1]; ++e) {
+        if constexpr (kAhead) {
+          if (e + kGatherAhead < n_entries) prefetch_result(&pl.result[entries[e + kGatherAhead]]);
+        }
+        const ContactForce& c = pl.result[entries[e]];
+        f -= c.force;
+        if constexpr (kFriction) t += c.n_cross_ft;
+      }
+      f += pl.partial_force[k];
+      if constexpr (kFriction) t += pl.partial_torque[k];
+      if constexpr (kWalls) {
+        for (size_t i = 0; i < w.count; ++i) {
+          f += w.result[i][k].force;
+          if constexpr (kFriction) t += w.result[i][k].n_cross_ft;
+        }
+      }
+      p.force[k] = f;
+      if constexpr (kFriction)
+        p.torque[k] = -(0.5 * p.diameter[k]) * t;
+      else
+        p.torque[k] = Vec3{};
+    }
+  });
 }
 
 template <bool kFriction, bool kWalls>

@@ -13,11 +13,6 @@
 
 namespace granpack {
 
-// Pairs are sorted by i (storage index), and within one i by the partner's id, so the
-// pairs of particle a as i are the contiguous range [i_offsets[a], i_offsets[a+1]).
-// The pair kernel sums those itself (partial_force/torque); the gather adds, for each
-// particle, the pairs in which it is j, listed in j_entries by the partner's id. Both
-// orders are fixed by the ids, so the sums do not depend on the thread count.
 // The pairs of a list that were within `gap` of touching when last sorted out
 // (use_close_pairs), in the list's order. While no particle has moved gap/2 from where it
 // was then, no other pair can touch: the vector kernel tests only these, and the gather
@@ -38,7 +33,6 @@ struct ClosePairs {
   std::vector<uint32_t> offsets;               // per particle, its close pairs as i: [offsets[a], offsets[a+1])
   std::vector<uint32_t> j_offsets, j_entries;  // per particle, its close pairs as j (list indices), by partner id
   std::vector<Vec3> x_ref;                     // the positions it was sorted out at
-  size_t size() const { return k.size(); }
   size_t bytes() const;
   // For a rebuilt list: its set is sorted out afresh at the next evaluation, except that
   // after one went stale too soon the next 2, 4, ... 64 lists do without (a pour's falling
@@ -46,6 +40,11 @@ struct ClosePairs {
   void renew();
 };
 
+// Pairs are sorted by i (storage index), and within one i by the partner's id, so the
+// pairs of particle a as i are the contiguous range [i_offsets[a], i_offsets[a+1]).
+// The pair kernel sums those itself (partial_force/torque); the gather adds, for each
+// particle, the pairs in which it is j, listed in j_entries by the partner's id. Both
+// orders are fixed by the ids, so the sums do not depend on the thread count.
 struct PairList {
   std::vector<uint32_t> i, j;  // storage indices; id[i] < id[j]
   // The history channels the scene's laws keep (contact_history.hpp), one value per pair
@@ -64,7 +63,7 @@ struct PairList {
   // The largest |i - j| of a pair (build_pair_entries): every partner of particle a lies
   // within a +- partner_span in storage order.
   size_t partner_span = 0;
-  ClosePairs close;  // reset by build_pair_entries
+  ClosePairs close;  // renewed by build_pair_entries
 
   size_t size() const { return i.size(); }
   bool keeps(size_t c) const { return has_channel(channels, c); }  // c: a HistoryChannel

@@ -75,6 +75,9 @@ class Domain {
   // integers; a particle's share of the work).
   void balance(const ParticleStore& owned, const std::vector<int64_t>& cost);
   int owner_of(double z) const;
+  // Whether height z of this rank's slab lies within cut of a face it shares with another
+  // rank (where its particles meet ghosts).
+  bool near_shared_face(double z, double cut) const { return z < slab_lo(rank_) + cut || z >= slab_hi(rank_) - cut; }
   double imbalance() const { return imbalance_; }                    // cost: max over mean per rank
   double particle_imbalance() const { return particle_imbalance_; }  // particles: max over mean
   // Ranks this one exchanges ghosts with (slabs closer than the ghost cut), ascending.

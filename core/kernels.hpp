@@ -197,7 +197,11 @@ inline void prefetch_result(const ContactForce* c) {
 
 // The pairs as j of each particle are `entries` [offsets[k], offsets[k + 1]): the whole
 // list's, or with the close pairs valid only theirs (every other pair's result is zero).
-template <bool kFriction, bool kWalls, bool kAhead>
+// kSkipApart: a pair's result is read only where its flag says touching (a pair apart
+// adds +0, which leaves the sum's bits as they are): where few listed pairs touch (a
+// pour's falling spheres) a byte instead of a record, at a branch the processor then
+// predicts.
+template <bool kFriction, bool kWalls, bool kAhead, bool kSkipApart>
 void gather_rows(ParticleStore& p, const PairList& pl, const uint32_t* const offsets, const uint32_t* const entries,
                  const uint32_t n_entries, const WallContacts& w, size_t n_owned) {
   parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
@@ -206,6 +210,9 @@ void gather_rows(ParticleStore& p, const PairList& pl, const uint32_t* const off
       for (uint32_t e = offsets[k]; e < offsets[k + 1]; ++e) {
         if constexpr (kAhead) {
           if (e + kGatherAhead < n_entries) prefetch_result(&pl.result[entries[e + kGatherAhead]]);
+        }
+        if constexpr (kSkipApart) {
+          if (!pl.touching[entries[e]]) continue;
         }
         const ContactForce& c = pl.result[entries[e]];
         f -= c.force;
@@ -228,6 +235,9 @@ void gather_rows(ParticleStore& p, const PairList& pl, const uint32_t* const off
   });
 }
 
+// Below this share of touching pairs the gather tests each pair's flag (kSkipApart).
+constexpr double kSparseTouchingShare = 0.25;
+
 template <bool kFriction, bool kWalls>
 void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, size_t n_owned) {
   const bool close = pl.close.valid;
@@ -236,10 +246,17 @@ void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, 
   const auto n = static_cast<uint32_t>(entries.size());
   // Without the prefetch where the arrays stay in the caches (even its untaken branch
   // cost a 600-sphere pour's gather 15 %).
-  if (pairs_outgrow_caches(pl))
-    gather_rows<kFriction, kWalls, true>(p, pl, offsets.data(), entries.data(), n, w, n_owned);
-  else
-    gather_rows<kFriction, kWalls, false>(p, pl, offsets.data(), entries.data(), n, w, n_owned);
+  const bool sparse = !close && pl.touching_share < kSparseTouchingShare;
+  if (pairs_outgrow_caches(pl)) {
+    if (sparse)
+      gather_rows<kFriction, kWalls, true, true>(p, pl, offsets.data(), entries.data(), n, w, n_owned);
+    else
+      gather_rows<kFriction, kWalls, true, false>(p, pl, offsets.data(), entries.data(), n, w, n_owned);
+  } else if (sparse) {
+    gather_rows<kFriction, kWalls, false, true>(p, pl, offsets.data(), entries.data(), n, w, n_owned);
+  } else {
+    gather_rows<kFriction, kWalls, false, false>(p, pl, offsets.data(), entries.data(), n, w, n_owned);
+  }
 }
 
 // Rolling resistance, a stage of its own after the gather (only scenes with

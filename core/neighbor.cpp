@@ -193,12 +193,13 @@ void sort_by_cell(ParticleStore& p, double cell) {
   p.permute(order);
 }
 
-void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned,
-                             const std::vector<PairHistory>* carried) {
+void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned, const std::vector<PairHistory>* carried,
+                             bool keep_order) {
   ++rebuilds_;
   const size_t n = p.size();
   n_owned = std::min(n_owned, n);
   const bool ghosts = n_owned < n;
+  const bool in_place = ghosts || keep_order;  // the store keeps its order
 
   // The histories to carry: from `carried` (by id pair, after a migration or a removal),
   // else from the old list itself, whose indices are those of the store before this
@@ -236,17 +237,17 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned,
   for (uint32_t c : cell_of) ++grid.start[c + 1];
   std::partial_sum(grid.start.begin(), grid.start.end(), grid.start.begin());
   std::vector<uint32_t> order(n);  // sorted position -> storage index before the rebuild
-  if (!ghosts) {
+  if (!in_place) {
     std::vector<uint32_t> fill(grid.start.begin(), grid.start.end() - 1);
     for (size_t k = 0; k < n; ++k) order[fill[cell_of[k]]++] = static_cast<uint32_t>(k);
     p.permute(order);
   } else {
-    // Keep the order (owned first, then ghosts); the cells index into `order`.
+    // Keep the store's order (owned first, then ghosts); the cells index into `order`.
     std::vector<uint32_t> fill(grid.start.begin(), grid.start.end() - 1);
     for (size_t k = 0; k < n; ++k) order[fill[cell_of[k]]++] = static_cast<uint32_t>(k);
   }
   // by_cell[s] is the particle at sorted position s (identity order when reordered).
-  auto at = [&](uint32_t s) { return ghosts ? order[s] : s; };
+  auto at = [&](uint32_t s) { return in_place ? order[s] : s; };
 
   // Pair search in fixed chunks, concatenated in chunk order: thread-count independent.
   constexpr size_t kChunk = 512;
@@ -306,7 +307,7 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned,
   }
   if (with_history) {
     // The index before the rebuild of the particle now at storage index s.
-    auto before = [&](uint32_t s) { return ghosts ? s : order[s]; };
+    auto before = [&](uint32_t s) { return in_place ? s : order[s]; };
     tbb::parallel_for(tbb::blocked_range<size_t>(0, total, 4096), [&](const tbb::blocked_range<size_t>& r) {
       for (size_t k = r.begin(); k < r.end(); ++k) {
         const uint32_t a = pairs.i[k], b = pairs.j[k];

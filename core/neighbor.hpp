@@ -64,6 +64,9 @@ struct PairList {
   // within a +- partner_span in storage order.
   size_t partner_span = 0;
   ClosePairs close;  // renewed by build_pair_entries
+  // The share of the evaluated pairs that touched, as the last vector pair evaluation
+  // found it (1 until one ran): the gather's choice of loop, never its results.
+  double touching_share = 1.0;
 
   size_t size() const { return i.size(); }
   bool keeps(size_t c) const { return has_channel(channels, c); }  // c: a HistoryChannel
@@ -84,11 +87,12 @@ class NeighborFinder {
   // True when some particle moved more than half the skin since the last rebuild.
   bool needs_rebuild(const ParticleStore& p) const;
   // Reorders the particles by cell (unless the store holds ghosts, which must stay
-  // behind the n_owned owned particles in their order) and rebuilds the pairs, except
-  // those between two ghosts; keeps the history of touching pairs in the channels of
-  // `pairs`, from the old list or, after a migration, from `carried`.
+  // behind the n_owned owned particles in their order, or `keep_order`: the caller has
+  // ordered them) and rebuilds the pairs, except those between two ghosts; keeps the
+  // history of touching pairs in the channels of `pairs`, from the old list or, after a
+  // migration, from `carried`.
   void rebuild(ParticleStore& p, PairList& pairs, size_t n_owned = SIZE_MAX,
-               const std::vector<PairHistory>* carried = nullptr);
+               const std::vector<PairHistory>* carried = nullptr, bool keep_order = false);
   long rebuild_count() const { return rebuilds_; }
   // Forces a rebuild at the next check (after particles were replaced).
   void invalidate() { x_at_build_.clear(); }

@@ -12,6 +12,7 @@
 #include <tbb/blocked_range.h>
 
 #include <algorithm>
+#include <atomic>
 #include <optional>
 #include <vector>
 
@@ -320,10 +321,12 @@ class PartnerLead {
 };
 
 // The pairs [q0, q1) of the span, in stretches: the contact test eight pairs at a time,
-// then the law on the touching ones, packed eight at a time.
+// then the law on the touching ones, packed eight at a time. Returns how many touch; with
+// `touched`, their indices k are appended to it (ascending, as the list's order).
 template <class Factor>
-void pair_range(const ParticleStore& p, PairList& pl, const PairSpan& s, const SpringDashpot<Factor, true>& law,
-                double dt, bool update_shear, uint32_t q0, uint32_t q1, V& best) {
+unsigned pair_range(const ParticleStore& p, PairList& pl, const PairSpan& s, const SpringDashpot<Factor, true>& law,
+                    double dt, bool update_shear, uint32_t q0, uint32_t q1, V& best, std::vector<uint32_t>* touched) {
+  unsigned n_touching = 0;
   Touching t;
   PartnerLead lead(p, pl, s, q0, q1);
   for (uint32_t c = q0; c < q1; c += Touching::kStretch) {
@@ -342,7 +345,10 @@ void pair_range(const ParticleStore& p, PairList& pl, const PairSpan& s, const S
       else
         law_block<Factor, false>(p, pl, law, dt, t, q, lanes, live, best);
     }
+    n_touching += t.n;
+    if (touched) touched->insert(touched->end(), t.k, t.k + t.n);
   }
+  return n_touching;
 }
 
 // Particle a's pairs as i in the span (from its `offsets`), summed in the list's order as
@@ -360,6 +366,31 @@ inline void sum_row(PairList& pl, const PairSpan& s, const std::vector<uint32_t>
   pl.partial_force[a] = fsum;
   pl.partial_torque[a] = tsum;
 }
+
+// The same sums where few pairs touch: over the touching pairs of a range alone
+// (ascending, so grouped by row in the list's order), skipping those apart (+0) as
+// sum_row adds them.
+class SparseRowSums {
+ public:
+  SparseRowSums(PairList& pl, const std::vector<uint32_t>& touched) : pl_(pl), touched_(touched) {}
+  // Row a, the next of the range in storage order.
+  void sum(size_t a) {
+    Vec3 fsum, tsum;
+    const uint32_t end = pl_.i_offsets[a + 1];
+    for (; at_ < touched_.size() && touched_[at_] < end; ++at_) {
+      const ContactForce& c = pl_.result[touched_[at_]];
+      fsum += c.force;
+      tsum += c.n_cross_ft;
+    }
+    pl_.partial_force[a] = fsum;
+    pl_.partial_torque[a] = tsum;
+  }
+
+ private:
+  PairList& pl_;
+  const std::vector<uint32_t>& touched_;
+  size_t at_ = 0;
+};
 
 inline double lowest_lane(V v) {
   alignas(64) double lanes[8];
@@ -384,20 +415,38 @@ double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<F
   const std::vector<uint32_t>& offsets = close ? pl.close.offsets : pl.i_offsets;
   const size_t n_rows = rows ? rows->size() : p.size();
   auto row = [&](size_t q) -> size_t { return rows ? (*rows)[q] : q; };
+  // Where few of the pairs touched at the last evaluation, the row sums over those that
+  // touch now (a pour: 6 % of its listed pairs); elsewhere over all, branch-free.
+  const bool sparse = pl.touching_share < kSparseTouchingShare;
+  std::atomic<size_t> listed{0}, touching{0};
   const double closest = reduce_parts(
       tbb::blocked_range<size_t>(0, n_rows, 256), 1.0,
       [&](const tbb::blocked_range<size_t>& r, double best) {
+        // One buffer per thread, kept: a part's touching pairs, no allocation per step.
+        static thread_local std::vector<uint32_t> touched;
         simd::V vbest = simd::splat(1.0);
+        size_t n_listed = 0, n_touching = 0;
         for (size_t q = r.begin(); q < r.end();) {
           size_t last = q;  // the run [q, last] of rows with adjacent pair ranges
           while (last + 1 < r.end() && offsets[row(last) + 1] == offsets[row(last + 1)]) ++last;
-          simd::pair_range(p, pl, s, law, dt, update_shear, offsets[row(q)], offsets[row(last) + 1], vbest);
-          for (size_t u = q; u <= last; ++u) simd::sum_row(pl, s, offsets, row(u));
+          touched.clear();
+          n_touching += simd::pair_range(p, pl, s, law, dt, update_shear, offsets[row(q)], offsets[row(last) + 1],
+                                         vbest, sparse ? &touched : nullptr);
+          if (sparse) {
+            simd::SparseRowSums sums(pl, touched);
+            for (size_t u = q; u <= last; ++u) sums.sum(row(u));
+          } else {
+            for (size_t u = q; u <= last; ++u) simd::sum_row(pl, s, offsets, row(u));
+          }
+          n_listed += offsets[row(last) + 1] - offsets[row(q)];
           q = last + 1;
         }
+        listed.fetch_add(n_listed, std::memory_order_relaxed);
+        touching.fetch_add(n_touching, std::memory_order_relaxed);
         return std::min(best, simd::lowest_lane(vbest));
       },
       [](double x, double y) { return std::min(x, y); });
+  pl.touching_share = listed ? static_cast<double>(touching) / static_cast<double>(listed) : 0.0;
   return 1.0 - std::sqrt(closest);
 }
 namespace simd {

@@ -186,6 +186,7 @@ class SlabShare final : public RunShare {
   }
   void refresh(RankData d, const std::vector<uint8_t>* leaving);
   void split_rows_at_ghosts(const RankData& d);
+  size_t put_near_faces_last(ParticleStore& p, double cut) const;
 
   Domain& domain_;
   double skin_;
@@ -193,6 +194,7 @@ class SlabShare final : public RunShare {
   // Particles whose pairs as i involve no ghost (evaluated while the ghost update is in
   // flight) and the others with pairs (evaluated once it has arrived).
   std::vector<uint32_t> interior_rows_, boundary_rows_;
+  size_t far_rows_ = 0;  // the owned particles far from the shared faces come first
   bool ghost_update_pending_ = false;
 };
 
@@ -217,19 +219,42 @@ void SlabShare::refresh(RankData d, const std::vector<uint8_t>* leaving) {
   for (double dia : d.particles.diameter) dmax = std::max(dmax, dia);
   dmax = domain_.max(dmax);
   sort_by_cell(d.particles, std::max(dmax + skin_, 1e-12));
+  far_rows_ = put_near_faces_last(d.particles, dmax + skin_);
   d.n_owned = d.particles.size();
   domain_.build_ghosts(d.particles, dmax + skin_);
-  d.neighbors.rebuild(d.particles, d.pairs, d.n_owned, &history);
+  d.neighbors.rebuild(d.particles, d.pairs, d.n_owned, &history, true);  // the order the ghosts were sent in
   split_rows_at_ghosts(d);
 }
 
+// The owned particles in two blocks, each still by cell: those far from the faces the
+// slab shares with other ranks, then those near them (within `cut`, the ghosts' reach).
+// Returns the size of the first block: none of its particles can have a ghost partner.
+size_t SlabShare::put_near_faces_last(ParticleStore& p, double cut) const {
+  std::vector<uint32_t> order;
+  order.reserve(p.size());
+  std::vector<uint32_t> near;
+  for (size_t k = 0; k < p.size(); ++k)
+    (domain_.near_shared_face(p.position[k].z, cut) ? near : order).push_back(static_cast<uint32_t>(k));
+  const size_t far = order.size();
+  if (!near.empty() && far > 0) {
+    order.insert(order.end(), near.begin(), near.end());
+    p.permute(order);
+  }
+  return far;
+}
+
+// Interior rows: the far block's (put_near_faces_last), in one run of the list, so that
+// the vector kernel meets long ranges of pairs rather than the fragments an interleaving
+// of rows with and without ghost partners leaves (a pour on 2 ranks: 11 pairs a range).
+// Boundary rows: the near block's and the ghosts'. A far row with a ghost partner (none
+// should be) would still be a boundary row.
 void SlabShare::split_rows_at_ghosts(const RankData& d) {
   interior_rows_.clear();
   boundary_rows_.clear();
   for (size_t a = 0; a < d.particles.size(); ++a) {
     const uint32_t first = d.pairs.i_offsets[a], last = d.pairs.i_offsets[a + 1];
     if (first == last) continue;  // no pairs as i: its partial sums stay zero
-    bool ghost = a >= d.n_owned;
+    bool ghost = a >= far_rows_;
     for (uint32_t k = first; k < last && !ghost; ++k) ghost = d.pairs.j[k] >= d.n_owned;
     (ghost ? boundary_rows_ : interior_rows_).push_back(static_cast<uint32_t>(a));
   }

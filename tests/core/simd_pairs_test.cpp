@@ -16,14 +16,16 @@ namespace {
 bool same_bits(const Vec3& a, const Vec3& b) { return std::memcmp(&a, &b, sizeof(Vec3)) == 0; }
 
 // The shared settled pack, shaken so that contacts slide, open and close (velocities of
-// `shake` d/tau, spins alike), with its pair list.
+// `shake` d/tau, spins alike), with its pair list; with `spread`, its positions first
+// scaled by 1 + spread about the origin (the axis, the base), so that most contacts open.
 struct Shaken {
   ParticleStore p;
   PairList pl;
 };
-Shaken shaken_pack(double shake) {
+Shaken shaken_pack(double shake, double spread = 0.0) {
   auto data = read_lammps_data(std::string(GRANPACK_TEST_DATA) + "/settled-s2-n8000-r10.data");
   Shaken s{std::move(data.particles), {}};
+  for (Vec3& x : s.p.position) x = (1.0 + spread) * x;
   std::mt19937_64 rng(7);
   std::normal_distribution<double> nd(0.0, shake);
   for (size_t k = 0; k < s.p.size(); ++k) {
@@ -46,19 +48,23 @@ struct CloseUse {
 // rows_split: evaluate in two calls over row subsets (as the MPI split does), alternating
 // runs of rows so that the vector kernel's ranges break. close_gap: the vector kernel's
 // (0: the whole list); the gather of each side is compared too.
+// spread: shaken_pack's; a pack so spread that few listed pairs touch is evaluated as a
+// sparse one (row sums over the touching pairs, a gather that skips those apart), which
+// the comparison then checks it was at every step after the first.
 template <class Factor>
 void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_split = false, double close_gap = 0.0,
-                           CloseUse* close_use = nullptr) {
+                           CloseUse* close_use = nullptr, double spread = 0.0) {
   if constexpr (!kSimdPairs) {
     GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
   } else {
     CloseUse use;
     using Law = SpringDashpot<Factor, true>;
     const Law law(2.0e5, 2.0e5 * 2.0 / 7.0, 50.0, gamma_t, mu);
-    Shaken a = shaken_pack(shake);
+    Shaken a = shaken_pack(shake, spread);
     Shaken b = a;
     const double dt = 1e-4;
     size_t touching = 0, opened = 0, closed = 0, sliding = 0;
+    int sparse_steps = 0;
     std::vector<uint8_t> was = a.pl.touching;
     for (int step = 0; step < 60; ++step) {
       const bool update = step % 7 != 3;  // the first force evaluation of a run does not update
@@ -78,6 +84,7 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
         use.off = use.off || b.pl.close.off;
       }
       ASSERT_EQ(std::memcmp(&oa, &ob, sizeof(double)), 0) << "step " << step;
+      sparse_steps += b.pl.touching_share < kSparseTouchingShare;
       for (size_t k = 0; k < a.pl.size(); ++k) {
         ASSERT_EQ(a.pl.touching[k], b.pl.touching[k]) << "pair " << k << " step " << step;
         ASSERT_TRUE(same_bits(a.pl.shear()[k], b.pl.shear()[k])) << "pair " << k << " step " << step;
@@ -100,15 +107,24 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
         ASSERT_TRUE(same_bits(a.p.torque[q], b.p.torque[q])) << "particle " << q << " step " << step;
       }
       was = a.pl.touching;
-      // Move both packs alike: contacts open and close between evaluations.
+      // Move both packs alike: contacts open and close between evaluations (in a spread
+      // pack, where few touch at first, those that closed open again once the spheres
+      // turn back halfway).
       for (Shaken* s : {&a, &b})
-        for (size_t q = 0; q < s->p.size(); ++q) s->p.position[q] += 20.0 * dt * s->p.velocity[q];
+        for (size_t q = 0; q < s->p.size(); ++q) {
+          if (spread > 0.0 && step == 30) s->p.velocity[q] = -1.0 * s->p.velocity[q];
+          s->p.position[q] += 20.0 * dt * s->p.velocity[q];
+        }
     }
-    // The comparison covered what it claims: contacts in every state.
-    EXPECT_GT(touching, 60u * 8000u);
+    // The comparison covered what it claims: contacts in every state, and the sparse
+    // evaluation where the pack was spread.
+    EXPECT_GT(touching, spread > 0.0 ? 60u * 1000u : 60u * 8000u);
     EXPECT_GT(sliding, 1000u);
     EXPECT_GT(opened, 100u);
     EXPECT_GT(closed, 100u);
+    if (spread > 0.0 && close_gap == 0.0) {
+      EXPECT_EQ(sparse_steps, 60);
+    }
     if (close_use) *close_use = use;
   }
 }
@@ -192,6 +208,15 @@ TEST(SimdPairs, HookeWithTangentialDampingMatchesTheScalarKernel) {
 TEST(SimdPairs, HertzMatchesTheScalarKernelBitForBit) { expect_same_as_scalar<HertzFactor>(0.02, 10.0, 0.5); }
 TEST(SimdPairs, RowSubsetsAsTheMpiSplitMakesThemMatchTheScalarKernel) {
   expect_same_as_scalar<HookeFactor>(0.02, 10.0, 0.5, true);
+}
+
+// Where few listed pairs touch (a pour's falling spheres, a sedimenting cloud): the
+// sparse evaluation, on the whole list and on row subsets.
+TEST(SimdPairs, SparseContactsMatchTheScalarKernelBitForBit) {
+  expect_same_as_scalar<HookeFactor>(0.05, 10.0, 0.5, false, 0.0, nullptr, 0.002);
+}
+TEST(SimdPairs, SparseContactsOnRowSubsetsMatchTheScalarKernelBitForBit) {
+  expect_same_as_scalar<HertzFactor>(0.05, 10.0, 0.5, true, 0.0, nullptr, 0.002);
 }
 
 // Close pairs only, sorted out again as the pack moves (at most 0.49 of the gap between

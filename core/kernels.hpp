@@ -410,11 +410,51 @@ inline void add_power(const ParticleStore& p, size_t k, double g, double b, Step
 // integrate_first_half, so the same bits) will move some particle more than
 // sqrt(limit2) from where it was at the last rebuild: the next rebuild decision, known
 // one step early so that ranks can agree on it with the step's other totals.
+// One particle's second half kick (integrate_second_half), its kick factors given: its
+// velocities, and its share of the totals; with `predict`, the rebuild prediction
+// (against x_build, or a rebuild where there are none). The vector kernel's lanes do these operations
+// in this order (core/integrate_avx512.hpp); its tails call this.
+[[gnu::always_inline]] inline void second_half_one(ParticleStore& p, size_t k, double dtfm, double dtfrot, double dt,
+                                                   const Container* box, double g, double b, bool predict,
+                                                   const Vec3* x_build, double limit2, bool with_kinetic,
+                                                   StepTotals& t) {
+  p.velocity[k] += dtfm * p.force[k];
+  const double rad = 0.5 * p.diameter[k];
+  p.angular_velocity[k] += dtfrot * p.torque[k];
+  const Vec3& x = p.position[k];
+  const double sum = x.x + x.y + x.z + p.velocity[k].x + p.velocity[k].y + p.velocity[k].z + p.angular_velocity[k].x +
+                     p.angular_velocity[k].y + p.angular_velocity[k].z;
+  t.ok = t.ok && std::isfinite(sum);
+  if (box) t.ok = t.ok && box->holds(x, rad);
+  add_power(p, k, g, b, t);
+  if (with_kinetic) t.kinetic.add(kinetic_energy_of(p, k));
+  ++t.mobile;
+  if (predict) {
+    Vec3 v_next = p.velocity[k];
+    v_next += dtfm * p.force[k];
+    Vec3 x_next = x;
+    x_next += dt * v_next;
+    t.will_move_past_skin = t.will_move_past_skin || !x_build || norm2(x_next - x_build[k]) > limit2;
+  }
+}
+
+// The build positions integrate_second_half checks against: null where they do not fit.
+inline const Vec3* build_positions(const ParticleStore& p, const std::vector<Vec3>* x_at_build) {
+  return x_at_build && x_at_build->size() == p.size() ? x_at_build->data() : nullptr;
+}
+
+// Second half kick. ok is false when some particle is not finite (or, with a container,
+// has left it: centre further out than one radius beyond the side wall or base).
+// With x_at_build, also whether the next step's first half (the same operations as
+// integrate_first_half, so the same bits) will move some particle more than
+// sqrt(limit2) from where it was at the last rebuild: the next rebuild decision, known
+// one step early so that ranks can agree on it with the step's other totals.
 template <bool kFrozen>
 StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* box, double g, double b, size_t n_owned,
                                  const std::vector<Vec3>* x_at_build = nullptr, double limit2 = 0.0,
                                  bool with_kinetic = true) {
-  const Vec3* x_build = x_at_build && x_at_build->size() == p.size() ? x_at_build->data() : nullptr;
+  const Vec3* x_build = build_positions(p, x_at_build);
+  const bool predict = x_at_build != nullptr;
   const double dtf = 0.5 * dt;
   const double dtfrotate = dtf / 0.4;
   return reduce_parts(
@@ -427,25 +467,7 @@ StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* b
           if constexpr (kFrozen) {
             if (p.frozen[k]) continue;
           }
-          const double dtfm = f.linear[l];
-          p.velocity[k] += dtfm * p.force[k];
-          const double rad = 0.5 * p.diameter[k];
-          p.angular_velocity[k] += f.angular[l] * p.torque[k];
-          const Vec3& x = p.position[k];
-          const double sum = x.x + x.y + x.z + p.velocity[k].x + p.velocity[k].y + p.velocity[k].z +
-                             p.angular_velocity[k].x + p.angular_velocity[k].y + p.angular_velocity[k].z;
-          t.ok = t.ok && std::isfinite(sum);
-          if (box) t.ok = t.ok && box->holds(x, rad);
-          add_power(p, k, g, b, t);
-          if (with_kinetic) t.kinetic.add(kinetic_energy_of(p, k));
-          ++t.mobile;
-          if (x_at_build) {
-            Vec3 v_next = p.velocity[k];
-            v_next += dtfm * p.force[k];
-            Vec3 x_next = x;
-            x_next += dt * v_next;
-            t.will_move_past_skin = t.will_move_past_skin || !x_build || norm2(x_next - x_build[k]) > limit2;
-          }
+          second_half_one(p, k, f.linear[l], f.angular[l], dt, box, g, b, predict, x_build, limit2, with_kinetic, t);
         }
         return t;
       },

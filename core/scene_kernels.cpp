@@ -1,5 +1,6 @@
 #include "core/scene_kernels.hpp"
 
+#include "core/integrate_avx512.hpp"
 #include "core/pair_kernel_avx512.hpp"
 
 namespace granpack {
@@ -126,7 +127,11 @@ SceneKernels select_kernels(const SceneConfig& scene, KernelData d) {
   } else {
     k.first_half = [&p, &n, dt] { integrate_first_half<false>(p, dt, n); };
     k.second_half = [&p, &n, dt, box, g, b](const std::vector<Vec3>* predicted, double limit2, bool kinetic) {
+#ifdef GRANPACK_SIMD_PAIRS
+      return integrate_second_half_simd(p, dt, box ? &*box : nullptr, g, b, n, predicted, limit2, kinetic);
+#else
       return integrate_second_half<false>(p, dt, box ? &*box : nullptr, g, b, n, predicted, limit2, kinetic);
+#endif
     };
   }
   return k;

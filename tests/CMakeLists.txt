@@ -21,7 +21,8 @@ granpack_test(core_tests
   SOURCES core/contact_law_test.cpp core/collision_test.cpp core/neighbor_test.cpp core/conservation_test.cpp
           core/step_graph_test.cpp core/thread_team_test.cpp core/observables_test.cpp core/determinism_test.cpp core/guards_test.cpp core/io_test.cpp
           core/checkpoint_test.cpp core/energy_test.cpp core/stiff_test.cpp core/decomposition_test.cpp
-          core/walls_test.cpp core/rolling_test.cpp core/simd_pairs_test.cpp core/contact_history_test.cpp
+          core/walls_test.cpp core/rolling_test.cpp core/simd_pairs_test.cpp core/simd_integrate_test.cpp
+          core/contact_history_test.cpp
           core/run_share_test.cpp
   LIBS granpack::core)
 granpack_test(protocols_tests

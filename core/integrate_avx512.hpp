@@ -1,0 +1,131 @@
+#pragma once
+// The second half kick with AVX-512, eight particles a vector: the kicks, the soundness
+// test, the power terms and the rebuild prediction in lanes, each lane doing
+// second_half_one's operations in its order (no FMA contraction: the same bits); the
+// sums of the totals stay one particle after another, in storage order, as the scalar
+// kernel adds them, and the container test and the exact kinetic sum stay scalar. Where
+// a particle's kick is a few dozen scalar operations on three-component records, the
+// vector form takes the records apart and back with permutes. Built where the pair kernel
+// is (GRANPACK_SIMD_PAIRS); integrate_second_half is the reference and the fallback
+// (frozen particles, other processors); tests/core/simd_integrate_test.cpp compares them.
+#include "core/kernels.hpp"
+#include "core/pair_kernel_avx512.hpp"
+
+namespace granpack {
+
+#ifdef GRANPACK_SIMD_PAIRS
+namespace simd {
+
+// Eight consecutive Vec3 as their x, y and z lanes.
+struct Xyz {
+  V x, y, z;
+};
+
+inline Xyz load_xyz(const Vec3* a) {
+  const double* d = &a->x;
+  const V a0 = _mm512_loadu_pd(d), a1 = _mm512_loadu_pd(d + 8), a2 = _mm512_loadu_pd(d + 16);
+  // Component c of record r is element 3r + c of a0:a1:a2: the first five or six from
+  // a0:a1 (indices below 16), the rest from a2.
+  auto pick = [&](__m512i from01, __m512i from2) {
+    return _mm512_permutex2var_pd(_mm512_permutex2var_pd(a0, from01, a1), from2, a2);
+  };
+  return {pick(_mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0), _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13)),
+          pick(_mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0), _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14)),
+          pick(_mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0), _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15))};
+}
+
+inline void store_xyz(Vec3* a, const Xyz& v) {
+  double* d = &a->x;
+  // Each output vector from x:y first (index 8 + i: y's lane i), then z's lanes put in.
+  auto put = [&](__m512i from_xy, __m512i with_z) {
+    return _mm512_permutex2var_pd(_mm512_permutex2var_pd(v.x, from_xy, v.y), with_z, v.z);
+  };
+  _mm512_storeu_pd(d, put(_mm512_setr_epi64(0, 8, 0, 1, 9, 0, 2, 10), _mm512_setr_epi64(0, 1, 8, 3, 4, 9, 6, 7)));
+  _mm512_storeu_pd(d + 8,
+                   put(_mm512_setr_epi64(0, 3, 11, 0, 4, 12, 0, 5), _mm512_setr_epi64(10, 1, 2, 11, 4, 5, 12, 7)));
+  _mm512_storeu_pd(d + 16,
+                   put(_mm512_setr_epi64(13, 0, 6, 14, 0, 7, 15, 0), _mm512_setr_epi64(0, 13, 2, 3, 14, 5, 6, 15)));
+}
+
+inline Xyz kick(const Xyz& v, V s, const Xyz& f) {  // v + s f, as Vec3's v += s * f
+  return {add(v.x, mul(s, f.x)), add(v.y, mul(s, f.y)), add(v.z, mul(s, f.z))};
+}
+inline V dot(const Xyz& a, const Xyz& b) { return simd::dot(a.x, a.y, a.z, b.x, b.y, b.z); }
+
+}  // namespace simd
+
+// integrate_second_half<false> with eight particles a vector (see above), against the
+// container's walls as a WallSet (null: no container), unrolled in the loop.
+template <class Walls>
+StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, const Walls* walls, double g, double b,
+                            size_t n_owned, const std::vector<Vec3>* x_at_build, double limit2, bool with_kinetic) {
+  using namespace simd;
+  const Vec3* x_build = build_positions(p, x_at_build);
+  const bool predict = x_at_build != nullptr;
+  const double dtf = 0.5 * dt;
+  const double dtfrotate = dtf / 0.4;
+  return reduce_parts(
+      tbb::blocked_range<size_t>(0, n_owned, kGrain), StepTotals{},
+      [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
+        alignas(64) double power[8], gravity[8], drag[8];
+        size_t k = r.begin();
+        for (; k + 8 <= r.end(); k += 8) {
+          const V m = _mm512_loadu_pd(&p.mass[k]);
+          const V rad = mul(splat(0.5), _mm512_loadu_pd(&p.diameter[k]));
+          const V dtfm = div(splat(dtf), m);
+          const V dtfrot = div(splat(dtfrotate), mul(mul(rad, rad), m));
+          const Xyz f = load_xyz(&p.force[k]);
+          const Xyz v = kick(load_xyz(&p.velocity[k]), dtfm, f);
+          const Xyz tq = load_xyz(&p.torque[k]);
+          const Xyz w = kick(load_xyz(&p.angular_velocity[k]), dtfrot, tq);
+          store_xyz(&p.velocity[k], v);
+          store_xyz(&p.angular_velocity[k], w);
+          const Xyz x = load_xyz(&p.position[k]);
+          const V sum = add(add(add(add(add(add(add(add(x.x, x.y), x.z), v.x), v.y), v.z), w.x), w.y), w.z);
+          // Finite exactly where sum - sum is zero (an infinity or a NaN gives a NaN).
+          const __mmask8 finite = _mm512_cmp_pd_mask(sub(sum, sum), _mm512_setzero_pd(), _CMP_EQ_OQ);
+          t.ok = t.ok && finite == 0xFF;
+          _mm512_store_pd(power, add(dot(f, v), dot(tq, w)));
+          _mm512_store_pd(gravity, mul(mul(m, splat(-g)), v.z));
+          _mm512_store_pd(drag, mul(splat(-b), dot(v, v)));
+          for (size_t l = 0; l < 8; ++l) {
+            if (walls) t.ok = t.ok && walls->holds(p.position[k + l], 0.5 * p.diameter[k + l]);
+            t.power += power[l];
+            t.gravity_power += gravity[l];
+            t.drag_power += drag[l];
+            if (with_kinetic) t.kinetic.add(kinetic_energy_of(p, k + l));
+          }
+          t.mobile += 8;
+          if (predict && !t.will_move_past_skin) {
+            if (!x_build) {
+              t.will_move_past_skin = true;
+            } else {
+              const Xyz xn = kick(x, splat(dt), kick(v, dtfm, f));
+              const Xyz xb = load_xyz(&x_build[k]);
+              const Xyz d{sub(xn.x, xb.x), sub(xn.y, xb.y), sub(xn.z, xb.z)};
+              t.will_move_past_skin = _mm512_cmp_pd_mask(dot(d, d), splat(limit2), _CMP_GT_OQ) != 0;
+            }
+          }
+        }
+        KickFactors tail;
+        tail.fill(p, k, r.end() - k, dtf, dtfrotate);
+        for (size_t l = 0; k < r.end(); ++k, ++l)
+          second_half_one(p, k, tail.linear[l], tail.angular[l], dt, box, g, b, predict, x_build, limit2, with_kinetic,
+                          t);
+        return t;
+      },
+      [](const StepTotals& x, const StepTotals& y) { return x + y; });
+}
+
+inline StepTotals integrate_second_half_simd(ParticleStore& p, double dt, const Container* box, double g, double b,
+                                             size_t n_owned, const std::vector<Vec3>* x_at_build = nullptr,
+                                             double limit2 = 0.0, bool with_kinetic = true) {
+  if (!box)
+    return second_half_simd<WallSet<>>(p, dt, nullptr, nullptr, g, b, n_owned, x_at_build, limit2, with_kinetic);
+  return box->visit_walls([&](const auto& walls) {
+    return second_half_simd(p, dt, box, &walls, g, b, n_owned, x_at_build, limit2, with_kinetic);
+  });
+}
+#endif
+
+}  // namespace granpack

@@ -1,0 +1,129 @@
+// The AVX-512 second half kick against the scalar one: the same bits in the velocities
+// and spins and in every total (soundness, the power sums, the exact kinetic energy, the
+// count, the rebuild prediction), in a cylinder and a hopper, with particles that are not
+// finite or have left the container, and with a count of particles that leaves a tail.
+#include <gtest/gtest.h>
+#include <tbb/task_arena.h>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+
+#include "core/integrate_avx512.hpp"
+#include "core/kernels.hpp"
+#include "core/lammps_data.hpp"
+
+namespace granpack {
+namespace {
+
+bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof(double)) == 0; }
+bool same_bits(const Vec3& a, const Vec3& b) { return std::memcmp(&a, &b, sizeof(Vec3)) == 0; }
+
+// The shared settled pack with random forces, torques, velocities and spins, and build
+// positions a little off the present ones (up to `moved` d in each coordinate).
+struct Kicked {
+  ParticleStore p;
+  std::vector<Vec3> x_build;
+};
+Kicked kicked_pack(double moved) {
+  Kicked s{read_lammps_data(std::string(GRANPACK_TEST_DATA) + "/settled-s2-n8000-r10.data").particles, {}};
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  std::uniform_real_distribution<double> off(-moved, moved);
+  auto random = [&](double scale) { return Vec3{scale * nd(rng), scale * nd(rng), scale * nd(rng)}; };
+  for (size_t k = 0; k < s.p.size(); ++k) {
+    s.p.force[k] = random(50.0), s.p.torque[k] = random(5.0);
+    s.p.velocity[k] = random(0.5), s.p.angular_velocity[k] = random(0.5);
+    s.x_build.push_back(s.p.position[k] + Vec3{off(rng), off(rng), off(rng)});
+  }
+  return s;
+}
+
+// Both kernels on copies of `s` over its first n_owned particles; every output compared.
+StepTotals expect_same_kick(const Kicked& s, const Container* box, size_t n_owned, const std::vector<Vec3>* x_build,
+                            double limit2) {
+  if constexpr (!kSimdPairs) {
+    ADD_FAILURE() << "no vector kernel";  // not reached: the tests skip first
+    return {};
+  } else {
+    ParticleStore a = s.p, b = s.p;
+    const double dt = 1e-4, g = 1.0, drag = 0.2;
+    // On one thread: the power sums are joined over the parts in the order TBB finishes
+    // them, which on several threads may differ between two calls.
+    tbb::task_arena one(1);
+    StepTotals ta, tb;
+    one.execute([&] {
+      ta = integrate_second_half<false>(a, dt, box, g, drag, n_owned, x_build, limit2, true);
+      tb = integrate_second_half_simd(b, dt, box, g, drag, n_owned, x_build, limit2, true);
+    });
+    for (size_t k = 0; k < a.size(); ++k) {
+      EXPECT_TRUE(same_bits(a.velocity[k], b.velocity[k])) << "particle " << k;
+      EXPECT_TRUE(same_bits(a.angular_velocity[k], b.angular_velocity[k])) << "particle " << k;
+    }
+    EXPECT_EQ(ta.ok, tb.ok);
+    if (!ta.ok) return ta;  // the sums hold a NaN or an infinity, whose bits may differ
+    EXPECT_TRUE(same_bits(ta.power, tb.power));
+    EXPECT_TRUE(same_bits(ta.gravity_power, tb.gravity_power));
+    EXPECT_TRUE(same_bits(ta.drag_power, tb.drag_power));
+    EXPECT_TRUE(same_bits(ta.kinetic.value(), tb.kinetic.value()));
+    EXPECT_EQ(ta.mobile, tb.mobile);
+    EXPECT_EQ(ta.will_move_past_skin, tb.will_move_past_skin);
+    return ta;
+  }
+}
+
+#define SKIP_WITHOUT_SIMD() \
+  if constexpr (!kSimdPairs) GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare"
+
+TEST(SimdIntegrate, SecondHalfMatchesTheScalarKernelBitForBit) {
+  SKIP_WITHOUT_SIMD();
+  const Kicked s = kicked_pack(0.01);
+  const Container cylinder{10.0};
+  // A tail of five particles behind the last full vector of the last part (and three
+  // particles left out, as ghosts would be).
+  const size_t n = s.p.size() - 3;
+  const StepTotals quiet = expect_same_kick(s, &cylinder, n, &s.x_build, 1.0);
+  EXPECT_TRUE(quiet.ok);
+  EXPECT_FALSE(quiet.will_move_past_skin);
+  EXPECT_EQ(quiet.mobile, static_cast<int64_t>(n));
+  EXPECT_GT(quiet.kinetic.value(), 0.0);
+  // Some particles predicted past the limit (0.01 d per coordinate off, a limit of 0.005 d).
+  EXPECT_TRUE(expect_same_kick(s, &cylinder, n, &s.x_build, 0.005 * 0.005).will_move_past_skin);
+  // Build positions that do not fit the store: a rebuild.
+  const std::vector<Vec3> none;
+  EXPECT_TRUE(expect_same_kick(s, &cylinder, n, &none, 1.0).will_move_past_skin);
+  // Without a container or a prediction.
+  EXPECT_TRUE(expect_same_kick(s, nullptr, s.p.size(), nullptr, 0.0).ok);
+}
+
+TEST(SimdIntegrate, UnsoundParticlesAreFoundAsTheScalarKernelFindsThem) {
+  SKIP_WITHOUT_SIMD();
+  const Container cylinder{10.0};
+  Kicked nan = kicked_pack(0.0);
+  nan.p.velocity[4001].y = NAN;
+  EXPECT_FALSE(expect_same_kick(nan, &cylinder, nan.p.size(), nullptr, 0.0).ok);
+  Kicked inf = kicked_pack(0.0);
+  inf.p.torque[7998].z = INFINITY;  // in the tail
+  EXPECT_FALSE(expect_same_kick(inf, &cylinder, inf.p.size(), nullptr, 0.0).ok);
+  Kicked out = kicked_pack(0.0);
+  out.p.position[17].x = 12.0;  // beyond the side wall by more than a radius
+  EXPECT_FALSE(expect_same_kick(out, &cylinder, out.p.size(), nullptr, 0.0).ok);
+  EXPECT_TRUE(expect_same_kick(out, nullptr, out.p.size(), nullptr, 0.0).ok);  // no container: sound
+}
+
+TEST(SimdIntegrate, InAHopperWithItsOutletOpenMatchesTheScalarKernel) {
+  SKIP_WITHOUT_SIMD();
+  Container hopper{10.0};
+  hopper.shape = ContainerShape::hopper;
+  hopper.hopper_half_angle = 30.0;
+  hopper.cone_top = 6.0;  // the cone cuts through the pack: some spheres lie outside it
+  hopper.outlet_diameter = 4.0;
+  hopper.outlet_open = true;
+  const Kicked s = kicked_pack(0.01);
+  EXPECT_FALSE(expect_same_kick(s, &hopper, s.p.size(), &s.x_build, 1.0).ok);
+  hopper.cone_top = 0.5;  // a cone below the pack holds every sphere
+  EXPECT_TRUE(expect_same_kick(s, &hopper, s.p.size(), &s.x_build, 1.0).ok);
+}
+
+}  // namespace
+}  // namespace granpack

@@ -1,5 +1,7 @@
 #include "core/neighbor.hpp"
 
+#include "core/integrate_avx512.hpp"
+
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
@@ -20,7 +22,7 @@ size_t PairList::bytes() const {
   size_t h = 0;
   for (const auto& channel : history) h += b(channel);
   return b(i) + b(j) + h + b(result) + b(touching) + b(i_offsets) + b(j_offsets) + b(j_entries) + b(partial_force) +
-         b(partial_torque) + b(roll_torque) + b(partial_roll) + close.bytes();
+         b(partial_torque) + b(roll_torque) + b(partial_roll) + b(gap_at_build) + b(moved) + close.bytes();
 }
 
 size_t ClosePairs::bytes() const {
@@ -74,8 +76,38 @@ bool some_moved_beyond(const ParticleStore& p, const std::vector<Vec3>& x_ref, d
 
 }  // namespace
 
-bool NeighborFinder::needs_rebuild(const ParticleStore& p) const {
-  return x_at_build_.size() != p.size() || some_moved_beyond(p, x_at_build_, 0.25 * skin_ * skin_, false);
+bool measure_moves(const ParticleStore& p, const std::vector<Vec3>& x_ref, std::vector<float>& moved, double limit2) {
+  moved.resize(p.size());
+  return reduce_parts(
+      tbb::blocked_range<size_t>(0, p.size(), 4096), false,
+      [&](const tbb::blocked_range<size_t>& r, bool beyond) {
+        size_t k = r.begin();
+#ifdef GRANPACK_SIMD_PAIRS
+        // Eight at a time, each lane the scalar loop's operations (a pour: 0.55 -> 0.2 s).
+        using namespace simd;
+        for (; k + 8 <= r.end(); k += 8) {
+          const Xyz x = load_xyz(&p.position[k]), x0 = load_xyz(&x_ref[k]);
+          const V dx = sub(x.x, x0.x), dy = sub(x.y, x0.y), dz = sub(x.z, x0.z);
+          const V d2 = simd::dot(dx, dy, dz, dx, dy, dz);
+          beyond = beyond || _mm512_cmp_pd_mask(d2, splat(limit2), _CMP_GT_OQ) != 0;
+          const V up = add(mul(simd::sqrt(d2), splat(1.0 + kMoveMargin)), splat(kMoveMargin));
+          _mm256_storeu_ps(&moved[k], _mm512_maskz_cvtpd_ps(0xFF, up));  // masked: GCC 12 warns on the plain form
+        }
+#endif
+        for (; k < r.end(); ++k) {
+          const double d2 = norm2(p.position[k] - x_ref[k]);
+          beyond = beyond || d2 > limit2;
+          moved[k] = static_cast<float>(std::sqrt(d2) * (1.0 + kMoveMargin) + kMoveMargin);
+        }
+        return beyond;
+      },
+      [](bool a, bool b) { return a || b; });
+}
+
+bool NeighborFinder::needs_rebuild(const ParticleStore& p, std::vector<float>* moved) const {
+  if (x_at_build_.size() != p.size()) return true;
+  const double limit2 = 0.25 * skin_ * skin_;
+  return moved ? measure_moves(p, x_at_build_, *moved, limit2) : some_moved_beyond(p, x_at_build_, limit2, false);
 }
 
 namespace {
@@ -321,6 +353,16 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned, 
 
   build_pair_entries(p, pairs);
   x_at_build_ = p.position;
+  pairs.gap_at_build.resize(total);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, total, 4096), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t k = r.begin(); k < r.end(); ++k) {
+      const uint32_t a = pairs.i[k], b = pairs.j[k];
+      const double gap = std::sqrt(norm2(p.position[a] - p.position[b])) - 0.5 * (p.diameter[a] + p.diameter[b]);
+      pairs.gap_at_build[k] = static_cast<float>(gap - kMoveMargin);
+    }
+  });
+  pairs.moved.assign(n, 0.0f);  // at the build positions
+  pairs.moves_valid = false;    // until the step's neighbour stage says so
 }
 
 void build_pair_entries(const ParticleStore& p, PairList& pairs) {

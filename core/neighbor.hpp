@@ -64,6 +64,15 @@ struct PairList {
   // within a +- partner_span in storage order.
   size_t partner_span = 0;
   ClosePairs close;  // renewed by build_pair_entries
+  // Where the particles' moves since the rebuild are known (a run on one rank): per pair,
+  // its gap at the rebuild (distance less the radii, rounded down by kMoveMargin), and per
+  // particle an upper bound of how far it has moved since, for the present positions
+  // while moves_valid (set by the step's neighbour stage, spent by the pair evaluation). A
+  // pair whose gap exceeds the moves of its two particles is apart: the vector kernel
+  // skips its contact test (in a pour nine pairs in ten of the list).
+  std::vector<float> gap_at_build;
+  std::vector<float> moved;
+  bool moves_valid = false;
   // The share of the evaluated pairs that touched, as the last vector pair evaluation
   // found it (1 until one ran): the gather's choice of loop, never its results.
   double touching_share = 1.0;
@@ -84,8 +93,9 @@ class NeighborFinder {
   explicit NeighborFinder(double skin) : skin_(skin) {}
 
   double skin() const { return skin_; }
-  // True when some particle moved more than half the skin since the last rebuild.
-  bool needs_rebuild(const ParticleStore& p) const;
+  // True when some particle moved more than half the skin since the last rebuild. With
+  // `moved` (when not rebuilding), each particle's move since then, rounded up.
+  bool needs_rebuild(const ParticleStore& p, std::vector<float>* moved = nullptr) const;
   // Reorders the particles by cell (unless the store holds ghosts, which must stay
   // behind the n_owned owned particles in their order, or `keep_order`: the caller has
   // ordered them) and rebuilds the pairs, except those between two ghosts; keeps the
@@ -106,6 +116,13 @@ class NeighborFinder {
   std::vector<Vec3> x_at_build_;
   long rebuilds_ = 0;
 };
+
+// What the gaps and moves of PairList are rounded by, in d: far more than the rounding
+// of a float (6e-8 of a value below the skin) or of the distances.
+constexpr double kMoveMargin = 1e-6;
+// Each particle's move from x_ref, rounded up to a float (moved: resized to p.size());
+// returns whether some particle moved more than sqrt(limit2).
+bool measure_moves(const ParticleStore& p, const std::vector<Vec3>& x_ref, std::vector<float>& moved, double limit2);
 
 // Sorts the particles by cell (z-major), stably: the order depends on positions only.
 void sort_by_cell(ParticleStore& p, double cell);

@@ -139,6 +139,82 @@ inline void test_block(const ParticleStore& p, PairList& pl, const PairSpan& s, 
   t.n = n + static_cast<unsigned>(__builtin_popcount(touch));
 }
 
+// The pairs of a stretch of the whole list whose contact test is due (those whose gap at
+// the rebuild may have closed, and those touching at the last evaluation), packed.
+struct Due {
+  alignas(64) uint32_t q[Touching::kStretch + 16], i[Touching::kStretch + 16], j[Touching::kStretch + 16],
+      was[Touching::kStretch + 16];
+  unsigned n = 0;
+};
+
+// Lanes [q, q + 8) of the whole list: the lanes whose test is due appended to `d`. A pair
+// is skipped where its gap at the rebuild exceeds the moves of its two particles since
+// (PairList::gap_at_build, moved: both rounded by kMoveMargin): it is apart now, and it
+// was at the last evaluation, so its flag and result are already those of a pair apart.
+inline void sort_out_due(const PairList& pl, uint32_t q, __mmask8 live, Due& d) {
+  const __m256i ii = _mm256_maskz_loadu_epi32(live, pl.i.data() + q);
+  const __m256i jj = _mm256_maskz_loadu_epi32(live, pl.j.data() + q);
+  const __m256 zero = _mm256_setzero_ps();
+  const __m256 moves = _mm256_add_ps(_mm256_mmask_i32gather_ps(zero, live, ii, pl.moved.data(), 4),
+                                     _mm256_mmask_i32gather_ps(zero, live, jj, pl.moved.data(), 4));
+  const __m256 gap = _mm256_maskz_loadu_ps(live, pl.gap_at_build.data() + q);
+  const __mmask8 apart = _mm256_mask_cmp_ps_mask(live, gap, moves, _CMP_GT_OQ);  // a NaN is due
+  const __m128i was = _mm_maskz_loadu_epi8(live, pl.touching.data() + q);
+  const auto had = static_cast<__mmask8>(_mm_mask_cmpneq_epi8_mask(live, was, _mm_setzero_si128()));
+  const auto due = static_cast<__mmask8>(live & (had | static_cast<__mmask8>(~apart)));
+  if (!due) return;
+  const __m256i qq =
+      _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(q)), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+  auto put = [&](uint32_t* to, __m256i v) {
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(to + d.n), _mm256_maskz_compress_epi32(due, v));
+  };
+  put(d.q, qq), put(d.i, ii), put(d.j, jj), put(d.was, _mm256_maskz_set1_epi32(had, 1));
+  d.n += static_cast<unsigned>(__builtin_popcount(due));
+}
+
+// The contact test on due lanes [u, u + 8) of `d` (`live` of them), as test_block makes
+// it on the whole list: flags, the clearing of contacts that opened, the touching lanes
+// appended to `t`.
+inline void test_due(const ParticleStore& p, PairList& pl, const Due& d, unsigned u, __mmask8 live, Touching& t) {
+  const V zero = _mm512_setzero_pd();
+  const double* X = &p.position[0].x;
+  const __m256i ii = _mm256_maskz_loadu_epi32(live, d.i + u);
+  const __m256i jj = _mm256_maskz_loadu_epi32(live, d.j + u);
+  const __m256i i3 = _mm256_add_epi32(ii, _mm256_add_epi32(ii, ii));
+  const __m256i j3 = _mm256_add_epi32(jj, _mm256_add_epi32(jj, jj));
+  auto g = [&](const double* base, __m256i idx) { return _mm512_mask_i32gather_pd(zero, live, idx, base, 8); };
+  const V dx = sub(g(X, i3), g(X, j3)), dy = sub(g(X + 1, i3), g(X + 1, j3)), dz = sub(g(X + 2, i3), g(X + 2, j3));
+  const V rsq = dot(dx, dy, dz, dx, dy, dz);
+  const V half = splat(0.5);
+  const V ra = mul(half, g(p.diameter.data(), ii)), rb = mul(half, g(p.diameter.data(), jj));
+  const V radsum = add(ra, rb);
+  const __mmask8 touch = _mm512_mask_cmp_pd_mask(live, rsq, mul(radsum, radsum), _CMP_NGE_UQ);
+  const __mmask8 had =
+      _mm256_mask_test_epi32_mask(live, _mm256_maskz_loadu_epi32(live, d.was + u), _mm256_set1_epi32(1));
+  for (unsigned changed = (had ^ touch) & live; changed; changed &= changed - 1) {
+    const unsigned l = static_cast<unsigned>(__builtin_ctz(changed));
+    const uint32_t k = d.q[u + l];
+    pl.touching[k] = static_cast<uint8_t>((touch >> l) & 1u);
+    if (!pl.touching[k]) {
+      pl.result[k] = ContactForce{};
+      pl.history[kSliding][k] = Vec3{};
+    }
+  }
+  if (!touch) return;
+  const unsigned n = t.n;
+  _mm512_storeu_pd(t.dx + n, _mm512_maskz_compress_pd(touch, dx));
+  _mm512_storeu_pd(t.dy + n, _mm512_maskz_compress_pd(touch, dy));
+  _mm512_storeu_pd(t.dz + n, _mm512_maskz_compress_pd(touch, dz));
+  _mm512_storeu_pd(t.rsq + n, _mm512_maskz_compress_pd(touch, rsq));
+  _mm512_storeu_pd(t.ra + n, _mm512_maskz_compress_pd(touch, ra));
+  _mm512_storeu_pd(t.rb + n, _mm512_maskz_compress_pd(touch, rb));
+  const __m256i kk = _mm256_maskz_loadu_epi32(live, d.q + u);
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.k + n), _mm256_maskz_compress_epi32(touch, kk));
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.i + n), _mm256_maskz_compress_epi32(touch, ii));
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.j + n), _mm256_maskz_compress_epi32(touch, jj));
+  t.n = n + static_cast<unsigned>(__builtin_popcount(touch));
+}
+
 // One contact per lane, as the law sees it (ContactInput), with its tangential history.
 struct LaneContact {
   V dx, dy, dz, rsq, radsum, scale_length;
@@ -323,19 +399,26 @@ class PartnerLead {
 // The pairs [q0, q1) of the span, in stretches: the contact test eight pairs at a time,
 // then the law on the touching ones, packed eight at a time. Returns how many touch; with
 // `touched`, their indices k are appended to it (ascending, as the list's order).
+// With `skip_apart` (the whole list, its moves valid), the test only where due (Due).
 template <class Factor>
 unsigned pair_range(const ParticleStore& p, PairList& pl, const PairSpan& s, const SpringDashpot<Factor, true>& law,
-                    double dt, bool update_shear, uint32_t q0, uint32_t q1, V& best, std::vector<uint32_t>* touched) {
+                    double dt, bool update_shear, uint32_t q0, uint32_t q1, V& best, std::vector<uint32_t>* touched,
+                    bool skip_apart) {
   unsigned n_touching = 0;
   Touching t;
+  Due due;
   PartnerLead lead(p, pl, s, q0, q1);
+  auto lanes_mask = [](unsigned lanes) { return static_cast<__mmask8>((1u << lanes) - 1u); };
   for (uint32_t c = q0; c < q1; c += Touching::kStretch) {
     const uint32_t c1 = std::min<uint32_t>(q1, c + Touching::kStretch);
     lead.reach(c1 - 1);
     t.n = 0;
-    for (uint32_t q = c; q < c1; q += 8) {
-      const unsigned lanes = std::min<uint32_t>(8, c1 - q);
-      test_block(p, pl, s, q, static_cast<__mmask8>((1u << lanes) - 1u), t);
+    if (skip_apart) {
+      due.n = 0;
+      for (uint32_t q = c; q < c1; q += 8) sort_out_due(pl, q, lanes_mask(std::min<uint32_t>(8, c1 - q)), due);
+      for (unsigned u = 0; u < due.n; u += 8) test_due(p, pl, due, u, lanes_mask(std::min(8u, due.n - u)), t);
+    } else {
+      for (uint32_t q = c; q < c1; q += 8) test_block(p, pl, s, q, lanes_mask(std::min<uint32_t>(8, c1 - q)), t);
     }
     for (unsigned q = 0; q < t.n; q += 8) {
       const unsigned lanes = std::min(8u, t.n - q);
@@ -418,6 +501,11 @@ double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<F
   // Where few of the pairs touched at the last evaluation, the row sums over those that
   // touch now (a pour: 6 % of its listed pairs); elsewhere over all, branch-free.
   const bool sparse = pl.touching_share < kSparseTouchingShare;
+  // The moves measured at this step's neighbour stage (for every particle of the pairs of
+  // `rows`: the caller says so), spent here.
+  const bool skip_apart =
+      !close && pl.moves_valid && pl.moved.size() == p.size() && pl.gap_at_build.size() == pl.size();
+  pl.moves_valid = false;
   std::atomic<size_t> listed{0}, touching{0};
   const double closest = reduce_parts(
       tbb::blocked_range<size_t>(0, n_rows, 256), 1.0,
@@ -431,7 +519,7 @@ double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<F
           while (last + 1 < r.end() && offsets[row(last) + 1] == offsets[row(last + 1)]) ++last;
           touched.clear();
           n_touching += simd::pair_range(p, pl, s, law, dt, update_shear, offsets[row(q)], offsets[row(last) + 1],
-                                         vbest, sparse ? &touched : nullptr);
+                                         vbest, sparse ? &touched : nullptr, skip_apart);
           if (sparse) {
             simd::SparseRowSums sums(pl, touched);
             for (size_t u = q; u <= last; ++u) sums.sum(row(u));

@@ -61,9 +61,11 @@ class WholeRun final : public RunShare {
   const std::vector<Vec3>* rebuild_prediction(const NeighborFinder&) const override { return nullptr; }
 
   bool refresh_neighbors(RankData d) override {
-    if (!d.neighbors.needs_rebuild(d.particles)) return false;
-    d.neighbors.rebuild(d.particles, d.pairs);
-    return true;
+    // The moves since the rebuild come with the check (the vector pair kernel's filter).
+    const bool rebuild = d.neighbors.needs_rebuild(d.particles, &d.pairs.moved);
+    if (rebuild) d.neighbors.rebuild(d.particles, d.pairs);
+    d.pairs.moves_valid = true;
+    return rebuild;
   }
   void remove(RankData d, const std::vector<uint8_t>& leaving) override {
     const std::vector<PairHistory> history = touching_pair_history(d.particles, d.pairs, &leaving);
@@ -125,7 +127,10 @@ class SlabShare final : public RunShare {
   }
 
   bool refresh_neighbors(RankData d) override {
-    if (agree_on_rebuild(d.neighbors.needs_rebuild(d.particles))) {
+    // The moves since the rebuild come with the check; those of the owned particles are
+    // for the present positions (the ghosts' are a step old), so only the interior rows,
+    // among owned particles alone, use them.
+    if (agree_on_rebuild(d.neighbors.needs_rebuild(d.particles, &d.pairs.moved))) {
       refresh(d, nullptr);
       return true;
     }
@@ -265,7 +270,7 @@ void SlabShare::add_contact_stages(StepGraph& g, const SceneKernels& k, bool has
   // The ghost update travels while the pairs among owned particles and the walls are
   // evaluated; the pairs with ghosts follow once it has arrived. The split changes no
   // sum: each particle's pairs as i stay together, in the same order.
-  g.add({"pair_forces(interior)", {"pair_list"}, {}, {"interior_contacts"}, [this, &o, pairs = k.pairs] {
+  g.add({"pair_forces(interior)", {"pair_list"}, {}, {"interior_contacts"}, [this, &o, d, pairs = k.pairs] {
            // In slices, with a poke at MPI between them: a transport moves a large message
            // only inside an MPI call, so the ghost update travels during the slices.
            constexpr size_t kSlices = 4;
@@ -273,6 +278,7 @@ void SlabShare::add_contact_stages(StepGraph& g, const SceneKernels& k, bool has
            o.interior_pairs = 0.0;
            for (size_t s = 0; s < kSlices; ++s) {
              const size_t lo = n * s / kSlices, hi = n * (s + 1) / kSlices;
+             d.pairs.moves_valid = true;  // measured or zeroed at this step's neighbour stage
              o.interior_pairs = std::max(o.interior_pairs, pairs(Rows(interior_rows_).subspan(lo, hi - lo)));
              if (ghost_update_pending_) domain_.progress_ghost_update();
            }
@@ -286,7 +292,8 @@ void SlabShare::add_contact_stages(StepGraph& g, const SceneKernels& k, bool has
            domain_.finish_ghost_update(d.particles, d.n_owned);
            ghost_update_pending_ = false;
          }});
-  g.add({"pair_forces(boundary)", {"ghosts"}, {}, {"pair_contacts"}, [this, &o, pairs = k.pairs] {
+  g.add({"pair_forces(boundary)", {"ghosts"}, {}, {"pair_contacts"}, [this, &o, d, pairs = k.pairs] {
+           d.pairs.moves_valid = false;  // the ghosts' moves are not known
            o.pairs = pairs(Rows(boundary_rows_));
          }});
 }

@@ -129,6 +129,35 @@ TEST(Neighbor, RebuildNeededOnlyAfterHalfTheSkin) {
   EXPECT_TRUE(f.needs_rebuild(p));
 }
 
+// The moves the check measures: each at least the particle's distance from where it was
+// at the rebuild, and within the margin of it; the decision the same as without them.
+TEST(Neighbor, MovesAreMeasuredRoundedUpWithTheSameRebuildDecision) {
+  ParticleStore p = random_store(100, 5.0, 4, false, false);
+  NeighborFinder f(0.2);
+  PairList l;
+  f.rebuild(p, l);
+  ASSERT_EQ(l.moved.size(), p.size());
+  ASSERT_EQ(l.gap_at_build.size(), l.size());
+  for (size_t k = 0; k < l.size(); ++k) {  // the gaps at the rebuild, rounded down
+    const double gap = norm(p.position[l.i[k]] - p.position[l.j[k]]) - 0.5 * (p.diameter[l.i[k]] + p.diameter[l.j[k]]);
+    EXPECT_LT(l.gap_at_build[k], gap);
+    EXPECT_GT(l.gap_at_build[k], gap - 2 * kMoveMargin);
+  }
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-0.05, 0.05);
+  const std::vector<Vec3> x0 = p.position;
+  for (size_t k = 0; k < p.size(); ++k) p.position[k] += Vec3{u(rng), u(rng), u(rng)};
+  EXPECT_FALSE(f.needs_rebuild(p, &l.moved));  // at most 0.087 d: below half the skin
+  for (size_t k = 0; k < p.size(); ++k) {
+    const double d = norm(p.position[k] - x0[k]);
+    EXPECT_GE(l.moved[k], d) << k;
+    EXPECT_LE(l.moved[k], d + 3 * kMoveMargin) << k;
+  }
+  p.position[97].z += 0.2;  // in the tail of the vector loop
+  EXPECT_TRUE(f.needs_rebuild(p, &l.moved));
+  EXPECT_EQ(f.needs_rebuild(p, &l.moved), f.needs_rebuild(p));
+}
+
 TEST(Neighbor, HistoryIsCarriedAcrossRebuildsByPairKey) {
   ParticleStore p = random_store(600, 7.0, 5, false, false);
   NeighborFinder f(0.3);

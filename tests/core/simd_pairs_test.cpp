@@ -3,6 +3,8 @@
 // and without the history update, through sticking, sliding, opening and closing contacts.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <random>
 
@@ -21,10 +23,11 @@ bool same_bits(const Vec3& a, const Vec3& b) { return std::memcmp(&a, &b, sizeof
 struct Shaken {
   ParticleStore p;
   PairList pl;
+  std::vector<Vec3> x_build;  // the positions of the list's build
 };
 Shaken shaken_pack(double shake, double spread = 0.0) {
   auto data = read_lammps_data(std::string(GRANPACK_TEST_DATA) + "/settled-s2-n8000-r10.data");
-  Shaken s{std::move(data.particles), {}};
+  Shaken s{std::move(data.particles), {}, {}};
   for (Vec3& x : s.p.position) x = (1.0 + spread) * x;
   std::mt19937_64 rng(7);
   std::normal_distribution<double> nd(0.0, shake);
@@ -35,6 +38,7 @@ Shaken shaken_pack(double shake, double spread = 0.0) {
   NeighborFinder nf(0.3);
   s.pl.channels = history_bit(kSliding);
   nf.rebuild(s.p, s.pl);
+  s.x_build = nf.positions_at_build();
   return s;
 }
 
@@ -50,10 +54,12 @@ struct CloseUse {
 // (0: the whole list); the gather of each side is compared too.
 // spread: shaken_pack's; a pack so spread that few listed pairs touch is evaluated as a
 // sparse one (row sums over the touching pairs, a gather that skips those apart), which
-// the comparison then checks it was at every step after the first.
+// the comparison then checks it was at every step after the first. with_moves: the
+// vector kernel is given the particles' moves since the build (PairList::moved, as the
+// neighbour stage measures them) and skips the test of pairs they cannot have closed.
 template <class Factor>
 void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_split = false, double close_gap = 0.0,
-                           CloseUse* close_use = nullptr, double spread = 0.0) {
+                           CloseUse* close_use = nullptr, double spread = 0.0, bool with_moves = false) {
   if constexpr (!kSimdPairs) {
     GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
   } else {
@@ -65,6 +71,7 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
     const double dt = 1e-4;
     size_t touching = 0, opened = 0, closed = 0, sliding = 0;
     int sparse_steps = 0;
+    double moved_most = 0.0;
     std::vector<uint8_t> was = a.pl.touching;
     for (int step = 0; step < 60; ++step) {
       const bool update = step % 7 != 3;  // the first force evaluation of a run does not update
@@ -74,11 +81,25 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
         for (uint32_t q = 0; q < a.p.size(); ++q) ((q / 37) % 3 == 1 ? second : first).push_back(q);
         oa = std::max(evaluate_pairs<Law, true, false>(a.p, a.pl, law, dt, update, Rows(first)),
                       evaluate_pairs<Law, true, false>(a.p, a.pl, law, dt, update, Rows(second)));
-        ob = std::max(evaluate_pairs_simd(b.p, b.pl, law, dt, update, Rows(first)),
-                      evaluate_pairs_simd(b.p, b.pl, law, dt, update, Rows(second)));
+        if (with_moves) {
+          measure_moves(b.p, b.x_build, b.pl.moved, INFINITY);
+          moved_most =
+              std::max(moved_most, static_cast<double>(*std::max_element(b.pl.moved.begin(), b.pl.moved.end())));
+        }
+        b.pl.moves_valid = with_moves;  // every particle's position is the present one
+        const double first_part = evaluate_pairs_simd(b.p, b.pl, law, dt, update, Rows(first));
+        b.pl.moves_valid = with_moves;
+        ob = std::max(first_part, evaluate_pairs_simd(b.p, b.pl, law, dt, update, Rows(second)));
       } else {
         oa = evaluate_pairs<Law, true, false>(a.p, a.pl, law, dt, update);
+        if (with_moves) {
+          measure_moves(b.p, b.x_build, b.pl.moved, INFINITY);
+          b.pl.moves_valid = true;
+          moved_most =
+              std::max(moved_most, static_cast<double>(*std::max_element(b.pl.moved.begin(), b.pl.moved.end())));
+        }
         ob = evaluate_pairs_simd(b.p, b.pl, law, dt, update, std::nullopt, close_gap);
+        EXPECT_FALSE(b.pl.moves_valid);  // spent
         use.evaluations += b.pl.close.valid;
         use.builds = std::max(use.builds, b.pl.close.builds);
         use.off = use.off || b.pl.close.off;
@@ -124,6 +145,9 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
     EXPECT_GT(closed, 100u);
     if (spread > 0.0 && close_gap == 0.0) {
       EXPECT_EQ(sparse_steps, 60);
+    }
+    if (with_moves) {
+      EXPECT_GT(moved_most, 0.005);  // far enough for pairs to close and open
     }
     if (close_use) *close_use = use;
   }
@@ -217,6 +241,18 @@ TEST(SimdPairs, SparseContactsMatchTheScalarKernelBitForBit) {
 }
 TEST(SimdPairs, SparseContactsOnRowSubsetsMatchTheScalarKernelBitForBit) {
   expect_same_as_scalar<HertzFactor>(0.05, 10.0, 0.5, true, 0.0, nullptr, 0.002);
+}
+
+// With the moves since the build: the test skipped where a pair's gap at the build
+// exceeds the moves of its particles (nearly every pair at first, fewer as they move).
+TEST(SimdPairs, SkippingPairsTheMovesCannotHaveClosedKeepsTheBits) {
+  expect_same_as_scalar<HookeFactor>(0.05, 10.0, 0.5, false, 0.0, nullptr, 0.0, true);
+}
+TEST(SimdPairs, SkippingPairsOnRowSubsetsKeepsTheBits) {
+  expect_same_as_scalar<HookeFactor>(0.05, 10.0, 0.5, true, 0.0, nullptr, 0.0, true);
+}
+TEST(SimdPairs, SkippingPairsInASparsePackKeepsTheBits) {
+  expect_same_as_scalar<HertzFactor>(0.05, 10.0, 0.5, false, 0.0, nullptr, 0.002, true);
 }
 
 // Close pairs only, sorted out again as the pack moves (at most 0.49 of the gap between

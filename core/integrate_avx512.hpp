@@ -60,61 +60,57 @@ template <class Walls>
 StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, const Walls* walls, double g, double b,
                             size_t n_owned, const std::vector<Vec3>* x_at_build, double limit2, bool with_kinetic) {
   using namespace simd;
-  const Vec3* x_build = build_positions(p, x_at_build);
-  const bool predict = x_at_build != nullptr;
-  const double dtf = 0.5 * dt;
-  const double dtfrotate = dtf / 0.4;
-  return reduce_parts(
-      tbb::blocked_range<size_t>(0, n_owned, kGrain), StepTotals{},
-      [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
-        alignas(64) double power[8], gravity[8], drag[8];
-        size_t k = r.begin();
-        for (; k + 8 <= r.end(); k += 8) {
-          const V m = _mm512_loadu_pd(&p.mass[k]);
-          const V rad = mul(splat(0.5), _mm512_loadu_pd(&p.diameter[k]));
-          const V dtfm = div(splat(dtf), m);
-          const V dtfrot = div(splat(dtfrotate), mul(mul(rad, rad), m));
-          const Xyz f = load_xyz(&p.force[k]);
-          const Xyz v = kick(load_xyz(&p.velocity[k]), dtfm, f);
-          const Xyz tq = load_xyz(&p.torque[k]);
-          const Xyz w = kick(load_xyz(&p.angular_velocity[k]), dtfrot, tq);
-          store_xyz(&p.velocity[k], v);
-          store_xyz(&p.angular_velocity[k], w);
-          const Xyz x = load_xyz(&p.position[k]);
-          const V sum = add(add(add(add(add(add(add(add(x.x, x.y), x.z), v.x), v.y), v.z), w.x), w.y), w.z);
-          // Finite exactly where sum - sum is zero (an infinity or a NaN gives a NaN).
-          const __mmask8 finite = _mm512_cmp_pd_mask(sub(sum, sum), _mm512_setzero_pd(), _CMP_EQ_OQ);
-          t.ok = t.ok && finite == 0xFF;
-          _mm512_store_pd(power, add(dot(f, v), dot(tq, w)));
-          _mm512_store_pd(gravity, mul(mul(m, splat(-g)), v.z));
-          _mm512_store_pd(drag, mul(splat(-b), dot(v, v)));
-          for (size_t l = 0; l < 8; ++l) {
-            if (walls) t.ok = t.ok && walls->holds(p.position[k + l], 0.5 * p.diameter[k + l]);
-            t.power += power[l];
-            t.gravity_power += gravity[l];
-            t.drag_power += drag[l];
-            if (with_kinetic) t.kinetic.add(kinetic_energy_of(p, k + l));
-          }
-          t.mobile += 8;
-          if (predict && !t.will_move_past_skin) {
-            if (!x_build) {
-              t.will_move_past_skin = true;
-            } else {
-              const Xyz xn = kick(x, splat(dt), kick(v, dtfm, f));
-              const Xyz xb = load_xyz(&x_build[k]);
-              const Xyz d{sub(xn.x, xb.x), sub(xn.y, xb.y), sub(xn.z, xb.z)};
-              t.will_move_past_skin = _mm512_cmp_pd_mask(dot(d, d), splat(limit2), _CMP_GT_OQ) != 0;
-            }
-          }
+  const SecondHalf h(p, dt, x_at_build);
+  const double dtf = h.dtf, dtfrotate = h.dtfrotate;
+  const bool predict = h.predict;
+  const Vec3* x_build = h.x_build;
+  return totals_over_parts(n_owned, [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
+    alignas(64) double power[8], gravity[8], drag[8];
+    size_t k = r.begin();
+    for (; k + 8 <= r.end(); k += 8) {
+      const V m = _mm512_loadu_pd(&p.mass[k]);
+      const V rad = mul(splat(0.5), _mm512_loadu_pd(&p.diameter[k]));
+      const V dtfm = div(splat(dtf), m);
+      const V dtfrot = div(splat(dtfrotate), mul(mul(rad, rad), m));
+      const Xyz f = load_xyz(&p.force[k]);
+      const Xyz v = kick(load_xyz(&p.velocity[k]), dtfm, f);
+      const Xyz tq = load_xyz(&p.torque[k]);
+      const Xyz w = kick(load_xyz(&p.angular_velocity[k]), dtfrot, tq);
+      store_xyz(&p.velocity[k], v);
+      store_xyz(&p.angular_velocity[k], w);
+      const Xyz x = load_xyz(&p.position[k]);
+      const V sum = add(add(add(add(add(add(add(add(x.x, x.y), x.z), v.x), v.y), v.z), w.x), w.y), w.z);
+      // Finite exactly where sum - sum is zero (an infinity or a NaN gives a NaN).
+      const __mmask8 finite = _mm512_cmp_pd_mask(sub(sum, sum), _mm512_setzero_pd(), _CMP_EQ_OQ);
+      t.ok = t.ok && finite == 0xFF;
+      _mm512_store_pd(power, add(dot(f, v), dot(tq, w)));
+      _mm512_store_pd(gravity, mul(mul(m, splat(-g)), v.z));
+      _mm512_store_pd(drag, mul(splat(-b), dot(v, v)));
+      for (size_t l = 0; l < 8; ++l) {
+        if (walls) t.ok = t.ok && walls->holds(p.position[k + l], 0.5 * p.diameter[k + l]);
+        t.power += power[l];
+        t.gravity_power += gravity[l];
+        t.drag_power += drag[l];
+        if (with_kinetic) t.kinetic.add(kinetic_energy_of(p, k + l));
+      }
+      t.mobile += 8;
+      if (predict && !t.will_move_past_skin) {
+        if (!x_build) {
+          t.will_move_past_skin = true;
+        } else {
+          const Xyz xn = kick(x, splat(dt), kick(v, dtfm, f));
+          const Xyz xb = load_xyz(&x_build[k]);
+          const Xyz d{sub(xn.x, xb.x), sub(xn.y, xb.y), sub(xn.z, xb.z)};
+          t.will_move_past_skin = _mm512_cmp_pd_mask(dot(d, d), splat(limit2), _CMP_GT_OQ) != 0;
         }
-        KickFactors tail;
-        tail.fill(p, k, r.end() - k, dtf, dtfrotate);
-        for (size_t l = 0; k < r.end(); ++k, ++l)
-          second_half_one(p, k, tail.linear[l], tail.angular[l], dt, box, g, b, predict, x_build, limit2, with_kinetic,
-                          t);
-        return t;
-      },
-      [](const StepTotals& x, const StepTotals& y) { return x + y; });
+      }
+    }
+    KickFactors tail;
+    tail.fill(p, k, r.end() - k, dtf, dtfrotate);
+    for (size_t l = 0; k < r.end(); ++k, ++l)
+      second_half_one(p, k, tail.linear[l], tail.angular[l], dt, box, g, b, predict, x_build, limit2, with_kinetic, t);
+    return t;
+  });
 }
 
 inline StepTotals integrate_second_half_simd(ParticleStore& p, double dt, const Container* box, double g, double b,

@@ -438,9 +438,25 @@ inline void add_power(const ParticleStore& p, size_t k, double g, double b, Step
   }
 }
 
-// The build positions integrate_second_half checks against: null where they do not fit.
-inline const Vec3* build_positions(const ParticleStore& p, const std::vector<Vec3>* x_at_build) {
-  return x_at_build && x_at_build->size() == p.size() ? x_at_build->data() : nullptr;
+// What a second half kick needs besides the particles: its kick factors' numerators and
+// the rebuild prediction's positions (predict: asked for; x_build: null where they do not
+// fit the store).
+struct SecondHalf {
+  double dtf, dtfrotate;
+  bool predict;
+  const Vec3* x_build;
+  SecondHalf(const ParticleStore& p, double dt, const std::vector<Vec3>* x_at_build)
+      : dtf(0.5 * dt),
+        dtfrotate(0.5 * dt / 0.4),
+        predict(x_at_build != nullptr),
+        x_build(x_at_build && x_at_build->size() == p.size() ? x_at_build->data() : nullptr) {}
+};
+
+// The step's totals of a half kick over the owned particles, part by part.
+template <class Part>
+StepTotals totals_over_parts(size_t n_owned, Part&& part) {
+  return reduce_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), StepTotals{}, std::forward<Part>(part),
+                      [](const StepTotals& x, const StepTotals& y) { return x + y; });
 }
 
 // Second half kick. ok is false when some particle is not finite (or, with a container,
@@ -453,25 +469,19 @@ template <bool kFrozen>
 StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* box, double g, double b, size_t n_owned,
                                  const std::vector<Vec3>* x_at_build = nullptr, double limit2 = 0.0,
                                  bool with_kinetic = true) {
-  const Vec3* x_build = build_positions(p, x_at_build);
-  const bool predict = x_at_build != nullptr;
-  const double dtf = 0.5 * dt;
-  const double dtfrotate = dtf / 0.4;
-  return reduce_parts(
-      tbb::blocked_range<size_t>(0, n_owned, kGrain), StepTotals{},
-      [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
-        KickFactors f;
-        for (size_t k = r.begin(); k < r.end(); ++k) {
-          const size_t l = (k - r.begin()) % KickFactors::kBlock;
-          if (l == 0) f.fill(p, k, std::min(KickFactors::kBlock, r.end() - k), dtf, dtfrotate);
-          if constexpr (kFrozen) {
-            if (p.frozen[k]) continue;
-          }
-          second_half_one(p, k, f.linear[l], f.angular[l], dt, box, g, b, predict, x_build, limit2, with_kinetic, t);
-        }
-        return t;
-      },
-      [](const StepTotals& x, const StepTotals& y) { return x + y; });
+  const SecondHalf h(p, dt, x_at_build);
+  return totals_over_parts(n_owned, [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
+    KickFactors f;
+    for (size_t k = r.begin(); k < r.end(); ++k) {
+      const size_t l = (k - r.begin()) % KickFactors::kBlock;
+      if (l == 0) f.fill(p, k, std::min(KickFactors::kBlock, r.end() - k), h.dtf, h.dtfrotate);
+      if constexpr (kFrozen) {
+        if (p.frozen[k]) continue;
+      }
+      second_half_one(p, k, f.linear[l], f.angular[l], dt, box, g, b, h.predict, h.x_build, limit2, with_kinetic, t);
+    }
+    return t;
+  });
 }
 
 // The same totals without moving anything (after a force evaluation that starts a run).

@@ -91,24 +91,51 @@ struct PairSpan {
   uint32_t index(uint32_t q) const { return k ? k[q] : q; }
 };
 
+// The contact test of eight pairs (i, j) per lane: their separation, radii and whether
+// they touch (unless rsq >= radsum^2, as the scalar test: a NaN distance touches).
+struct LaneTest {
+  V dx, dy, dz, rsq, ra, rb;
+  __mmask8 touch;
+};
+inline LaneTest contact_test(const ParticleStore& p, __m256i ii, __m256i jj, __mmask8 live) {
+  const V zero = _mm512_setzero_pd();
+  const double* X = &p.position[0].x;
+  const __m256i i3 = _mm256_add_epi32(ii, _mm256_add_epi32(ii, ii));
+  const __m256i j3 = _mm256_add_epi32(jj, _mm256_add_epi32(jj, jj));
+  auto g = [&](const double* base, __m256i idx) { return _mm512_mask_i32gather_pd(zero, live, idx, base, 8); };
+  LaneTest c;
+  c.dx = sub(g(X, i3), g(X, j3)), c.dy = sub(g(X + 1, i3), g(X + 1, j3)), c.dz = sub(g(X + 2, i3), g(X + 2, j3));
+  c.rsq = dot(c.dx, c.dy, c.dz, c.dx, c.dy, c.dz);
+  const V half = splat(0.5);
+  c.ra = mul(half, g(p.diameter.data(), ii)), c.rb = mul(half, g(p.diameter.data(), jj));
+  const V radsum = add(c.ra, c.rb);
+  c.touch = _mm512_mask_cmp_pd_mask(live, c.rsq, mul(radsum, radsum), _CMP_NGE_UQ);
+  return c;
+}
+// The touching lanes of a test appended to `t`, with their pair indices kk.
+inline void pack_touching(const LaneTest& c, __m256i kk, __m256i ii, __m256i jj, Touching& t) {
+  const __mmask8 touch = c.touch;
+  const unsigned n = t.n;
+  _mm512_storeu_pd(t.dx + n, _mm512_maskz_compress_pd(touch, c.dx));
+  _mm512_storeu_pd(t.dy + n, _mm512_maskz_compress_pd(touch, c.dy));
+  _mm512_storeu_pd(t.dz + n, _mm512_maskz_compress_pd(touch, c.dz));
+  _mm512_storeu_pd(t.rsq + n, _mm512_maskz_compress_pd(touch, c.rsq));
+  _mm512_storeu_pd(t.ra + n, _mm512_maskz_compress_pd(touch, c.ra));
+  _mm512_storeu_pd(t.rb + n, _mm512_maskz_compress_pd(touch, c.rb));
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.k + n), _mm256_maskz_compress_epi32(touch, kk));
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.i + n), _mm256_maskz_compress_epi32(touch, ii));
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.j + n), _mm256_maskz_compress_epi32(touch, jj));
+  t.n = n + static_cast<unsigned>(__builtin_popcount(touch));
+}
+
 // Lanes [q, q + 8) of the span: the contact test, the touching flags (and the clearing of
 // contacts that opened), and the touching lanes appended to `t`.
 inline void test_block(const ParticleStore& p, PairList& pl, const PairSpan& s, uint32_t q, __mmask8 live,
                        Touching& t) {
-  const V zero = _mm512_setzero_pd();
-  const double* X = &p.position[0].x;
   const __m256i ii = _mm256_maskz_loadu_epi32(live, s.i + q);
   const __m256i jj = _mm256_maskz_loadu_epi32(live, s.j + q);
-  const __m256i i3 = _mm256_add_epi32(ii, _mm256_add_epi32(ii, ii));
-  const __m256i j3 = _mm256_add_epi32(jj, _mm256_add_epi32(jj, jj));
-  auto g = [&](const double* base, __m256i idx) { return _mm512_mask_i32gather_pd(zero, live, idx, base, 8); };
-  const V dx = sub(g(X, i3), g(X, j3)), dy = sub(g(X + 1, i3), g(X + 1, j3)), dz = sub(g(X + 2, i3), g(X + 2, j3));
-  const V rsq = dot(dx, dy, dz, dx, dy, dz);
-  const V half = splat(0.5);
-  const V ra = mul(half, g(p.diameter.data(), ii)), rb = mul(half, g(p.diameter.data(), jj));
-  const V radsum = add(ra, rb);
-  // Touching unless rsq >= radsum^2, as the scalar test (a NaN distance counts as touching).
-  const __mmask8 touch = _mm512_mask_cmp_pd_mask(live, rsq, mul(radsum, radsum), _CMP_NGE_UQ);
+  const LaneTest c = contact_test(p, ii, jj, live);
+  const __mmask8 touch = c.touch;
 
   const __m128i was = _mm_maskz_loadu_epi8(live, s.touching + q);
   const unsigned had = _mm_mask_cmpneq_epi8_mask(live, was, _mm_setzero_si128());
@@ -123,20 +150,10 @@ inline void test_block(const ParticleStore& p, PairList& pl, const PairSpan& s, 
     for (unsigned closed = touch & ~had; closed; closed &= closed - 1)
       pl.touching[s.k[q + static_cast<unsigned>(__builtin_ctz(closed))]] = 1;
   if (!touch) return;
-  const unsigned n = t.n;
-  _mm512_storeu_pd(t.dx + n, _mm512_maskz_compress_pd(touch, dx));
-  _mm512_storeu_pd(t.dy + n, _mm512_maskz_compress_pd(touch, dy));
-  _mm512_storeu_pd(t.dz + n, _mm512_maskz_compress_pd(touch, dz));
-  _mm512_storeu_pd(t.rsq + n, _mm512_maskz_compress_pd(touch, rsq));
-  _mm512_storeu_pd(t.ra + n, _mm512_maskz_compress_pd(touch, ra));
-  _mm512_storeu_pd(t.rb + n, _mm512_maskz_compress_pd(touch, rb));
   const __m256i kk =
       s.k ? _mm256_maskz_loadu_epi32(live, s.k + q)
           : _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(q)), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
-  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.k + n), _mm256_maskz_compress_epi32(touch, kk));
-  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.i + n), _mm256_maskz_compress_epi32(touch, ii));
-  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.j + n), _mm256_maskz_compress_epi32(touch, jj));
-  t.n = n + static_cast<unsigned>(__builtin_popcount(touch));
+  pack_touching(c, kk, ii, jj, t);
 }
 
 // The pairs of a stretch of the whole list whose contact test is due (those whose gap at
@@ -176,19 +193,10 @@ inline void sort_out_due(const PairList& pl, uint32_t q, __mmask8 live, Due& d) 
 // it on the whole list: flags, the clearing of contacts that opened, the touching lanes
 // appended to `t`.
 inline void test_due(const ParticleStore& p, PairList& pl, const Due& d, unsigned u, __mmask8 live, Touching& t) {
-  const V zero = _mm512_setzero_pd();
-  const double* X = &p.position[0].x;
   const __m256i ii = _mm256_maskz_loadu_epi32(live, d.i + u);
   const __m256i jj = _mm256_maskz_loadu_epi32(live, d.j + u);
-  const __m256i i3 = _mm256_add_epi32(ii, _mm256_add_epi32(ii, ii));
-  const __m256i j3 = _mm256_add_epi32(jj, _mm256_add_epi32(jj, jj));
-  auto g = [&](const double* base, __m256i idx) { return _mm512_mask_i32gather_pd(zero, live, idx, base, 8); };
-  const V dx = sub(g(X, i3), g(X, j3)), dy = sub(g(X + 1, i3), g(X + 1, j3)), dz = sub(g(X + 2, i3), g(X + 2, j3));
-  const V rsq = dot(dx, dy, dz, dx, dy, dz);
-  const V half = splat(0.5);
-  const V ra = mul(half, g(p.diameter.data(), ii)), rb = mul(half, g(p.diameter.data(), jj));
-  const V radsum = add(ra, rb);
-  const __mmask8 touch = _mm512_mask_cmp_pd_mask(live, rsq, mul(radsum, radsum), _CMP_NGE_UQ);
+  const LaneTest c = contact_test(p, ii, jj, live);
+  const __mmask8 touch = c.touch;
   const __mmask8 had =
       _mm256_mask_test_epi32_mask(live, _mm256_maskz_loadu_epi32(live, d.was + u), _mm256_set1_epi32(1));
   for (unsigned changed = (had ^ touch) & live; changed; changed &= changed - 1) {
@@ -200,19 +208,7 @@ inline void test_due(const ParticleStore& p, PairList& pl, const Due& d, unsigne
       pl.history[kSliding][k] = Vec3{};
     }
   }
-  if (!touch) return;
-  const unsigned n = t.n;
-  _mm512_storeu_pd(t.dx + n, _mm512_maskz_compress_pd(touch, dx));
-  _mm512_storeu_pd(t.dy + n, _mm512_maskz_compress_pd(touch, dy));
-  _mm512_storeu_pd(t.dz + n, _mm512_maskz_compress_pd(touch, dz));
-  _mm512_storeu_pd(t.rsq + n, _mm512_maskz_compress_pd(touch, rsq));
-  _mm512_storeu_pd(t.ra + n, _mm512_maskz_compress_pd(touch, ra));
-  _mm512_storeu_pd(t.rb + n, _mm512_maskz_compress_pd(touch, rb));
-  const __m256i kk = _mm256_maskz_loadu_epi32(live, d.q + u);
-  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.k + n), _mm256_maskz_compress_epi32(touch, kk));
-  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.i + n), _mm256_maskz_compress_epi32(touch, ii));
-  _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.j + n), _mm256_maskz_compress_epi32(touch, jj));
-  t.n = n + static_cast<unsigned>(__builtin_popcount(touch));
+  if (touch) pack_touching(c, _mm256_maskz_loadu_epi32(live, d.q + u), ii, jj, t);
 }
 
 // One contact per lane, as the law sees it (ContactInput), with its tangential history.
@@ -502,9 +498,11 @@ double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<F
   // touch now (a pour: 6 % of its listed pairs); elsewhere over all, branch-free.
   const bool sparse = pl.touching_share < kSparseTouchingShare;
   // The moves measured at this step's neighbour stage (for every particle of the pairs of
-  // `rows`: the caller says so), spent here.
+  // `rows`: the caller says so), spent here; used where the contacts are sparse (in a
+  // dense pack most gaps are within the moves, and sorting out what is due costs more
+  // than it saves).
   const bool skip_apart =
-      !close && pl.moves_valid && pl.moved.size() == p.size() && pl.gap_at_build.size() == pl.size();
+      sparse && !close && pl.moves_valid && pl.moved.size() == p.size() && pl.gap_at_build.size() == pl.size();
   pl.moves_valid = false;
   std::atomic<size_t> listed{0}, touching{0};
   const double closest = reduce_parts(

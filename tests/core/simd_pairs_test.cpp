@@ -243,15 +243,16 @@ TEST(SimdPairs, SparseContactsOnRowSubsetsMatchTheScalarKernelBitForBit) {
   expect_same_as_scalar<HertzFactor>(0.05, 10.0, 0.5, true, 0.0, nullptr, 0.002);
 }
 
-// With the moves since the build: the test skipped where a pair's gap at the build
-// exceeds the moves of its particles (nearly every pair at first, fewer as they move).
+// With the moves since the build, in a sparse pack (where the kernel uses them): the test
+// skipped where a pair's gap at the build exceeds the moves of its particles (nearly
+// every pair at first, fewer as they move), on the whole list and on row subsets.
 TEST(SimdPairs, SkippingPairsTheMovesCannotHaveClosedKeepsTheBits) {
-  expect_same_as_scalar<HookeFactor>(0.05, 10.0, 0.5, false, 0.0, nullptr, 0.0, true);
+  expect_same_as_scalar<HookeFactor>(0.05, 10.0, 0.5, false, 0.0, nullptr, 0.002, true);
 }
 TEST(SimdPairs, SkippingPairsOnRowSubsetsKeepsTheBits) {
-  expect_same_as_scalar<HookeFactor>(0.05, 10.0, 0.5, true, 0.0, nullptr, 0.0, true);
+  expect_same_as_scalar<HookeFactor>(0.05, 10.0, 0.5, true, 0.0, nullptr, 0.002, true);
 }
-TEST(SimdPairs, SkippingPairsInASparsePackKeepsTheBits) {
+TEST(SimdPairs, SkippingPairsWithHertzKeepsTheBits) {
   expect_same_as_scalar<HertzFactor>(0.05, 10.0, 0.5, false, 0.0, nullptr, 0.002, true);
 }
 

@@ -219,6 +219,7 @@ int cmd_info(const std::string& file) {
 // MPI for the whole process: initialized first, finalized on every way out.
 struct MpiSession {
   MpiSession(int& argc, char**& argv) {
+    prefer_eager_shared_memory();
     int provided = 0;
     // Serialized: the stages that talk to the other ranks may run on any worker thread,
     // one at a time (the step graph orders them).

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <numeric>
 #include <stdexcept>
 
@@ -35,6 +36,14 @@ void append_records(ParticleStore& p, const std::vector<std::byte>& in, FieldMas
 }
 
 }  // namespace
+
+void prefer_eager_shared_memory() {
+  for (const char* component : {"vader", "sm"}) {  // Open MPI 4's name and 5's
+    const std::string prefix = std::string("OMPI_MCA_btl_") + component + "_";
+    setenv((prefix + "eager_limit").c_str(), "32768", 0);
+    setenv((prefix + "single_copy_mechanism").c_str(), "none", 0);
+  }
+}
 
 SlabCut cut_slabs(const std::vector<int64_t>& cost_per_bin, double zlo, double zhi, int parts) {
   SlabCut cut;

@@ -39,6 +39,15 @@ struct SlabCut {
 };
 SlabCut cut_slabs(const std::vector<int64_t>& cost_per_bin, double zlo, double zhi, int parts);
 
+// Open MPI's shared-memory transport sends a message of more than 4 KB by default through
+// a system call that copies it out of the other process (CMA): a pour's ghost exchange at
+// every step (100-400 spheres of a slab face, 7-30 KB) then spends microseconds in the
+// kernel. Sets, before MPI_Init, eager messages up to 32 KB copied through the shared
+// segment and no single-copy call above (a 1,000-sphere pour on 2 ranks 29.5 -> 22.2 s,
+// docs/BENCHMARKS.md); as defaults only: what the user set (environment, mpirun --mca)
+// wins, and other MPI libraries ignore the names.
+void prefer_eager_shared_memory();
+
 // What every rank needs after a step, agreed in one reduction: maxima (the largest
 // overlap; flags as 0 or 1) and exact sums.
 struct StepAgreement {

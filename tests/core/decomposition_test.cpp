@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <numeric>
 
 #include "core/domain.hpp"
@@ -12,6 +13,16 @@
 
 namespace granpack {
 namespace {
+
+TEST(MpiTransport, EagerSharedMemoryIsADefaultTheUserOverrides) {
+  unsetenv("OMPI_MCA_btl_vader_eager_limit");
+  setenv("OMPI_MCA_btl_vader_single_copy_mechanism", "cma", 1);  // as a user would
+  prefer_eager_shared_memory();
+  EXPECT_STREQ(std::getenv("OMPI_MCA_btl_vader_eager_limit"), "32768");
+  EXPECT_STREQ(std::getenv("OMPI_MCA_btl_sm_eager_limit"), "32768");
+  EXPECT_STREQ(std::getenv("OMPI_MCA_btl_vader_single_copy_mechanism"), "cma");
+  unsetenv("OMPI_MCA_btl_vader_single_copy_mechanism");
+}
 
 TEST(SlabCut, UniformCostSplitsIntoEqualSlabs) {
   const std::vector<int64_t> hist(100, 7);

@@ -6,8 +6,10 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 #include <tbb/parallel_sort.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <numeric>
@@ -210,6 +212,114 @@ struct OldList {
   }
 };
 
+// The fields the pair search reads, copied in cell order (sorted position s), so that
+// its inner loop runs over contiguous arrays: the candidates of a row of three adjacent
+// cells are one run of sorted positions.
+class CellOrderFields {
+ public:
+  // order[s]: the storage index of sorted position s where the store keeps its order
+  // (`in_place`), else the identity.
+  CellOrderFields(const ParticleStore& p, const std::vector<uint32_t>& order, bool in_place)
+      : x_(p.size()), y_(p.size()), z_(p.size()), diameter_(p.size()), id_(p.size()), index_(p.size()) {
+    const bool frozen = p.has_frozen();
+    if (frozen) frozen_.resize(p.size());
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, p.size(), 4096), [&](const tbb::blocked_range<size_t>& r) {
+      for (size_t s = r.begin(); s < r.end(); ++s) {
+        const uint32_t k = in_place ? order[s] : static_cast<uint32_t>(s);
+        x_[s] = p.position[k].x, y_[s] = p.position[k].y, z_[s] = p.position[k].z;
+        diameter_[s] = p.diameter[k];
+        id_[s] = p.id[k];
+        index_[s] = k;
+        if (frozen) frozen_[s] = p.frozen[k];
+      }
+    });
+  }
+
+  // Appends to `out` the pairs (a, b) of particle a (storage index) with the partners of
+  // higher id within the cut, in the order met: the 27 cells around a's as 9 runs. Not
+  // between two ghosts (another rank's pair) nor two frozen particles. Branch-free: a
+  // candidate is written, and kept by advancing the end (the tests are unpredictable).
+  void find_partners(const CellGrid& grid, const ParticleStore& p, uint32_t a, bool a_ghost, size_t n_owned,
+                     double skin, std::vector<std::pair<uint32_t, uint32_t>>& out) const {
+    const Vec3 xa = p.position[a];
+    const double da = p.diameter[a];
+    const int64_t ida = p.id[a];
+    const bool a_frozen = p.is_frozen(a);
+    const int cx = grid.coord(xa.x, grid.lo.x, grid.nx);
+    const int cy = grid.coord(xa.y, grid.lo.y, grid.ny);
+    const int cz = grid.coord(xa.z, grid.lo.z, grid.nz);
+    const int x0 = std::max(0, cx - 1), x1 = std::min(grid.nx - 1, cx + 1);
+    std::array<std::pair<uint32_t, uint32_t>, 9> runs;
+    size_t n_runs = 0, candidates = 0;
+    for (int z = std::max(0, cz - 1); z <= std::min(grid.nz - 1, cz + 1); ++z)
+      for (int y = std::max(0, cy - 1); y <= std::min(grid.ny - 1, cy + 1); ++y) {
+        const size_t row = (static_cast<size_t>(z) * grid.ny + y) * grid.nx;
+        runs[n_runs] = {grid.start[row + x0], grid.start[row + x1 + 1]};
+        candidates += runs[n_runs].second - runs[n_runs].first;
+        ++n_runs;
+      }
+    const size_t first = out.size();
+    out.resize(first + candidates);
+    std::pair<uint32_t, uint32_t>* w = out.data() + first;
+    const bool any_frozen = a_frozen && !frozen_.empty();
+#ifdef GRANPACK_SIMD_PAIRS
+    if (!any_frozen) {                     // eight candidates a vector, the same tests in the same order
+      out.resize(first + candidates + 8);  // room for a whole vector past the last kept
+      w = out.data() + first;
+      const auto pair_a = _mm512_set1_epi64(static_cast<long long>(a));
+      for (size_t r = 0; r < n_runs; ++r)
+        for (uint32_t s = runs[r].first; s < runs[r].second; s += 8) {
+          const auto live = static_cast<__mmask8>((1u << std::min(8u, runs[r].second - s)) - 1u);
+          const __mmask8 keep = lanes_kept(xa, da, ida, a_ghost, n_owned, skin, s, live);
+          // The masked forms: GCC 12's unmasked ones trip -Wmaybe-uninitialized.
+          const __m512i b = _mm512_maskz_cvtepu32_epi64(live, _mm256_maskz_loadu_epi32(live, index_.data() + s));
+          const __m512i pair = _mm512_or_si512(pair_a, _mm512_maskz_slli_epi64(live, b, 32));  // {a, b} in memory
+          _mm512_storeu_si512(w, _mm512_maskz_compress_epi64(keep, pair));
+          w += __builtin_popcount(keep);
+        }
+      out.resize(static_cast<size_t>(w - out.data()));
+      return;
+    }
+#endif
+    for (size_t r = 0; r < n_runs; ++r)
+      for (uint32_t s = runs[r].first; s < runs[r].second; ++s) {
+        const double dx = xa.x - x_[s], dy = xa.y - y_[s], dz = xa.z - z_[s];
+        const double cut = 0.5 * (da + diameter_[s]) + skin;  // as norm2(xa - xb) < cut^2
+        const uint32_t b = index_[s];
+        const bool two_ghosts = a_ghost & (b >= n_owned);
+        const bool two_frozen = any_frozen && frozen_[s] != 0;
+        const bool keep = (id_[s] > ida) & (dx * dx + dy * dy + dz * dz < cut * cut) & !two_ghosts & !two_frozen;
+        *w = {a, b};
+        w += keep;
+      }
+    out.resize(static_cast<size_t>(w - out.data()));
+  }
+
+ private:
+#ifdef GRANPACK_SIMD_PAIRS
+  // Which of the `live` candidates [s, s + 8) find_partners keeps (no frozen particles).
+  __mmask8 lanes_kept(const Vec3& xa, double da, int64_t ida, bool a_ghost, size_t n_owned, double skin, uint32_t s,
+                      __mmask8 live) const {
+    using namespace simd;
+    const V dx = sub(splat(xa.x), _mm512_maskz_loadu_pd(live, x_.data() + s));
+    const V dy = sub(splat(xa.y), _mm512_maskz_loadu_pd(live, y_.data() + s));
+    const V dz = sub(splat(xa.z), _mm512_maskz_loadu_pd(live, z_.data() + s));
+    const V cut = add(mul(splat(0.5), add(splat(da), _mm512_maskz_loadu_pd(live, diameter_.data() + s))), splat(skin));
+    __mmask8 keep = _mm512_mask_cmp_pd_mask(live, dot(dx, dy, dz, dx, dy, dz), mul(cut, cut), _CMP_LT_OQ);
+    keep &= _mm512_mask_cmpgt_epi64_mask(live, _mm512_maskz_loadu_epi64(live, id_.data() + s), _mm512_set1_epi64(ida));
+    if (a_ghost) {
+      const __m256i b = _mm256_maskz_loadu_epi32(live, index_.data() + s);
+      keep &= _mm256_mask_cmplt_epu32_mask(live, b, _mm256_set1_epi32(static_cast<int>(n_owned)));
+    }
+    return keep;
+  }
+#endif
+  std::vector<double> x_, y_, z_, diameter_;
+  std::vector<int64_t> id_;
+  std::vector<uint32_t> index_;
+  std::vector<uint8_t> frozen_;  // empty without frozen particles
+};
+
 }  // namespace
 
 void sort_by_cell(ParticleStore& p, double cell) {
@@ -278,44 +388,21 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned, 
     std::vector<uint32_t> fill(grid.start.begin(), grid.start.end() - 1);
     for (size_t k = 0; k < n; ++k) order[fill[cell_of[k]]++] = static_cast<uint32_t>(k);
   }
-  // by_cell[s] is the particle at sorted position s (identity order when reordered).
-  auto at = [&](uint32_t s) { return in_place ? order[s] : s; };
-
   // Pair search in fixed chunks, concatenated in chunk order: thread-count independent.
   constexpr size_t kChunk = 512;
   const size_t nchunks = (n + kChunk - 1) / kChunk;
   std::vector<std::vector<std::pair<uint32_t, uint32_t>>> found(nchunks);
-  const bool frozen = p.has_frozen();
+  const CellOrderFields fields(p, order, in_place);
   tbb::parallel_for(size_t{0}, nchunks, [&](size_t c) {
     auto& out = found[c];
     for (size_t a = c * kChunk; a < std::min(n, (c + 1) * kChunk); ++a) {
-      const Vec3 xa = p.position[a];
-      const bool a_ghost = a >= n_owned;
-      const int cx = grid.coord(xa.x, grid.lo.x, grid.nx);
-      const int cy = grid.coord(xa.y, grid.lo.y, grid.ny);
-      const int cz = grid.coord(xa.z, grid.lo.z, grid.nz);
-      for (int z = std::max(0, cz - 1); z <= std::min(grid.nz - 1, cz + 1); ++z)
-        for (int y = std::max(0, cy - 1); y <= std::min(grid.ny - 1, cy + 1); ++y)
-          for (int x = std::max(0, cx - 1); x <= std::min(grid.nx - 1, cx + 1); ++x) {
-            const size_t cell = (static_cast<size_t>(z) * grid.ny + y) * grid.nx + x;
-            for (uint32_t sb = grid.start[cell]; sb < grid.start[cell + 1]; ++sb) {
-              const uint32_t b = at(sb);
-              if (p.id[b] <= p.id[a]) continue;
-              if (a_ghost && b >= n_owned) continue;  // two ghosts: another rank's pair
-              if (frozen && p.frozen[a] && p.frozen[b]) continue;
-              const double cut = 0.5 * (p.diameter[a] + p.diameter[b]) + skin_;
-              if (norm2(xa - p.position[b]) < cut * cut) out.emplace_back(static_cast<uint32_t>(a), b);
-            }
-          }
+      const size_t first = out.size();
+      fields.find_partners(grid, p, static_cast<uint32_t>(a), a >= n_owned, n_owned, skin_, out);
+      // The particle's pairs by partner id (a handful: insertion sort).
+      for (size_t e = first + 1; e < out.size(); ++e)
+        for (size_t f = e; f > first && p.id[out[f].second] < p.id[out[f - 1].second]; --f)
+          std::swap(out[f], out[f - 1]);
     }
-  });
-
-  // Within each particle's block (pairs found from it, contiguous), order by partner id.
-  tbb::parallel_for(size_t{0}, nchunks, [&](size_t c) {
-    auto& f = found[c];
-    std::stable_sort(f.begin(), f.end(), [&](const auto& x, const auto& y) {
-      return x.first != y.first ? x.first < y.first : p.id[x.second] < p.id[y.second];
-    });
   });
   std::vector<size_t> start(nchunks + 1, 0);
   for (size_t c = 0; c < nchunks; ++c) start[c + 1] = start[c] + found[c].size();
@@ -374,18 +461,25 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs) {
     const uint32_t a = pairs.i[k], b = pairs.j[k];
     pairs.partner_span = std::max<size_t>(pairs.partner_span, a > b ? a - b : b - a);
   }
-  pairs.i_offsets.assign(n + 1, 0);
-  pairs.j_offsets.assign(n + 1, 0);
-  // Counted and filled in parallel: each particle's j entries arrive in any order, and
-  // the sort below by partner id (unique within a particle's entries) fixes it.
-  auto bump = [](uint32_t& c) { return std::atomic_ref<uint32_t>(c).fetch_add(1, std::memory_order_relaxed); };
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, total, 8192), [&](const tbb::blocked_range<size_t>& r) {
+  // The pairs are sorted by i: a's row starts at the first pair whose i is at least a.
+  pairs.i_offsets.resize(n + 1);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, total + 1, 8192), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t k = r.begin(); k < r.end(); ++k) {
-      bump(pairs.i_offsets[pairs.i[k] + 1]);
-      bump(pairs.j_offsets[pairs.j[k] + 1]);
+      const size_t from = k == 0 ? 0 : pairs.i[k - 1] + 1, to = k == total ? n : pairs.i[k];
+      for (size_t a = from; a <= to; ++a) pairs.i_offsets[a] = static_cast<uint32_t>(k);
     }
   });
-  std::partial_sum(pairs.i_offsets.begin(), pairs.i_offsets.end(), pairs.i_offsets.begin());
+  pairs.j_offsets.assign(n + 1, 0);
+  // Counted and filled in parallel: each particle's j entries arrive in any order, and
+  // the sort below by partner id (unique within a particle's entries) fixes it. On one
+  // thread without the atomic operations (a locked add costs ten plain ones).
+  const bool one_thread = tbb::this_task_arena::max_concurrency() == 1;
+  auto bump = [one_thread](uint32_t& c) {
+    return one_thread ? c++ : std::atomic_ref<uint32_t>(c).fetch_add(1, std::memory_order_relaxed);
+  };
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, total, 8192), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t k = r.begin(); k < r.end(); ++k) bump(pairs.j_offsets[pairs.j[k] + 1]);
+  });
   std::partial_sum(pairs.j_offsets.begin(), pairs.j_offsets.end(), pairs.j_offsets.begin());
   pairs.j_entries.resize(total);
   {

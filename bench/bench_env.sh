@@ -10,6 +10,10 @@ trap 'rm -rf "$WORK"' EXIT
 LMP=$PWD/bench/lammps-build/build/lmp
 require_lammps() { [[ -x $LMP ]] || { echo "no same-flags LAMMPS: run bench/build_lammps.sh first" >&2; exit 2; }; }
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+# The shared-memory transport settings granpack sets for itself before MPI_Init
+# (prefer_eager_shared_memory, core/domain.hpp), given to every MPI run here, LAMMPS'
+# too: the peer runs with the same transport.
+export OMPI_MCA_btl_vader_eager_limit=32768 OMPI_MCA_btl_vader_single_copy_mechanism=none
 median() { python3 -c "import statistics,sys; print(statistics.median(float(x) for x in sys.argv[1:]))" "$@"; }
 fmt() { python3 -c "import sys; print(f'{float(sys.argv[1])/1e6:.2f} M')" "$1"; }
 seconds() { python3 -c "import sys; print(float(sys.argv[2]) - float(sys.argv[1]))" "$@"; }

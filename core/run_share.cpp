@@ -1,6 +1,8 @@
 #include "core/run_share.hpp"
 
 #include <algorithm>
+#include <chrono>
+#include <cmath>
 #include <stdexcept>
 
 namespace granpack {
@@ -41,6 +43,25 @@ std::vector<int64_t> particle_costs(const ParticleStore& p, const PairList& pair
     for (size_t w = 0; w < walls.count; ++w)
       for (size_t k = 0; k < n_owned; ++k) cost[k] += kWallContactCost * walls.touching[w][k];
   return cost;
+}
+
+std::vector<int64_t> MeasuredCost::weigh(const std::vector<int64_t>& cost) {
+  int64_t total = 0;
+  for (int64_t c : cost) total += c;
+  if (total == 0) {
+    factor_ = 0.0;  // what the rank measures next is of particles it gets now
+  } else if (steps_ >= kMinSteps && seconds_ > 0.0) {
+    const double per_cost = seconds_ / (static_cast<double>(steps_) * static_cast<double>(total));
+    const double measured = std::clamp(per_cost / kNominalSeconds, 0.2, 5.0);
+    factor_ = factor_ > 0.0 ? 0.5 * (factor_ + measured) : measured;
+  }
+  seconds_ = 0.0;
+  steps_ = 0;
+  // In 1/64 of a unit: a factor's resolution well below the cost of a particle.
+  const double scale = 64.0 * factor();
+  std::vector<int64_t> w(cost.size());
+  for (size_t k = 0; k < cost.size(); ++k) w[k] = std::llround(static_cast<double>(cost[k]) * scale);
+  return w;
 }
 
 namespace {
@@ -127,6 +148,8 @@ class SlabShare final : public RunShare {
   }
 
   bool refresh_neighbors(RankData d) override {
+    work_from_ = Clock::now();
+    timing_step_ = true;
     // The moves since the rebuild come with the check; those of the owned particles are
     // for the present positions (the ghosts' are a step old), so only the interior rows,
     // among owned particles alone, use them.
@@ -148,6 +171,9 @@ class SlabShare final : public RunShare {
   void agree_step(StepTotals& t, double& max_overlap) override {
     // Every rank stops together, with the same message source: the overlap and the
     // soundness are agreed first, and the next step's rebuild with them (one reduction).
+    if (timing_step_) measured_.add_step(seconds_since(work_from_) - ghost_wait_);
+    timing_step_ = false;
+    ghost_wait_ = 0.0;
     StepAgreement a{max_overlap, t.ok ? 0.0 : 1.0, t.will_move_past_skin ? 1.0 : 0.0, t.kinetic, t.mobile};
     domain_.agree(a);
     max_overlap = a.max_overlap;
@@ -193,8 +219,18 @@ class SlabShare final : public RunShare {
   void split_rows_at_ghosts(const RankData& d);
   size_t put_near_faces_last(ParticleStore& p, double cut) const;
 
+  using Clock = std::chrono::steady_clock;
+  static double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
   Domain& domain_;
   double skin_;
+  // The rank's work of a step: from its neighbour stage to its agreement, less the
+  // rebuild (whose collectives wait for the others) and the wait for the ghosts; the
+  // first half kick before it is per particle, as the second half kick counted is.
+  MeasuredCost measured_;
+  Clock::time_point work_from_;
+  bool timing_step_ = false;
+  double ghost_wait_ = 0.0;
   std::optional<bool> agreed_rebuild_;  // the next step's rebuild, agreed at the end of the last
   // Particles whose pairs as i involve no ghost (evaluated while the ghost update is in
   // flight) and the others with pairs (evaluated once it has arrived).
@@ -217,7 +253,7 @@ void SlabShare::refresh(RankData d, const std::vector<uint8_t>* leaving) {
       if (!(*leaving)[k]) cost[w++] = cost[k];
     cost.resize(w);
   }
-  domain_.balance(d.particles, cost);
+  domain_.balance(d.particles, measured_.weigh(cost));
   // A removal runs between steps: the next half kick reads the migrants' forces.
   domain_.migrate(d.particles, history, leaving ? kAllFields : kMigrantFields);
   double dmax = 0.0;
@@ -229,6 +265,7 @@ void SlabShare::refresh(RankData d, const std::vector<uint8_t>* leaving) {
   domain_.build_ghosts(d.particles, dmax + skin_);
   d.neighbors.rebuild(d.particles, d.pairs, d.n_owned, &history, true);  // the order the ghosts were sent in
   split_rows_at_ghosts(d);
+  work_from_ = Clock::now();
 }
 
 // The owned particles in two blocks, each still by cell: those far from the faces the
@@ -289,7 +326,9 @@ void SlabShare::add_contact_stages(StepGraph& g, const SceneKernels& k, bool has
            }});
   g.add({"ghost_exchange", {"pair_list"}, {"interior_contacts", "wall_contacts"}, {"ghosts"}, [this, d] {
            if (!ghost_update_pending_) return;  // a rebuild step sent whole ghosts
+           const Clock::time_point from = Clock::now();
            domain_.finish_ghost_update(d.particles, d.n_owned);
+           ghost_wait_ += seconds_since(from);
            ghost_update_pending_ = false;
          }});
   g.add({"pair_forces(boundary)", {"ghosts"}, {}, {"pair_contacts"}, [this, &o, d, pairs = k.pairs] {

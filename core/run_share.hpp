@@ -49,6 +49,35 @@ std::vector<PairHistory> touching_pair_history(const ParticleStore& p, const Pai
 std::vector<int64_t> particle_costs(const ParticleStore& p, const PairList& pairs, const WallContacts& walls,
                                     size_t n_owned);
 
+// The cost model corrected by what a rank measures, as LAMMPS' `fix balance ... weight
+// time` does: the rank's seconds of work per step between two balances over the model's
+// cost of its particles then. A slower core, or particles the model under-rates (a
+// pour's falling spheres, whose per-particle stages it prices low), make the rank's
+// particles weigh more, and the next cut gives it fewer. The fixed cost of a step counts
+// as work too; the cut still converges (a rank's share moves by less than its error each
+// time). Only where the slabs fall changes: no result depends on them.
+class MeasuredCost {
+ public:
+  static constexpr double kNominalSeconds = 4.8e-9;  // a cost unit, as the model prices it
+  static constexpr long kMinSteps = 8;               // fewer steps measure nothing
+  // A step's work on this rank, in seconds.
+  void add_step(double seconds) {
+    seconds_ += seconds;
+    ++steps_;
+  }
+  // The weights for the balance: the model's costs of the rank's particles scaled by the
+  // measured seconds per cost unit over the nominal (clamped to 1/5-5, averaged with the
+  // last interval's), the model's own costs before anything was measured. Starts the
+  // next interval.
+  std::vector<int64_t> weigh(const std::vector<int64_t>& cost);
+  double factor() const { return factor_ > 0.0 ? factor_ : 1.0; }
+
+ private:
+  double seconds_ = 0.0;
+  long steps_ = 0;
+  double factor_ = 0.0;  // 0: not measured (or the rank held no particles)
+};
+
 class RunShare {
  public:
   virtual ~RunShare() = default;

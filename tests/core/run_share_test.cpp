@@ -156,5 +156,41 @@ TEST(RunShare, TheBalanceWeighsParticlesByTheirPairsAndWallContacts) {
   EXPECT_EQ(particle_costs(fresh.particles, fresh.pairs, fresh.walls, fresh.n_owned), std::vector<int64_t>(4, 10));
 }
 
+// A rank whose steps take `factor` times what the model prices its particles at.
+void measure(MeasuredCost& m, const std::vector<int64_t>& cost, double factor, long steps) {
+  int64_t total = 0;
+  for (int64_t c : cost) total += c;
+  for (long s = 0; s < steps; ++s) m.add_step(factor * MeasuredCost::kNominalSeconds * static_cast<double>(total));
+}
+
+TEST(MeasuredCost, WeighsTheModelsCostsByTheMeasuredSecondsPerUnit) {
+  MeasuredCost m;
+  const std::vector<int64_t> cost{10, 24, 17};
+  EXPECT_EQ(m.weigh(cost), (std::vector<int64_t>{640, 1536, 1088}));  // nothing measured: the model's, in 1/64
+  measure(m, cost, 2.0, 100);
+  EXPECT_EQ(m.weigh(cost), (std::vector<int64_t>{1280, 3072, 2176}));  // the first measurement as it is
+  measure(m, cost, 4.0, 100);
+  EXPECT_EQ(m.weigh(cost)[0], 10 * 64 * 3);  // averaged with the last: (2 + 4) / 2
+  measure(m, cost, 9.0, MeasuredCost::kMinSteps - 1);
+  EXPECT_EQ(m.weigh(cost)[0], 10 * 64 * 3);  // too few steps: kept
+  measure(m, cost, 1000.0, 100);
+  m.weigh(cost);
+  EXPECT_NEAR(m.factor(), 0.5 * (3.0 + 5.0), 1e-12);  // clamped to 5
+}
+
+TEST(MeasuredCost, ARankThatHeldNoParticlesStartsAfresh) {
+  MeasuredCost m;
+  const std::vector<int64_t> cost{10, 10};
+  measure(m, cost, 5.0, 100);
+  m.weigh(cost);
+  EXPECT_NEAR(m.factor(), 5.0, 1e-12);
+  m.add_step(1.0);  // a rank without particles still steps
+  EXPECT_TRUE(m.weigh({}).empty());
+  EXPECT_DOUBLE_EQ(m.factor(), 1.0);  // the stale factor of particles long gone is forgotten
+  measure(m, cost, 0.5, 100);
+  m.weigh(cost);
+  EXPECT_NEAR(m.factor(), 0.5, 1e-12);
+}
+
 }  // namespace
 }  // namespace granpack

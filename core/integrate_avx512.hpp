@@ -61,17 +61,14 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
                             size_t n_owned, const std::vector<Vec3>* x_at_build, double limit2, bool with_kinetic) {
   using namespace simd;
   const SecondHalf h(p, dt, x_at_build);
-  const double dtf = h.dtf, dtfrotate = h.dtfrotate;
-  const bool predict = h.predict;
-  const Vec3* x_build = h.x_build;
   return totals_over_parts(n_owned, [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
     alignas(64) double power[8], gravity[8], drag[8];
     size_t k = r.begin();
     for (; k + 8 <= r.end(); k += 8) {
       const V m = _mm512_loadu_pd(&p.mass[k]);
       const V rad = mul(splat(0.5), _mm512_loadu_pd(&p.diameter[k]));
-      const V dtfm = div(splat(dtf), m);
-      const V dtfrot = div(splat(dtfrotate), mul(mul(rad, rad), m));
+      const V dtfm = div(splat(h.dtf), m);
+      const V dtfrot = div(splat(h.dtfrotate), mul(mul(rad, rad), m));
       const Xyz f = load_xyz(&p.force[k]);
       const Xyz v = kick(load_xyz(&p.velocity[k]), dtfm, f);
       const Xyz tq = load_xyz(&p.torque[k]);
@@ -94,21 +91,22 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
         if (with_kinetic) t.kinetic.add(kinetic_energy_of(p, k + l));
       }
       t.mobile += 8;
-      if (predict && !t.will_move_past_skin) {
-        if (!x_build) {
+      if (h.predict && !t.will_move_past_skin) {
+        if (!h.x_build) {
           t.will_move_past_skin = true;
         } else {
           const Xyz xn = kick(x, splat(dt), kick(v, dtfm, f));
-          const Xyz xb = load_xyz(&x_build[k]);
+          const Xyz xb = load_xyz(&h.x_build[k]);
           const Xyz d{sub(xn.x, xb.x), sub(xn.y, xb.y), sub(xn.z, xb.z)};
           t.will_move_past_skin = _mm512_cmp_pd_mask(dot(d, d), splat(limit2), _CMP_GT_OQ) != 0;
         }
       }
     }
     KickFactors tail;
-    tail.fill(p, k, r.end() - k, dtf, dtfrotate);
+    tail.fill(p, k, r.end() - k, h.dtf, h.dtfrotate);
     for (size_t l = 0; k < r.end(); ++k, ++l)
-      second_half_one(p, k, tail.linear[l], tail.angular[l], dt, box, g, b, predict, x_build, limit2, with_kinetic, t);
+      second_half_one(p, k, tail.linear[l], tail.angular[l], dt, box, g, b, h.predict, h.x_build, limit2, with_kinetic,
+                      t);
     return t;
   });
 }

@@ -259,13 +259,11 @@ class CellOrderFields {
         ++n_runs;
       }
     const size_t first = out.size();
-    out.resize(first + candidates);
+    out.resize(first + candidates + 8);  // room for a whole vector past the last kept
     std::pair<uint32_t, uint32_t>* w = out.data() + first;
     const bool any_frozen = a_frozen && !frozen_.empty();
 #ifdef GRANPACK_SIMD_PAIRS
-    if (!any_frozen) {                     // eight candidates a vector, the same tests in the same order
-      out.resize(first + candidates + 8);  // room for a whole vector past the last kept
-      w = out.data() + first;
+    if (!any_frozen) {  // eight candidates a vector, the same tests in the same order
       const auto pair_a = _mm512_set1_epi64(static_cast<long long>(a));
       for (size_t r = 0; r < n_runs; ++r)
         for (uint32_t s = runs[r].first; s < runs[r].second; s += 8) {

@@ -49,6 +49,16 @@ struct CloseUse {
   bool off = false;
 };
 
+// Counts the pairs of `pl` whose test the vector kernel skips with the present moves
+// (apart at the last evaluation, their gap at the build beyond the two moves), and the
+// others: worked out here from the rule, not from the kernel.
+void count_skippable(const PairList& pl, size_t& skippable, size_t& due) {
+  for (size_t k = 0; k < pl.size(); ++k) {
+    const bool skip = !pl.touching[k] && pl.gap_at_build[k] > pl.moved[pl.i[k]] + pl.moved[pl.j[k]];
+    (skip ? skippable : due) += 1;
+  }
+}
+
 // rows_split: evaluate in two calls over row subsets (as the MPI split does), alternating
 // runs of rows so that the vector kernel's ranges break. close_gap: the vector kernel's
 // (0: the whole list); the gather of each side is compared too.
@@ -72,6 +82,7 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
     size_t touching = 0, opened = 0, closed = 0, sliding = 0;
     int sparse_steps = 0;
     double moved_most = 0.0;
+    size_t skippable = 0, due = 0;  // with_moves: pairs apart the kernel may skip, and the rest
     std::vector<uint8_t> was = a.pl.touching;
     for (int step = 0; step < 60; ++step) {
       const bool update = step % 7 != 3;  // the first force evaluation of a run does not update
@@ -86,6 +97,7 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
           moved_most =
               std::max(moved_most, static_cast<double>(*std::max_element(b.pl.moved.begin(), b.pl.moved.end())));
         }
+        if (with_moves) count_skippable(b.pl, skippable, due);
         b.pl.moves_valid = with_moves;  // every particle's position is the present one
         const double first_part = evaluate_pairs_simd(b.p, b.pl, law, dt, update, Rows(first));
         b.pl.moves_valid = with_moves;
@@ -97,6 +109,7 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
           b.pl.moves_valid = true;
           moved_most =
               std::max(moved_most, static_cast<double>(*std::max_element(b.pl.moved.begin(), b.pl.moved.end())));
+          count_skippable(b.pl, skippable, due);
         }
         ob = evaluate_pairs_simd(b.p, b.pl, law, dt, update, std::nullopt, close_gap);
         EXPECT_FALSE(b.pl.moves_valid);  // spent
@@ -148,6 +161,9 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
     }
     if (with_moves) {
       EXPECT_GT(moved_most, 0.005);  // far enough for pairs to close and open
+      // Both ways of the kernel's choice were taken, many times.
+      EXPECT_GT(skippable, 60u * 1000u);
+      EXPECT_GT(due, 60u * 100u);
     }
     if (close_use) *close_use = use;
   }

@@ -65,7 +65,7 @@ using Rows = std::span<const uint32_t>;
 
 // Evaluates the pairs of the particles in `rows` (by default all; under MPI the pairs
 // with ghosts wait for the ghosts), particle by particle over its pairs as i, summing
-// those into partial_force/torque in the list's order. Returns the largest overlap over
+// those into row_sums in the list's order. Returns the largest overlap over
 // the pair's mean diameter.
 template <class Law, bool kFriction, bool kFrozen>
 double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt, bool update_shear,
@@ -115,8 +115,8 @@ double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt,
             if constexpr (kFriction) tsum += c.n_cross_ft;
             best = std::min(best, rsq / (radsum * radsum));
           }
-          pl.partial_force[a] = fsum;
-          if constexpr (kFriction) pl.partial_torque[a] = tsum;
+          pl.row_sums[a].force = fsum;
+          if constexpr (kFriction) pl.row_sums[a].torque = tsum;
         }
         return best;
       },
@@ -218,8 +218,8 @@ void gather_rows(ParticleStore& p, const PairList& pl, const uint32_t* const off
         f -= c.force;
         if constexpr (kFriction) t += c.n_cross_ft;
       }
-      f += pl.partial_force[k];
-      if constexpr (kFriction) t += pl.partial_torque[k];
+      f += pl.row_sums[k].force;
+      if constexpr (kFriction) t += pl.row_sums[k].torque;
       if constexpr (kWalls) {
         for (size_t i = 0; i < w.count; ++i) {
           f += w.result[i][k].force;

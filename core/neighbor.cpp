@@ -23,8 +23,8 @@ size_t PairList::bytes() const {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
   size_t h = 0;
   for (const auto& channel : history) h += b(channel);
-  return b(i) + b(j) + h + b(result) + b(touching) + b(i_offsets) + b(j_offsets) + b(j_entries) + b(partial_force) +
-         b(partial_torque) + b(roll_torque) + b(partial_roll) + b(gap_at_build) + b(moved) + close.bytes();
+  return b(i) + b(j) + h + b(result) + b(touching) + b(i_offsets) + b(j_offsets) + b(j_entries) + b(row_sums) +
+         b(roll_torque) + b(partial_roll) + b(gap_at_build) + b(moved) + close.bytes();
 }
 
 size_t ClosePairs::bytes() const {
@@ -492,8 +492,7 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs) {
                 [&](uint32_t x, uint32_t y) { return p.id[pairs.i[x]] < p.id[pairs.i[y]]; });
   });
   pairs.close.renew();
-  pairs.partial_force.assign(n, Vec3{});
-  pairs.partial_torque.assign(n, Vec3{});
+  pairs.row_sums.assign(n, RowSum{});
   // A list restored without some channel's history starts that channel at rest.
   for (size_t c = 0; c < kHistoryChannels; ++c)
     if (pairs.keeps(c)) pairs.history[c].resize(total);

@@ -40,9 +40,17 @@ struct ClosePairs {
   void renew();
 };
 
+// One particle's sums over its pairs as i (force and n x F_t), a cache line to itself: the
+// vector kernel stores a row's running sum with one aligned store, which leaves its own
+// values in `scratch`.
+struct alignas(64) RowSum {
+  Vec3 force, torque;
+  double scratch[2] = {0.0, 0.0};
+};
+
 // Pairs are sorted by i (storage index), and within one i by the partner's id, so the
 // pairs of particle a as i are the contiguous range [i_offsets[a], i_offsets[a+1]).
-// The pair kernel sums those itself (partial_force/torque); the gather adds, for each
+// The pair kernel sums those itself (row_sums); the gather adds, for each
 // particle, the pairs in which it is j, listed in j_entries by the partner's id. Both
 // orders are fixed by the ids, so the sums do not depend on the thread count.
 struct PairList {
@@ -51,12 +59,12 @@ struct PairList {
   // in each; the arrays of the other channels stay empty.
   HistoryMask channels = 0;
   std::array<std::vector<Vec3>, kHistoryChannels> history;
-  std::vector<ContactForce> result;                 // force of the last evaluation (zero when apart)
-  std::vector<uint8_t> touching;                    // contact at the last evaluation
-  std::vector<uint32_t> i_offsets;                  // size()+1 of the particles
-  std::vector<uint32_t> j_offsets;                  // size()+1 of the particles
-  std::vector<uint32_t> j_entries;                  // pair indices
-  std::vector<Vec3> partial_force, partial_torque;  // per particle, its pairs as i
+  std::vector<ContactForce> result;  // force of the last evaluation (zero when apart)
+  std::vector<uint8_t> touching;     // contact at the last evaluation
+  std::vector<uint32_t> i_offsets;   // size()+1 of the particles
+  std::vector<uint32_t> j_offsets;   // size()+1 of the particles
+  std::vector<uint32_t> j_entries;   // pair indices
+  std::vector<RowSum> row_sums;      // per particle, its pairs as i
   // With rolling resistance only (the kRolling channel): the rolling torque on i of the
   // last evaluation, and per particle the sum of those of its pairs as i.
   std::vector<Vec3> roll_torque, partial_roll;

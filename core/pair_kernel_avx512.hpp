@@ -303,27 +303,87 @@ inline LaneResult law_lanes(const SpringDashpot<Factor, true>& law, double dt, c
           r};
 }
 
-// The lanes of a result through a buffer (a scatter is slower here): lane l's force, n x
-// F_t and normal force into result(l), its history into history(l).
+// A result's lanes transposed in registers, one record per lane (through a buffer in
+// memory the scalar reads of the lanes wait on the vector stores).
+struct LaneRecords {
+  V head[8];  // lane l: fx fy fz, n x F_t, fn.x fn.y (the first eight doubles of a ContactForce)
+  V tail[4];  // lanes (0, 2), (1, 3), (4, 6), (5, 7): sx sy sz fn.z in the low and the high half
+  __m256d tail_of(unsigned l) const {
+    const V& two = tail[(l >> 2) * 2 + (l & 1)];
+    return (l & 2) ? _mm512_extractf64x4_pd(two, 1) : _mm512_castpd512_pd256(two);
+  }
+};
+inline LaneRecords transpose(const LaneResult& in) {
+  // Opaque to the compiler, which would otherwise spill the lanes and read them back one
+  // by one.
+  auto reg = [](V x) {
+    asm("" : "+v"(x));
+    return x;
+  };
+  const V fx = reg(in.fx), fy = reg(in.fy), fz = reg(in.fz), nx = reg(in.nx), ny = reg(in.ny), nz = reg(in.nz),
+          fnx = reg(in.fnx), fny = reg(in.fny), fnz = reg(in.fnz), sx = reg(in.sx), sy = reg(in.sy), sz = reg(in.sz);
+  // The first eight fields, an 8 x 8 transpose.
+  const V t0 = _mm512_unpacklo_pd(fx, fy), t1 = _mm512_unpackhi_pd(fx, fy);
+  const V t2 = _mm512_unpacklo_pd(fz, nx), t3 = _mm512_unpackhi_pd(fz, nx);
+  const V t4 = _mm512_unpacklo_pd(ny, nz), t5 = _mm512_unpackhi_pd(ny, nz);
+  const V t6 = _mm512_unpacklo_pd(fnx, fny), t7 = _mm512_unpackhi_pd(fnx, fny);
+  const V u0 = _mm512_shuffle_f64x2(t0, t2, 0x88), u1 = _mm512_shuffle_f64x2(t1, t3, 0x88);
+  const V u2 = _mm512_shuffle_f64x2(t0, t2, 0xdd), u3 = _mm512_shuffle_f64x2(t1, t3, 0xdd);
+  const V u4 = _mm512_shuffle_f64x2(t4, t6, 0x88), u5 = _mm512_shuffle_f64x2(t5, t7, 0x88);
+  const V u6 = _mm512_shuffle_f64x2(t4, t6, 0xdd), u7 = _mm512_shuffle_f64x2(t5, t7, 0xdd);
+  // The last four, two lanes to a register.
+  const V h0 = _mm512_unpacklo_pd(sx, sy), h1 = _mm512_unpackhi_pd(sx, sy);
+  const V h2 = _mm512_unpacklo_pd(sz, fnz), h3 = _mm512_unpackhi_pd(sz, fnz);
+  const __m512i low = _mm512_setr_epi64(0, 1, 8, 9, 2, 3, 10, 11), high = _mm512_setr_epi64(4, 5, 12, 13, 6, 7, 14, 15);
+  return {{_mm512_shuffle_f64x2(u0, u4, 0x88), _mm512_shuffle_f64x2(u1, u5, 0x88), _mm512_shuffle_f64x2(u2, u6, 0x88),
+           _mm512_shuffle_f64x2(u3, u7, 0x88), _mm512_shuffle_f64x2(u0, u4, 0xdd), _mm512_shuffle_f64x2(u1, u5, 0xdd),
+           _mm512_shuffle_f64x2(u2, u6, 0xdd), _mm512_shuffle_f64x2(u3, u7, 0xdd)},
+          {_mm512_permutex2var_pd(h0, low, h2), _mm512_permutex2var_pd(h1, low, h3),
+           _mm512_permutex2var_pd(h0, high, h2), _mm512_permutex2var_pd(h1, high, h3)}};
+}
+static_assert(sizeof(ContactForce) == 9 * sizeof(double) && offsetof(ContactForce, fn) == 6 * sizeof(double));
+
+// Lane l's force, n x F_t and normal force into result(l), its history into history(l).
 template <class ResultAt, class HistoryAt>
-inline void store_lanes(const LaneResult& o, unsigned lanes, ResultAt&& result, HistoryAt&& history) {
-  alignas(64) double out[12][8];
-  const V* v[12] = {&o.fx, &o.fy, &o.fz, &o.nx, &o.ny, &o.nz, &o.fnx, &o.fny, &o.fnz, &o.sx, &o.sy, &o.sz};
-  for (int c = 0; c < 12; ++c) _mm512_store_pd(out[c], *v[c]);
+inline void store_lanes(const LaneRecords& o, unsigned lanes, ResultAt&& result, HistoryAt&& history) {
   for (unsigned l = 0; l < lanes; ++l) {
-    ContactForce& c = result(l);
-    c.force = {out[0][l], out[1][l], out[2][l]};
-    c.n_cross_ft = {out[3][l], out[4][l], out[5][l]};
-    c.fn = {out[6][l], out[7][l], out[8][l]};
-    history(l) = {out[9][l], out[10][l], out[11][l]};
+    const __m256d tail = o.tail_of(l);
+    ContactForce& r = result(l);
+    _mm512_storeu_pd(&r.force.x, o.head[l]);
+    _mm_storeh_pd(&r.fn.z, _mm256_extractf128_pd(tail, 1));
+    _mm256_mask_storeu_pd(&history(l).x, 0x7, tail);
   }
 }
 
+// Each row's sums over its touching pairs (force and n x F_t), as the lanes of a range
+// pass by in the list's order: a running sum per row, stored into the row's RowSum after
+// every pair (one aligned store; the row's last store is its sum), without a branch on
+// where rows change. The rows were zeroed before (those without a touching pair keep it).
+// The same additions as the scalar kernel's, in its order: element-wise, from +0.
+class RowAccumulator {
+ public:
+  explicit RowAccumulator(PairList& pl) : sums_(pl.row_sums.data()) {}
+  void take(const LaneRecords& o, const uint32_t* i, unsigned lanes) {
+    for (unsigned l = 0; l < lanes; ++l) {
+      const uint32_t row = i[l];
+      const auto same = static_cast<__mmask8>(-static_cast<int>(row == row_));
+      sum_ = add(_mm512_maskz_mov_pd(same, sum_), o.head[l]);
+      _mm512_store_pd(&sums_[row].force.x, sum_);
+      row_ = row;
+    }
+  }
+
+ private:
+  RowSum* sums_;
+  uint32_t row_ = UINT32_MAX;
+  V sum_ = _mm512_setzero_pd();
+};
+
 // The law on touching entries [q, q + 8) of `t` (`live` of them): forces, torques and
-// histories into the pair arrays.
+// histories into the pair arrays, the row sums into `rows`.
 template <class Factor, bool kUpdate>
 inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
-                      const Touching& t, unsigned q, unsigned lanes, __mmask8 live, V& best) {
+                      const Touching& t, unsigned q, unsigned lanes, __mmask8 live, V& best, RowAccumulator& rows) {
   const V zero = _mm512_setzero_pd();
   const double* Vel = &p.velocity[0].x;
   const double* W = &p.angular_velocity[0].x;
@@ -350,11 +410,12 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
   const double* S = &pl.history[kSliding][0].x;
   c.sx = g(S, k3), c.sy = g(S + 1, k3), c.sz = g(S + 2, k3);
 
-  const LaneResult o = law_lanes<Factor, kUpdate>(law, dt, c, live);
+  const LaneRecords o = transpose(law_lanes<Factor, kUpdate>(law, dt, c, live));
   best = _mm512_mask_min_pd(best, live, div(c.rsq, mul(c.radsum, c.radsum)), best);
   store_lanes(
       o, lanes, [&](unsigned l) -> ContactForce& { return pl.result[t.k[q + l]]; },
       [&](unsigned l) -> Vec3& { return pl.history[kSliding][t.k[q + l]]; });
+  rows.take(o, t.i + q, lanes);
 }
 
 // The fields of the particles a pair range's rows will meet as partners, asked of memory
@@ -393,12 +454,11 @@ class PartnerLead {
 };
 
 // The pairs [q0, q1) of the span, in stretches: the contact test eight pairs at a time,
-// then the law on the touching ones, packed eight at a time. Returns how many touch; with
-// `touched`, their indices k are appended to it (ascending, as the list's order).
-// With `skip_apart` (the whole list, its moves valid), the test only where due (Due).
+// then the law on the touching ones, packed eight at a time, their rows' sums into
+// `rows`. Returns how many touch. With `skip_apart` (the whole list, its moves valid), the test only where due (Due).
 template <class Factor>
 unsigned pair_range(const ParticleStore& p, PairList& pl, const PairSpan& s, const SpringDashpot<Factor, true>& law,
-                    double dt, bool update_shear, uint32_t q0, uint32_t q1, V& best, std::vector<uint32_t>* touched,
+                    double dt, bool update_shear, uint32_t q0, uint32_t q1, V& best, RowAccumulator& rows,
                     bool skip_apart) {
   unsigned n_touching = 0;
   Touching t;
@@ -420,56 +480,14 @@ unsigned pair_range(const ParticleStore& p, PairList& pl, const PairSpan& s, con
       const unsigned lanes = std::min(8u, t.n - q);
       const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
       if (update_shear)
-        law_block<Factor, true>(p, pl, law, dt, t, q, lanes, live, best);
+        law_block<Factor, true>(p, pl, law, dt, t, q, lanes, live, best, rows);
       else
-        law_block<Factor, false>(p, pl, law, dt, t, q, lanes, live, best);
+        law_block<Factor, false>(p, pl, law, dt, t, q, lanes, live, best, rows);
     }
     n_touching += t.n;
-    if (touched) touched->insert(touched->end(), t.k, t.k + t.n);
   }
   return n_touching;
 }
-
-// Particle a's pairs as i in the span (from its `offsets`), summed in the list's order as
-// evaluate_pairs does. Without its test of `touching`: a pair apart has a zero result,
-// and adding +0 leaves a sum that starts at +0 unchanged (it is never -0), so the bits
-// are those of skipping it, without a branch the processor cannot predict; for the same
-// reason the close pairs alone give the whole row's sum.
-inline void sum_row(PairList& pl, const PairSpan& s, const std::vector<uint32_t>& offsets, size_t a) {
-  Vec3 fsum, tsum;
-  for (uint32_t q = offsets[a]; q < offsets[a + 1]; ++q) {
-    const ContactForce& c = pl.result[s.index(q)];
-    fsum += c.force;
-    tsum += c.n_cross_ft;
-  }
-  pl.partial_force[a] = fsum;
-  pl.partial_torque[a] = tsum;
-}
-
-// The same sums where few pairs touch: over the touching pairs of a range alone
-// (ascending, so grouped by row in the list's order), skipping those apart (+0) as
-// sum_row adds them.
-class SparseRowSums {
- public:
-  SparseRowSums(PairList& pl, const std::vector<uint32_t>& touched) : pl_(pl), touched_(touched) {}
-  // Row a, the next of the range in storage order.
-  void sum(size_t a) {
-    Vec3 fsum, tsum;
-    const uint32_t end = pl_.i_offsets[a + 1];
-    for (; at_ < touched_.size() && touched_[at_] < end; ++at_) {
-      const ContactForce& c = pl_.result[touched_[at_]];
-      fsum += c.force;
-      tsum += c.n_cross_ft;
-    }
-    pl_.partial_force[a] = fsum;
-    pl_.partial_torque[a] = tsum;
-  }
-
- private:
-  PairList& pl_;
-  const std::vector<uint32_t>& touched_;
-  size_t at_ = 0;
-};
 
 inline double lowest_lane(V v) {
   alignas(64) double lanes[8];
@@ -494,8 +512,6 @@ double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<F
   const std::vector<uint32_t>& offsets = close ? pl.close.offsets : pl.i_offsets;
   const size_t n_rows = rows ? rows->size() : p.size();
   auto row = [&](size_t q) -> size_t { return rows ? (*rows)[q] : q; };
-  // Where few of the pairs touched at the last evaluation, the row sums over those that
-  // touch now (a pour: 6 % of its listed pairs); elsewhere over all, branch-free.
   const bool sparse = pl.touching_share < kSparseTouchingShare;
   // The moves measured at this step's neighbour stage (for every particle of the pairs of
   // `rows`: the caller says so), spent here; used where the contacts are sparse (in a
@@ -508,22 +524,15 @@ double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<F
   const double closest = reduce_parts(
       tbb::blocked_range<size_t>(0, n_rows, 256), 1.0,
       [&](const tbb::blocked_range<size_t>& r, double best) {
-        // One buffer per thread, kept: a part's touching pairs, no allocation per step.
-        static thread_local std::vector<uint32_t> touched;
         simd::V vbest = simd::splat(1.0);
         size_t n_listed = 0, n_touching = 0;
         for (size_t q = r.begin(); q < r.end();) {
           size_t last = q;  // the run [q, last] of rows with adjacent pair ranges
           while (last + 1 < r.end() && offsets[row(last) + 1] == offsets[row(last + 1)]) ++last;
-          touched.clear();
+          for (size_t u = q; u <= last; ++u) pl.row_sums[row(u)] = RowSum{};
+          simd::RowAccumulator sums(pl);
           n_touching += simd::pair_range(p, pl, s, law, dt, update_shear, offsets[row(q)], offsets[row(last) + 1],
-                                         vbest, sparse ? &touched : nullptr, skip_apart);
-          if (sparse) {
-            simd::SparseRowSums sums(pl, touched);
-            for (size_t u = q; u <= last; ++u) sums.sum(row(u));
-          } else {
-            for (size_t u = q; u <= last; ++u) simd::sum_row(pl, s, offsets, row(u));
-          }
+                                         vbest, sums, skip_apart);
           n_listed += offsets[row(last) + 1] - offsets[row(q)];
           q = last + 1;
         }
@@ -570,9 +579,9 @@ inline void wall_law_block(ParticleStore& p, WallContacts& w, size_t slot, const
   c.vrx = g(Vel, k3), c.vry = g(Vel + 1, k3), c.vrz = g(Vel + 2, k3);
   c.wsx = mul(rad, g(W, k3)), c.wsy = mul(rad, g(W + 1, k3)), c.wsz = mul(rad, g(W + 2, k3));
   c.sx = g(S, k3), c.sy = g(S + 1, k3), c.sz = g(S + 2, k3);
-  const LaneResult o = law_lanes<Factor, kUpdate>(law, dt, c, live);
   store_lanes(
-      o, lanes, [&](unsigned l) -> ContactForce& { return w.result[slot][t.k[q + l]]; },
+      transpose(law_lanes<Factor, kUpdate>(law, dt, c, live)), lanes,
+      [&](unsigned l) -> ContactForce& { return w.result[slot][t.k[q + l]]; },
       [&](unsigned l) -> Vec3& { return history[t.k[q + l]]; });
 }
 

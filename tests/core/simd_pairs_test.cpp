@@ -135,8 +135,8 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
       gather_forces<true, false>(a.p, a.pl, none, a.p.size());
       gather_forces<true, false>(b.p, b.pl, none, b.p.size());
       for (size_t q = 0; q < a.p.size(); ++q) {
-        ASSERT_TRUE(same_bits(a.pl.partial_force[q], b.pl.partial_force[q])) << "particle " << q;
-        ASSERT_TRUE(same_bits(a.pl.partial_torque[q], b.pl.partial_torque[q])) << "particle " << q;
+        ASSERT_TRUE(same_bits(a.pl.row_sums[q].force, b.pl.row_sums[q].force)) << "particle " << q;
+        ASSERT_TRUE(same_bits(a.pl.row_sums[q].torque, b.pl.row_sums[q].torque)) << "particle " << q;
         ASSERT_TRUE(same_bits(a.p.force[q], b.p.force[q])) << "particle " << q << " step " << step;
         ASSERT_TRUE(same_bits(a.p.torque[q], b.p.torque[q])) << "particle " << q << " step " << step;
       }

@@ -195,29 +195,14 @@ inline void prefetch_result(const ContactForce* c) {
   __builtin_prefetch(first + sizeof(ContactForce) - 1);  // a record may span two lines
 }
 
-// The pairs as j of each particle are `entries` [offsets[k], offsets[k + 1]): the whole
-// list's, or with the close pairs valid only theirs (every other pair's result is zero).
-// kSkipApart: a pair's result is read only where its flag says touching (a pair apart
-// adds +0, which leaves the sum's bits as they are): where few listed pairs touch (a
-// pour's falling spheres) a byte instead of a record, at a branch the processor then
-// predicts.
-template <bool kFriction, bool kWalls, bool kAhead, bool kSkipApart>
-void gather_rows(ParticleStore& p, const PairList& pl, const uint32_t* const offsets, const uint32_t* const entries,
-                 const uint32_t n_entries, const WallContacts& w, size_t n_owned) {
+// Each particle's total force and torque: minus its pairs as j (`as_j(k, f, t)` adds
+// those, in the order of the partners' ids), plus its row sums, plus its walls.
+template <bool kFriction, bool kWalls, class AsJ>
+void gather_rows(ParticleStore& p, const PairList& pl, const WallContacts& w, size_t n_owned, AsJ&& as_j) {
   parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t k = r.begin(); k < r.end(); ++k) {
       Vec3 f, t;
-      for (uint32_t e = offsets[k]; e < offsets[k + 1]; ++e) {
-        if constexpr (kAhead) {
-          if (e + kGatherAhead < n_entries) prefetch_result(&pl.result[entries[e + kGatherAhead]]);
-        }
-        if constexpr (kSkipApart) {
-          if (!pl.touching[entries[e]]) continue;
-        }
-        const ContactForce& c = pl.result[entries[e]];
-        f -= c.force;
-        if constexpr (kFriction) t += c.n_cross_ft;
-      }
+      as_j(k, f, t);
       f += pl.row_sums[k].force;
       if constexpr (kFriction) t += pl.row_sums[k].torque;
       if constexpr (kWalls) {
@@ -235,27 +220,55 @@ void gather_rows(ParticleStore& p, const PairList& pl, const uint32_t* const off
   });
 }
 
+// The pairs as j of the whole list, each read from its result. kSkipApart: only where
+// its flag says touching (a pair apart adds +0, which leaves the sum's bits as they
+// are): where few listed pairs touch (a pour's falling spheres) a byte instead of a
+// record, at a branch the processor then predicts.
+template <bool kFriction, bool kAhead, bool kSkipApart>
+auto list_as_j(const PairList& pl) {
+  return [&pl, n_entries = static_cast<uint32_t>(pl.j_entries.size())](size_t k, Vec3& f, Vec3& t) {
+    for (uint32_t e = pl.j_offsets[k]; e < pl.j_offsets[k + 1]; ++e) {
+      if constexpr (kAhead) {
+        if (e + kGatherAhead < n_entries) prefetch_result(&pl.result[pl.j_entries[e + kGatherAhead]]);
+      }
+      if constexpr (kSkipApart) {
+        if (!pl.touching[pl.j_entries[e]]) continue;
+      }
+      const ContactForce& c = pl.result[pl.j_entries[e]];
+      f -= c.force;
+      if constexpr (kFriction) t += c.n_cross_ft;
+    }
+  };
+}
+
 // Below this share of touching pairs the gather tests each pair's flag (kSkipApart).
 constexpr double kSparseTouchingShare = 0.25;
 
 template <bool kFriction, bool kWalls>
 void gather_forces(ParticleStore& p, const PairList& pl, const WallContacts& w, size_t n_owned) {
-  const bool close = pl.close.valid;
-  const std::vector<uint32_t>& offsets = close ? pl.close.j_offsets : pl.j_offsets;
-  const std::vector<uint32_t>& entries = close ? pl.close.j_entries : pl.j_entries;
-  const auto n = static_cast<uint32_t>(entries.size());
+  if (pl.close.valid) {
+    // The close pairs' copies, in this order already (every other pair's result is zero).
+    const ClosePairs& c = pl.close;
+    gather_rows<kFriction, kWalls>(p, pl, w, n_owned, [&c](size_t k, Vec3& f, Vec3& t) {
+      for (uint32_t e = c.j_offsets[k]; e < c.j_offsets[k + 1]; ++e) {
+        f -= c.j_results[e].force;
+        if constexpr (kFriction) t += c.j_results[e].torque;
+      }
+    });
+    return;
+  }
   // Without the prefetch where the arrays stay in the caches (even its untaken branch
   // cost a 600-sphere pour's gather 15 %).
-  const bool sparse = !close && pl.touching_share < kSparseTouchingShare;
+  const bool sparse = pl.touching_share < kSparseTouchingShare;
   if (pairs_outgrow_caches(pl)) {
     if (sparse)
-      gather_rows<kFriction, kWalls, true, true>(p, pl, offsets.data(), entries.data(), n, w, n_owned);
+      gather_rows<kFriction, kWalls>(p, pl, w, n_owned, list_as_j<kFriction, true, true>(pl));
     else
-      gather_rows<kFriction, kWalls, true, false>(p, pl, offsets.data(), entries.data(), n, w, n_owned);
+      gather_rows<kFriction, kWalls>(p, pl, w, n_owned, list_as_j<kFriction, true, false>(pl));
   } else if (sparse) {
-    gather_rows<kFriction, kWalls, false, true>(p, pl, offsets.data(), entries.data(), n, w, n_owned);
+    gather_rows<kFriction, kWalls>(p, pl, w, n_owned, list_as_j<kFriction, false, true>(pl));
   } else {
-    gather_rows<kFriction, kWalls, false, false>(p, pl, offsets.data(), entries.data(), n, w, n_owned);
+    gather_rows<kFriction, kWalls>(p, pl, w, n_owned, list_as_j<kFriction, false, false>(pl));
   }
 }
 

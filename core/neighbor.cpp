@@ -29,7 +29,8 @@ size_t PairList::bytes() const {
 
 size_t ClosePairs::bytes() const {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
-  return b(i) + b(j) + b(k) + b(touching) + b(offsets) + b(j_offsets) + b(j_entries) + b(x_ref);
+  return b(i) + b(j) + b(k) + b(touching) + b(offsets) + b(j_offsets) + b(j_entries) + b(j_results) + b(j_slot) +
+         b(x_ref);
 }
 
 void ClosePairs::renew() {
@@ -492,7 +493,7 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs) {
                 [&](uint32_t x, uint32_t y) { return p.id[pairs.i[x]] < p.id[pairs.i[y]]; });
   });
   pairs.close.renew();
-  pairs.row_sums.assign(n, RowSum{});
+  pairs.row_sums.assign(n, ForceRecord{});
   // A list restored without some channel's history starts that channel at rest.
   for (size_t c = 0; c < kHistoryChannels; ++c)
     if (pairs.keeps(c)) pairs.history[c].resize(total);
@@ -512,6 +513,7 @@ void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap) {
   const size_t n = p.size(), m = pl.size();
   ClosePairs& c = pl.close;
   std::vector<uint8_t> is_close(m);
+  std::vector<uint32_t> close_index(m);  // pair k's index among the close pairs, where close
   c.offsets.assign(n + 1, 0);
   parallel_parts(tbb::blocked_range<size_t>(0, n, 512), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t a = r.begin(); a < r.end(); ++a) {
@@ -540,7 +542,7 @@ void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap) {
       for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
         if (!is_close[k]) continue;
         c.i[q] = pl.i[k], c.j[q] = pl.j[k], c.k[q] = k, c.touching[q] = pl.touching[k];
-        ++q;
+        close_index[k] = q++;
       }
       uint32_t as_j = 0;
       for (uint32_t e = pl.j_offsets[a]; e < pl.j_offsets[a + 1]; ++e) as_j += is_close[pl.j_entries[e]];
@@ -548,12 +550,17 @@ void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap) {
     }
   });
   std::partial_sum(c.j_offsets.begin(), c.j_offsets.end(), c.j_offsets.begin());
-  c.j_entries.resize(total);
+  c.j_entries.resize(total), c.j_results.resize(total), c.j_slot.resize(total);
   parallel_parts(tbb::blocked_range<size_t>(0, n, 512), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t a = r.begin(); a < r.end(); ++a) {
       uint32_t q = c.j_offsets[a];
-      for (uint32_t e = pl.j_offsets[a]; e < pl.j_offsets[a + 1]; ++e)
-        if (is_close[pl.j_entries[e]]) c.j_entries[q++] = pl.j_entries[e];
+      for (uint32_t e = pl.j_offsets[a]; e < pl.j_offsets[a + 1]; ++e) {
+        const uint32_t k = pl.j_entries[e];
+        if (!is_close[k]) continue;
+        c.j_entries[q] = k;
+        c.j_results[q] = {pl.result[k].force, pl.result[k].n_cross_ft};
+        c.j_slot[close_index[k]] = q++;
+      }
     }
   });
   c.x_ref = p.position;

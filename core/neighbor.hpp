@@ -13,6 +13,15 @@
 
 namespace granpack {
 
+// A force and an n x F_t, a cache line to itself: the vector kernel stores one with a
+// single aligned store, which leaves its own values in `scratch`. A particle's sums over
+// its pairs as i (PairList::row_sums), a close pair's result in the gather's order
+// (ClosePairs::j_results).
+struct alignas(64) ForceRecord {
+  Vec3 force, torque;
+  double scratch[2] = {0.0, 0.0};
+};
+
 // The pairs of a list that were within `gap` of touching when last sorted out
 // (use_close_pairs), in the list's order. While no particle has moved gap/2 from where it
 // was then, no other pair can touch: the vector kernel tests only these, and the gather
@@ -32,20 +41,17 @@ struct ClosePairs {
   std::vector<uint8_t> touching;               // the list's flag of pair k[q], kept in step with it
   std::vector<uint32_t> offsets;               // per particle, its close pairs as i: [offsets[a], offsets[a+1])
   std::vector<uint32_t> j_offsets, j_entries;  // per particle, its close pairs as j (list indices), by partner id
-  std::vector<Vec3> x_ref;                     // the positions it was sorted out at
+  // The force and n x F_t of close pair j_entries[e] at e (zero when apart), kept by the
+  // vector kernel as it writes the list's results: the gather reads them in its order,
+  // one stream instead of a read of the result per pair; j_slot[q]: close pair q's e.
+  std::vector<ForceRecord> j_results;
+  std::vector<uint32_t> j_slot;
+  std::vector<Vec3> x_ref;  // the positions it was sorted out at
   size_t bytes() const;
   // For a rebuilt list: its set is sorted out afresh at the next evaluation, except that
   // after one went stale too soon the next 2, 4, ... 64 lists do without (a pour's falling
   // spheres stay fast over many rebuilds, and sorting out costs a third of an evaluation).
   void renew();
-};
-
-// One particle's sums over its pairs as i (force and n x F_t), a cache line to itself: the
-// vector kernel stores a row's running sum with one aligned store, which leaves its own
-// values in `scratch`.
-struct alignas(64) RowSum {
-  Vec3 force, torque;
-  double scratch[2] = {0.0, 0.0};
 };
 
 // Pairs are sorted by i (storage index), and within one i by the partner's id, so the
@@ -59,12 +65,12 @@ struct PairList {
   // in each; the arrays of the other channels stay empty.
   HistoryMask channels = 0;
   std::array<std::vector<Vec3>, kHistoryChannels> history;
-  std::vector<ContactForce> result;  // force of the last evaluation (zero when apart)
-  std::vector<uint8_t> touching;     // contact at the last evaluation
-  std::vector<uint32_t> i_offsets;   // size()+1 of the particles
-  std::vector<uint32_t> j_offsets;   // size()+1 of the particles
-  std::vector<uint32_t> j_entries;   // pair indices
-  std::vector<RowSum> row_sums;      // per particle, its pairs as i
+  std::vector<ContactForce> result;   // force of the last evaluation (zero when apart)
+  std::vector<uint8_t> touching;      // contact at the last evaluation
+  std::vector<uint32_t> i_offsets;    // size()+1 of the particles
+  std::vector<uint32_t> j_offsets;    // size()+1 of the particles
+  std::vector<uint32_t> j_entries;    // pair indices
+  std::vector<ForceRecord> row_sums;  // per particle, its pairs as i
   // With rolling resistance only (the kRolling channel): the rolling torque on i of the
   // last evaluation, and per particle the sum of those of its pairs as i.
   std::vector<Vec3> roll_torque, partial_roll;

@@ -75,19 +75,24 @@ struct Touching {
   alignas(64) double dx[kStretch + 8], dy[kStretch + 8], dz[kStretch + 8], rsq[kStretch + 8], ra[kStretch + 8],
       rb[kStretch + 8];
   alignas(64) uint32_t k[kStretch + 16], i[kStretch + 16], j[kStretch + 16];
+  alignas(64) uint32_t slot[kStretch + 16];  // over the close pairs: their j_slot
   unsigned n = 0;
 };
 
 // The pairs a pass runs over: the whole list (a pair's place q in it is its index k), or
 // its close pairs (k read from the close set, whose flags copy the list's: a change is
-// written through).
+// written through; and whose copies of the results in the gather's order are kept).
 struct PairSpan {
   const uint32_t* i;
   const uint32_t* j;
   uint8_t* touching;
   const uint32_t* k;  // null: the whole list
+  const uint32_t* slot = nullptr;
+  ForceRecord* j_results = nullptr;
   static PairSpan whole(PairList& pl) { return {pl.i.data(), pl.j.data(), pl.touching.data(), nullptr}; }
-  static PairSpan close(ClosePairs& c) { return {c.i.data(), c.j.data(), c.touching.data(), c.k.data()}; }
+  static PairSpan close(ClosePairs& c) {
+    return {c.i.data(), c.j.data(), c.touching.data(), c.k.data(), c.j_slot.data(), c.j_results.data()};
+  }
   uint32_t index(uint32_t q) const { return k ? k[q] : q; }
 };
 
@@ -112,8 +117,9 @@ inline LaneTest contact_test(const ParticleStore& p, __m256i ii, __m256i jj, __m
   c.touch = _mm512_mask_cmp_pd_mask(live, c.rsq, mul(radsum, radsum), _CMP_NGE_UQ);
   return c;
 }
-// The touching lanes of a test appended to `t`, with their pair indices kk.
-inline void pack_touching(const LaneTest& c, __m256i kk, __m256i ii, __m256i jj, Touching& t) {
+// The touching lanes of a test appended to `t`, with their pair indices kk (and slots).
+inline void pack_touching(const LaneTest& c, __m256i kk, __m256i ii, __m256i jj, Touching& t,
+                          const __m256i* slots = nullptr) {
   const __mmask8 touch = c.touch;
   const unsigned n = t.n;
   _mm512_storeu_pd(t.dx + n, _mm512_maskz_compress_pd(touch, c.dx));
@@ -125,6 +131,7 @@ inline void pack_touching(const LaneTest& c, __m256i kk, __m256i ii, __m256i jj,
   _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.k + n), _mm256_maskz_compress_epi32(touch, kk));
   _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.i + n), _mm256_maskz_compress_epi32(touch, ii));
   _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.j + n), _mm256_maskz_compress_epi32(touch, jj));
+  if (slots) _mm256_storeu_si256(reinterpret_cast<__m256i*>(t.slot + n), _mm256_maskz_compress_epi32(touch, *slots));
   t.n = n + static_cast<unsigned>(__builtin_popcount(touch));
 }
 
@@ -144,16 +151,23 @@ inline void test_block(const ParticleStore& p, PairList& pl, const PairSpan& s, 
     const uint32_t k = s.index(q + static_cast<unsigned>(__builtin_ctz(opened)));
     pl.result[k] = ContactForce{};
     pl.history[kSliding][k] = Vec3{};
-    if (s.k) pl.touching[k] = 0;
+    if (s.k) {
+      pl.touching[k] = 0;
+      s.j_results[s.slot[q + static_cast<unsigned>(__builtin_ctz(opened))]] = ForceRecord{};
+    }
   }
   if (s.k)
     for (unsigned closed = touch & ~had; closed; closed &= closed - 1)
       pl.touching[s.k[q + static_cast<unsigned>(__builtin_ctz(closed))]] = 1;
   if (!touch) return;
-  const __m256i kk =
-      s.k ? _mm256_maskz_loadu_epi32(live, s.k + q)
-          : _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(q)), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
-  pack_touching(c, kk, ii, jj, t);
+  if (s.k) {
+    const __m256i slots = _mm256_maskz_loadu_epi32(live, s.slot + q);
+    pack_touching(c, _mm256_maskz_loadu_epi32(live, s.k + q), ii, jj, t, &slots);
+  } else {
+    pack_touching(c,
+                  _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(q)), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7)),
+                  ii, jj, t);
+  }
 }
 
 // The pairs of a stretch of the whole list whose contact test is due (those whose gap at
@@ -356,7 +370,7 @@ inline void store_lanes(const LaneRecords& o, unsigned lanes, ResultAt&& result,
 }
 
 // Each row's sums over its touching pairs (force and n x F_t), as the lanes of a range
-// pass by in the list's order: a running sum per row, stored into the row's RowSum after
+// pass by in the list's order: a running sum per row, stored into the row's record after
 // every pair (one aligned store; the row's last store is its sum), without a branch on
 // where rows change. The rows were zeroed before (those without a touching pair keep it).
 // The same additions as the scalar kernel's, in its order: element-wise, from +0.
@@ -374,16 +388,18 @@ class RowAccumulator {
   }
 
  private:
-  RowSum* sums_;
+  ForceRecord* sums_;
   uint32_t row_ = UINT32_MAX;
   V sum_ = _mm512_setzero_pd();
 };
 
 // The law on touching entries [q, q + 8) of `t` (`live` of them): forces, torques and
-// histories into the pair arrays, the row sums into `rows`.
+// histories into the pair arrays (and with `j_results`, the close pairs' copies), the
+// row sums into `rows`.
 template <class Factor, bool kUpdate>
 inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
-                      const Touching& t, unsigned q, unsigned lanes, __mmask8 live, V& best, RowAccumulator& rows) {
+                      const Touching& t, unsigned q, unsigned lanes, __mmask8 live, V& best, RowAccumulator& rows,
+                      ForceRecord* j_results) {
   const V zero = _mm512_setzero_pd();
   const double* Vel = &p.velocity[0].x;
   const double* W = &p.angular_velocity[0].x;
@@ -416,6 +432,8 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
       o, lanes, [&](unsigned l) -> ContactForce& { return pl.result[t.k[q + l]]; },
       [&](unsigned l) -> Vec3& { return pl.history[kSliding][t.k[q + l]]; });
   rows.take(o, t.i + q, lanes);
+  if (j_results)
+    for (unsigned l = 0; l < lanes; ++l) _mm512_store_pd(&j_results[t.slot[q + l]].force.x, o.head[l]);
 }
 
 // The fields of the particles a pair range's rows will meet as partners, asked of memory
@@ -480,9 +498,9 @@ unsigned pair_range(const ParticleStore& p, PairList& pl, const PairSpan& s, con
       const unsigned lanes = std::min(8u, t.n - q);
       const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
       if (update_shear)
-        law_block<Factor, true>(p, pl, law, dt, t, q, lanes, live, best, rows);
+        law_block<Factor, true>(p, pl, law, dt, t, q, lanes, live, best, rows, s.j_results);
       else
-        law_block<Factor, false>(p, pl, law, dt, t, q, lanes, live, best, rows);
+        law_block<Factor, false>(p, pl, law, dt, t, q, lanes, live, best, rows, s.j_results);
     }
     n_touching += t.n;
   }
@@ -529,7 +547,7 @@ double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<F
         for (size_t q = r.begin(); q < r.end();) {
           size_t last = q;  // the run [q, last] of rows with adjacent pair ranges
           while (last + 1 < r.end() && offsets[row(last) + 1] == offsets[row(last + 1)]) ++last;
-          for (size_t u = q; u <= last; ++u) pl.row_sums[row(u)] = RowSum{};
+          for (size_t u = q; u <= last; ++u) pl.row_sums[row(u)] = ForceRecord{};
           simd::RowAccumulator sums(pl);
           n_touching += simd::pair_range(p, pl, s, law, dt, update_shear, offsets[row(q)], offsets[row(last) + 1],
                                          vbest, sums, skip_apart);

@@ -206,7 +206,11 @@ void gather_rows(ParticleStore& p, const PairList& pl, const WallContacts& w, si
       f += pl.row_sums[k].force;
       if constexpr (kFriction) t += pl.row_sums[k].torque;
       if constexpr (kWalls) {
+        // A wall's result only where its flag says touching (a byte read, not 72 for most
+        // particles): apart, it is zero, and the sums are never -0, so adding it would
+        // leave their bits as they are.
         for (size_t i = 0; i < w.count; ++i) {
+          if (!w.touching[i][k]) continue;
           f += w.result[i][k].force;
           if constexpr (kFriction) t += w.result[i][k].n_cross_ft;
         }

@@ -449,8 +449,10 @@ class PartnerLead {
       : p_(p),
         i_(s.i),
         span_(pl.partner_span),
-        done_(q0 < q1 && pairs_outgrow_caches(pl) ? std::min(p.size(), s.i[q0] + span_) : p.size()) {}
+        active_(q0 < q1 && pairs_outgrow_caches(pl)),
+        done_(active_ ? std::min(p.size(), s.i[q0] + span_) : p.size()) {}
 
+  bool active() const { return active_; }
   // Before the stretch that ends with the span's pair `last`.
   void reach(uint32_t last) {
     const size_t to = std::min(p_.size(), i_[last] + span_ + 1);
@@ -468,8 +470,19 @@ class PartnerLead {
   const ParticleStore& p_;
   const uint32_t* i_;
   size_t span_;
+  bool active_;
   size_t done_;  // the fields of particles [0, done_) have been asked for
 };
+
+// The tangential histories of the span's pairs [q0, q1), asked of memory a stretch ahead
+// of the law's reads (their lines lie in the list's order; the settled pack's pair stage
+// 1.47 -> 1.45 s per 5,000 steps). Not their results, which the law only writes: asking
+// for those cost more than it saved (1.58 s).
+inline void ask_history_ahead(const PairList& pl, const PairSpan& s, uint32_t q0, uint32_t q1) {
+  const std::vector<Vec3>& h = pl.history[kSliding];
+  const char* end = reinterpret_cast<const char*>(&h[s.index(q1 - 1)] + 1);
+  for (const char* a = reinterpret_cast<const char*>(&h[s.index(q0)]); a < end; a += 64) __builtin_prefetch(a, 1);
+}
 
 // The pairs [q0, q1) of the span, in stretches: the contact test eight pairs at a time,
 // then the law on the touching ones, packed eight at a time, their rows' sums into
@@ -486,6 +499,7 @@ unsigned pair_range(const ParticleStore& p, PairList& pl, const PairSpan& s, con
   for (uint32_t c = q0; c < q1; c += Touching::kStretch) {
     const uint32_t c1 = std::min<uint32_t>(q1, c + Touching::kStretch);
     lead.reach(c1 - 1);
+    if (lead.active() && c1 < q1) ask_history_ahead(pl, s, c1, std::min<uint32_t>(q1, c1 + Touching::kStretch));
     t.n = 0;
     if (skip_apart) {
       due.n = 0;
@@ -573,6 +587,53 @@ struct WallTouching {
   unsigned n = 0;
 };
 
+// A wall's contact test on eight particles at once, where the wall has one: the scalar
+// touches() operation for operation (the cylinder and the flat base; the other walls
+// test particle by particle).
+template <class Wall>
+struct VectorWallTest {
+  static constexpr bool kHas = false;
+};
+template <>
+struct VectorWallTest<CylinderSide> {
+  static constexpr bool kHas = true;
+  static __mmask8 touches(const CylinderSide& w, V x, V y, V, V rad) {
+    const V inner = sub(splat(w.radius), rad);
+    return _mm512_cmp_pd_mask(inner, _mm512_setzero_pd(), _CMP_LE_OQ) |
+           _mm512_cmp_pd_mask(add(mul(x, x), mul(y, y)), mul(inner, inner), _CMP_GT_OQ);
+  }
+};
+template <>
+struct VectorWallTest<FlatBase> {
+  static constexpr bool kHas = true;
+  static __mmask8 touches(const FlatBase&, V, V, V z, V rad) { return _mm512_cmp_pd_mask(z, rad, _CMP_LT_OQ); }
+};
+
+// The particles [c, c1) that touch `wall`, by its vector test eight at a time: calls
+// touching(k) for each in order, open(k) for each whose contact opened (flag set, no
+// longer touching). Returns false (nothing done) where the wall has no vector test.
+template <class Wall, class Touching, class Opened>
+bool scan_wall(const ParticleStore& p, const Wall& wall, const uint8_t* flags, size_t c, size_t c1, Touching&& touching,
+               Opened&& opened) {
+  if constexpr (!VectorWallTest<Wall>::kHas) {
+    return false;
+  } else {
+    const double* X = &p.position[0].x;
+    const __m256i lane3 = _mm256_setr_epi32(0, 3, 6, 9, 12, 15, 18, 21);
+    for (size_t k = c; k < c1; k += 8) {
+      const auto live = static_cast<__mmask8>((1u << std::min<size_t>(8, c1 - k)) - 1u);
+      const double* at = X + 3 * k;
+      auto g = [&](int field) { return _mm512_mask_i32gather_pd(_mm512_setzero_pd(), live, lane3, at + field, 8); };
+      const V rad = mul(splat(0.5), _mm512_maskz_loadu_pd(live, p.diameter.data() + k));
+      const unsigned touch = VectorWallTest<Wall>::touches(wall, g(0), g(1), g(2), rad) & live;
+      const unsigned had = _mm_mask_cmpneq_epi8_mask(live, _mm_maskz_loadu_epi8(live, flags + k), _mm_setzero_si128());
+      for (unsigned open = had & ~touch; open; open &= open - 1) opened(k + static_cast<unsigned>(__builtin_ctz(open)));
+      for (unsigned t = touch; t; t &= t - 1) touching(k + static_cast<unsigned>(__builtin_ctz(t)));
+    }
+    return true;
+  }
+}
+
 // The law on packed wall contacts [q, q + 8) against wall slot `slot`: the partner is the
 // wall's contact point, so radsum = R_i, scale length d_i, v_r = v_i, wsum = R_i w_i and
 // m_eff = m_i, as evaluate_walls gives the scalar law.
@@ -620,19 +681,23 @@ double evaluate_walls_simd(ParticleStore& p, WallContacts& w, const SpringDashpo
           for (size_t c = r.begin(); c < r.end(); c += simd::WallTouching::kStretch) {
             const size_t c1 = std::min(r.end(), c + simd::WallTouching::kStretch);
             t.n = 0;
-            for (size_t k = c; k < c1; ++k) {
-              const Vec3 x = p.position[k];
-              const double rad = 0.5 * p.diameter[k];
-              if (!wall.touches(x, rad)) {
-                open_wall_contact<true>(w.result[i][k], w.touching[i][k], p.wall_history[kSliding][i], k);
-                continue;
-              }
-              const WallTouch touch = wall.touch(x);
+            auto open = [&](size_t k) {
+              open_wall_contact<true>(w.result[i][k], w.touching[i][k], p.wall_history[kSliding][i], k);
+            };
+            auto take = [&](size_t k) {
+              const WallTouch touch = wall.touch(p.position[k]);
               t.dx[t.n] = touch.del.x, t.dy[t.n] = touch.del.y, t.dz[t.n] = touch.del.z, t.rsq[t.n] = touch.rsq;
               t.k[t.n++] = static_cast<uint32_t>(k);
               w.touching[i][k] = 1;
-              worst = max_of(worst, (rad - touch.gap) / p.diameter[k]);
-            }
+              worst = max_of(worst, (0.5 * p.diameter[k] - touch.gap) / p.diameter[k]);
+            };
+            if (!simd::scan_wall(p, wall, w.touching[i].data(), c, c1, take, open))
+              for (size_t k = c; k < c1; ++k) {
+                if (wall.touches(p.position[k], 0.5 * p.diameter[k]))
+                  take(k);
+                else
+                  open(k);
+              }
             for (unsigned q = 0; q < t.n; q += 8) {
               const unsigned lanes = std::min(8u, t.n - q);
               const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);

@@ -486,7 +486,8 @@ inline void ask_history_ahead(const PairList& pl, const PairSpan& s, uint32_t q0
 
 // The pairs [q0, q1) of the span, in stretches: the contact test eight pairs at a time,
 // then the law on the touching ones, packed eight at a time, their rows' sums into
-// `rows`. Returns how many touch. With `skip_apart` (the whole list, its moves valid), the test only where due (Due).
+// `rows`. Returns how many touch. With `skip_apart` (the whole list, its moves valid),
+// the test only where due (Due).
 template <class Factor>
 unsigned pair_range(const ParticleStore& p, PairList& pl, const PairSpan& s, const SpringDashpot<Factor, true>& law,
                     double dt, bool update_shear, uint32_t q0, uint32_t q1, V& best, RowAccumulator& rows,
@@ -612,9 +613,9 @@ struct VectorWallTest<FlatBase> {
 // The particles [c, c1) that touch `wall`, by its vector test eight at a time: calls
 // touching(k) for each in order, open(k) for each whose contact opened (flag set, no
 // longer touching). Returns false (nothing done) where the wall has no vector test.
-template <class Wall, class Touching, class Opened>
-bool scan_wall(const ParticleStore& p, const Wall& wall, const uint8_t* flags, size_t c, size_t c1, Touching&& touching,
-               Opened&& opened) {
+template <class Wall, class TakeFn, class OpenFn>
+bool scan_wall(const ParticleStore& p, const Wall& wall, const uint8_t* flags, size_t c, size_t c1, TakeFn&& touching,
+               OpenFn&& opened) {
   if constexpr (!VectorWallTest<Wall>::kHas) {
     return false;
   } else {

@@ -42,6 +42,18 @@ inline V div(V a, V b) { return _mm512_div_pd(a, b); }
 inline V splat(double x) { return _mm512_set1_pd(x); }
 // Through the masked form: GCC 12's _mm512_sqrt_pd trips -Wmaybe-uninitialized.
 inline V sqrt(V x) { return _mm512_mask_sqrt_pd(x, 0xFF, x); }
+// Shuffles through their masked forms, for the same reason (GCC 12 warns on the plain
+// forms' undefined start; a full mask emits the plain instruction).
+inline V unpacklo(V a, V b) { return _mm512_mask_unpacklo_pd(a, 0xFF, a, b); }
+inline V unpackhi(V a, V b) { return _mm512_mask_unpackhi_pd(a, 0xFF, a, b); }
+template <int kLanes>
+inline V shuffle_lanes(V a, V b) {  // 128-bit lanes of a and b, as _mm512_shuffle_f64x2
+  return _mm512_mask_shuffle_f64x2(a, 0xFF, a, b, kLanes);
+}
+template <int kHalf>
+inline __m256d half(V a) {  // GCC 12's casts to 256 bits are this extract's plain form
+  return _mm512_maskz_extractf64x4_pd(0xF, a, kHalf);
+}
 // x*x + y*y + z*z in Vec3's dot order.
 inline V dot(V ax, V ay, V az, V bx, V by, V bz) { return add(add(mul(ax, bx), mul(ay, by)), mul(az, bz)); }
 inline V neg(V x) {
@@ -324,7 +336,7 @@ struct LaneRecords {
   V tail[4];  // lanes (0, 2), (1, 3), (4, 6), (5, 7): sx sy sz fn.z in the low and the high half
   __m256d tail_of(unsigned l) const {
     const V& two = tail[(l >> 2) * 2 + (l & 1)];
-    return (l & 2) ? _mm512_extractf64x4_pd(two, 1) : _mm512_castpd512_pd256(two);
+    return (l & 2) ? half<1>(two) : half<0>(two);
   }
 };
 inline LaneRecords transpose(const LaneResult& in) {
@@ -337,21 +349,21 @@ inline LaneRecords transpose(const LaneResult& in) {
   const V fx = reg(in.fx), fy = reg(in.fy), fz = reg(in.fz), nx = reg(in.nx), ny = reg(in.ny), nz = reg(in.nz),
           fnx = reg(in.fnx), fny = reg(in.fny), fnz = reg(in.fnz), sx = reg(in.sx), sy = reg(in.sy), sz = reg(in.sz);
   // The first eight fields, an 8 x 8 transpose.
-  const V t0 = _mm512_unpacklo_pd(fx, fy), t1 = _mm512_unpackhi_pd(fx, fy);
-  const V t2 = _mm512_unpacklo_pd(fz, nx), t3 = _mm512_unpackhi_pd(fz, nx);
-  const V t4 = _mm512_unpacklo_pd(ny, nz), t5 = _mm512_unpackhi_pd(ny, nz);
-  const V t6 = _mm512_unpacklo_pd(fnx, fny), t7 = _mm512_unpackhi_pd(fnx, fny);
-  const V u0 = _mm512_shuffle_f64x2(t0, t2, 0x88), u1 = _mm512_shuffle_f64x2(t1, t3, 0x88);
-  const V u2 = _mm512_shuffle_f64x2(t0, t2, 0xdd), u3 = _mm512_shuffle_f64x2(t1, t3, 0xdd);
-  const V u4 = _mm512_shuffle_f64x2(t4, t6, 0x88), u5 = _mm512_shuffle_f64x2(t5, t7, 0x88);
-  const V u6 = _mm512_shuffle_f64x2(t4, t6, 0xdd), u7 = _mm512_shuffle_f64x2(t5, t7, 0xdd);
+  const V t0 = unpacklo(fx, fy), t1 = unpackhi(fx, fy);
+  const V t2 = unpacklo(fz, nx), t3 = unpackhi(fz, nx);
+  const V t4 = unpacklo(ny, nz), t5 = unpackhi(ny, nz);
+  const V t6 = unpacklo(fnx, fny), t7 = unpackhi(fnx, fny);
+  const V u0 = shuffle_lanes<0x88>(t0, t2), u1 = shuffle_lanes<0x88>(t1, t3);
+  const V u2 = shuffle_lanes<0xdd>(t0, t2), u3 = shuffle_lanes<0xdd>(t1, t3);
+  const V u4 = shuffle_lanes<0x88>(t4, t6), u5 = shuffle_lanes<0x88>(t5, t7);
+  const V u6 = shuffle_lanes<0xdd>(t4, t6), u7 = shuffle_lanes<0xdd>(t5, t7);
   // The last four, two lanes to a register.
-  const V h0 = _mm512_unpacklo_pd(sx, sy), h1 = _mm512_unpackhi_pd(sx, sy);
-  const V h2 = _mm512_unpacklo_pd(sz, fnz), h3 = _mm512_unpackhi_pd(sz, fnz);
+  const V h0 = unpacklo(sx, sy), h1 = unpackhi(sx, sy);
+  const V h2 = unpacklo(sz, fnz), h3 = unpackhi(sz, fnz);
   const __m512i low = _mm512_setr_epi64(0, 1, 8, 9, 2, 3, 10, 11), high = _mm512_setr_epi64(4, 5, 12, 13, 6, 7, 14, 15);
-  return {{_mm512_shuffle_f64x2(u0, u4, 0x88), _mm512_shuffle_f64x2(u1, u5, 0x88), _mm512_shuffle_f64x2(u2, u6, 0x88),
-           _mm512_shuffle_f64x2(u3, u7, 0x88), _mm512_shuffle_f64x2(u0, u4, 0xdd), _mm512_shuffle_f64x2(u1, u5, 0xdd),
-           _mm512_shuffle_f64x2(u2, u6, 0xdd), _mm512_shuffle_f64x2(u3, u7, 0xdd)},
+  return {{shuffle_lanes<0x88>(u0, u4), shuffle_lanes<0x88>(u1, u5), shuffle_lanes<0x88>(u2, u6),
+           shuffle_lanes<0x88>(u3, u7), shuffle_lanes<0xdd>(u0, u4), shuffle_lanes<0xdd>(u1, u5),
+           shuffle_lanes<0xdd>(u2, u6), shuffle_lanes<0xdd>(u3, u7)},
           {_mm512_permutex2var_pd(h0, low, h2), _mm512_permutex2var_pd(h1, low, h3),
            _mm512_permutex2var_pd(h0, high, h2), _mm512_permutex2var_pd(h1, high, h3)}};
 }

@@ -1,5 +1,5 @@
 #pragma once
-// The frictional pair kernel with AVX-512, in two passes over each stretch of 64 listed
+// The frictional pair kernel with AVX-512, in two passes over each stretch of 128 listed
 // pairs: the contact test on eight consecutive pairs per vector, which packs the touching
 // ones; then the law on those, eight per vector (pairs merely near cost only the test, and
 // the law's vectors are full whatever the share that touch).
@@ -81,9 +81,11 @@ struct VectorFactor<HertzFactor> {
 // The pairs in contact of a stretch of the list, packed: the law then runs on full
 // vectors whatever the share of the listed pairs that touch. Each array has room for a
 // whole vector stored past the last entry (the packing stores whole registers: the
-// compress-to-memory form is slow on some processors).
+// compress-to-memory form is slow on some processors). 128 listed pairs a stretch: fewer
+// part-filled vectors than with 64 (the settled pack's pair stage 4-5 % faster; 256 no
+// better).
 struct Touching {
-  static constexpr unsigned kStretch = 64;
+  static constexpr unsigned kStretch = 128;
   alignas(64) double dx[kStretch + 8], dy[kStretch + 8], dz[kStretch + 8], rsq[kStretch + 8], ra[kStretch + 8],
       rb[kStretch + 8];
   alignas(64) uint32_t k[kStretch + 16], i[kStretch + 16], j[kStretch + 16];

@@ -29,8 +29,7 @@ size_t PairList::bytes() const {
 
 size_t ClosePairs::bytes() const {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
-  return b(i) + b(j) + b(k) + b(touching) + b(offsets) + b(j_offsets) + b(j_entries) + b(j_results) + b(j_slot) +
-         b(x_ref);
+  return b(i) + b(j) + b(k) + b(touching) + b(offsets) + b(j_offsets) + b(j_results) + b(j_slot) + b(x_ref);
 }
 
 void ClosePairs::renew() {
@@ -550,14 +549,13 @@ void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap) {
     }
   });
   std::partial_sum(c.j_offsets.begin(), c.j_offsets.end(), c.j_offsets.begin());
-  c.j_entries.resize(total), c.j_results.resize(total), c.j_slot.resize(total);
+  c.j_results.resize(total), c.j_slot.resize(total);
   parallel_parts(tbb::blocked_range<size_t>(0, n, 512), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t a = r.begin(); a < r.end(); ++a) {
       uint32_t q = c.j_offsets[a];
       for (uint32_t e = pl.j_offsets[a]; e < pl.j_offsets[a + 1]; ++e) {
         const uint32_t k = pl.j_entries[e];
         if (!is_close[k]) continue;
-        c.j_entries[q] = k;
         c.j_results[q] = {pl.result[k].force, pl.result[k].n_cross_ft};
         c.j_slot[close_index[k]] = q++;
       }

@@ -37,11 +37,11 @@ struct ClosePairs {
   long builds = 0;       // since the list's last rebuild
   int failures = 0;      // lists in a row whose set went stale too soon (at most 6)
   int lists_to_skip = 0;
-  std::vector<uint32_t> i, j, k;               // k: the pair's index in the list
-  std::vector<uint8_t> touching;               // the list's flag of pair k[q], kept in step with it
-  std::vector<uint32_t> offsets;               // per particle, its close pairs as i: [offsets[a], offsets[a+1])
-  std::vector<uint32_t> j_offsets, j_entries;  // per particle, its close pairs as j (list indices), by partner id
-  // The force and n x F_t of close pair j_entries[e] at e (zero when apart), kept by the
+  std::vector<uint32_t> i, j, k;    // k: the pair's index in the list
+  std::vector<uint8_t> touching;    // the list's flag of pair k[q], kept in step with it
+  std::vector<uint32_t> offsets;    // per particle, its close pairs as i: [offsets[a], offsets[a+1])
+  std::vector<uint32_t> j_offsets;  // per particle, its close pairs as j: [j_offsets[a], j_offsets[a+1]), by partner id
+  // The force and n x F_t of the close pairs as j at e, in that order (zero when apart), kept by the
   // vector kernel as it writes the list's results: the gather reads them in its order,
   // one stream instead of a read of the result per pair; j_slot[q]: close pair q's e.
   std::vector<ForceRecord> j_results;

@@ -70,6 +70,7 @@ using Rows = std::span<const uint32_t>;
 template <class Law, bool kFriction, bool kFrozen>
 double evaluate_pairs(ParticleStore& p, PairList& pl, const Law& law, double dt, bool update_shear,
                       std::optional<Rows> rows = std::nullopt) {
+  pl.settle_results();     // it writes those of the pairs it evaluates only
   pl.close.valid = false;  // this kernel keeps the list's flags only: the gather reads the whole list
   // Track the smallest (r / radsum)^2: monotone in the overlap ratio, no square root per pair.
   const double closest = reduce_parts(

@@ -29,7 +29,7 @@ size_t PairList::bytes() const {
 
 size_t ClosePairs::bytes() const {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
-  return b(i) + b(j) + b(k) + b(touching) + b(offsets) + b(j_offsets) + b(j_results) + b(j_slot) + b(x_ref);
+  return b(i) + b(j) + b(k) + b(touching) + b(offsets) + b(j_offsets) + b(j_results) + b(j_slot) + b(fn) + b(x_ref);
 }
 
 void ClosePairs::renew() {
@@ -44,6 +44,17 @@ void ClosePairs::renew() {
   valid = gave_up = false;
   evaluations = builds = 0;
   off = lists_to_skip > 0;
+}
+
+void PairList::settle_results() const {
+  if (!results_in_copies) return;
+  const ClosePairs& c = close;
+  for (size_t q = 0; q < c.k.size(); ++q) {
+    if (!c.touching[q]) continue;  // apart: its result was zeroed when it opened
+    const PairForce& f = c.j_results[c.j_slot[q]];
+    result[c.k[q]] = {f.force, f.torque, c.fn[c.k[q]]};
+  }
+  results_in_copies = false;
 }
 
 ContactHistory PairList::history_of(size_t k) const {
@@ -415,6 +426,7 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned, 
     }
   });
   pairs.result.assign(total, ContactForce{});
+  pairs.results_in_copies = false;
   pairs.touching.assign(total, 0);
   for (size_t c = 0; c < kHistoryChannels; ++c) {
     if (pairs.keeps(c))
@@ -510,6 +522,7 @@ namespace {
 // step's thread team: it runs inside the pair stage.
 void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap) {
   const size_t n = p.size(), m = pl.size();
+  pl.settle_results();  // from the copies about to be replaced
   ClosePairs& c = pl.close;
   std::vector<uint8_t> is_close(m);
   std::vector<uint32_t> close_index(m);  // pair k's index among the close pairs, where close
@@ -549,7 +562,7 @@ void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap) {
     }
   });
   std::partial_sum(c.j_offsets.begin(), c.j_offsets.end(), c.j_offsets.begin());
-  c.j_results.resize(total), c.j_slot.resize(total);
+  c.j_results.resize(total), c.j_slot.resize(total), c.fn.resize(m);
   parallel_parts(tbb::blocked_range<size_t>(0, n, 512), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t a = r.begin(); a < r.end(); ++a) {
       uint32_t q = c.j_offsets[a];

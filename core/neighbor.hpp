@@ -15,11 +15,16 @@ namespace granpack {
 
 // A force and an n x F_t, a cache line to itself: the vector kernel stores one with a
 // single aligned store, which leaves its own values in `scratch`. A particle's sums over
-// its pairs as i (PairList::row_sums), a close pair's result in the gather's order
-// (ClosePairs::j_results).
+// its pairs as i (PairList::row_sums).
 struct alignas(64) ForceRecord {
   Vec3 force, torque;
   double scratch[2] = {0.0, 0.0};
+};
+// A close pair's force and n x F_t in the gather's order (ClosePairs::j_results): 48
+// bytes, not a line of 64, since the stream outgrows the caches from 64,000 spheres on
+// (there the gather 1.93 -> 1.68 s per 2,000 steps; the same at 8,000, docs/BENCHMARKS.md).
+struct PairForce {
+  Vec3 force, torque;
 };
 
 // The pairs of a list that were within `gap` of touching when last sorted out
@@ -44,8 +49,11 @@ struct ClosePairs {
   // The force and n x F_t of the close pairs as j at e, in that order (zero when apart), kept by the
   // vector kernel as it writes the list's results: the gather reads them in its order,
   // one stream instead of a read of the result per pair; j_slot[q]: close pair q's e.
-  std::vector<ForceRecord> j_results;
+  std::vector<PairForce> j_results;
   std::vector<uint32_t> j_slot;
+  // Per pair of the list, its normal force where the kernel keeps the results in the
+  // copies (PairList::results_in_copies; written for the touching close pairs only).
+  std::vector<Vec3> fn;
   std::vector<Vec3> x_ref;  // the positions it was sorted out at
   size_t bytes() const;
   // For a rebuilt list: its set is sorted out afresh at the next evaluation, except that
@@ -65,7 +73,15 @@ struct PairList {
   // in each; the arrays of the other channels stay empty.
   HistoryMask channels = 0;
   std::array<std::vector<Vec3>, kHistoryChannels> history;
-  std::vector<ContactForce> result;   // force of the last evaluation (zero when apart)
+  // The force of the last evaluation (zero when apart). Where results_in_copies, the
+  // vector kernel in close mode left the touching pairs' results in the close set's
+  // copies (ClosePairs::j_results and fn) rather than here, and settle_results() writes
+  // them here when asked (the Simulation asks before it hands out its state): a write of
+  // 72 bytes per touching pair and step that nothing reads between most steps (at 64,000
+  // spheres the pair stage 8.2 -> 7.3 s per 2,000 steps, docs/BENCHMARKS.md). A cache,
+  // hence mutable.
+  mutable std::vector<ContactForce> result;
+  mutable bool results_in_copies = false;
   std::vector<uint8_t> touching;      // contact at the last evaluation
   std::vector<uint32_t> i_offsets;    // size()+1 of the particles
   std::vector<uint32_t> j_offsets;    // size()+1 of the particles
@@ -92,6 +108,8 @@ struct PairList {
   double touching_share = 1.0;
 
   size_t size() const { return i.size(); }
+  // The touching close pairs' results from their copies, where they are there.
+  void settle_results() const;
   bool keeps(size_t c) const { return has_channel(channels, c); }  // c: a HistoryChannel
   bool keeps_history() const { return channels != 0; }
   std::vector<Vec3>& shear() { return history[kSliding]; }

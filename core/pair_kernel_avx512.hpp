@@ -102,10 +102,17 @@ struct PairSpan {
   uint8_t* touching;
   const uint32_t* k;  // null: the whole list
   const uint32_t* slot = nullptr;
-  ForceRecord* j_results = nullptr;
+  PairForce* j_results = nullptr;
+  Vec3* fn = nullptr;  // non-null: the results kept in the copies, the normal forces here by k
   static PairSpan whole(PairList& pl) { return {pl.i.data(), pl.j.data(), pl.touching.data(), nullptr}; }
-  static PairSpan close(ClosePairs& c) {
-    return {c.i.data(), c.j.data(), c.touching.data(), c.k.data(), c.j_slot.data(), c.j_results.data()};
+  static PairSpan close(ClosePairs& c, bool results_in_copies) {
+    return {c.i.data(),
+            c.j.data(),
+            c.touching.data(),
+            c.k.data(),
+            c.j_slot.data(),
+            c.j_results.data(),
+            results_in_copies ? c.fn.data() : nullptr};
   }
   uint32_t index(uint32_t q) const { return k ? k[q] : q; }
 };
@@ -167,7 +174,7 @@ inline void test_block(const ParticleStore& p, PairList& pl, const PairSpan& s, 
     pl.history[kSliding][k] = Vec3{};
     if (s.k) {
       pl.touching[k] = 0;
-      s.j_results[s.slot[q + static_cast<unsigned>(__builtin_ctz(opened))]] = ForceRecord{};
+      s.j_results[s.slot[q + static_cast<unsigned>(__builtin_ctz(opened))]] = PairForce{};
     }
   }
   if (s.k)
@@ -383,6 +390,19 @@ inline void store_lanes(const LaneRecords& o, unsigned lanes, ResultAt&& result,
   }
 }
 
+// Lane l's normal force into fn(l), its history into history(l).
+template <class NormalAt, class HistoryAt>
+inline void store_normal_forces_and_histories(const LaneRecords& o, unsigned lanes, NormalAt&& fn,
+                                              HistoryAt&& history) {
+  for (unsigned l = 0; l < lanes; ++l) {
+    const __m256d tail = o.tail_of(l);
+    Vec3& f = fn(l);
+    _mm_storeu_pd(&f.x, _mm512_maskz_extractf64x2_pd(0x3, o.head[l], 3));
+    _mm_storeh_pd(&f.z, _mm256_extractf128_pd(tail, 1));
+    _mm256_mask_storeu_pd(&history(l).x, 0x7, tail);
+  }
+}
+
 // Each row's sums over its touching pairs (force and n x F_t), as the lanes of a range
 // pass by in the list's order: a running sum per row, stored into the row's record after
 // every pair (one aligned store; the row's last store is its sum), without a branch on
@@ -408,12 +428,12 @@ class RowAccumulator {
 };
 
 // The law on touching entries [q, q + 8) of `t` (`live` of them): forces, torques and
-// histories into the pair arrays (and with `j_results`, the close pairs' copies), the
-// row sums into `rows`.
+// histories into the pair arrays (over the close pairs also their copies; with s.fn the
+// copies and the normal forces instead of the results), the row sums into `rows`.
 template <class Factor, bool kUpdate>
 inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
                       const Touching& t, unsigned q, unsigned lanes, __mmask8 live, V& best, RowAccumulator& rows,
-                      ForceRecord* j_results) {
+                      const PairSpan& s) {
   const V zero = _mm512_setzero_pd();
   const double* Vel = &p.velocity[0].x;
   const double* W = &p.angular_velocity[0].x;
@@ -442,12 +462,18 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
 
   const LaneRecords o = transpose(law_lanes<Factor, kUpdate>(law, dt, c, live));
   best = _mm512_mask_min_pd(best, live, div(c.rsq, mul(c.radsum, c.radsum)), best);
-  store_lanes(
-      o, lanes, [&](unsigned l) -> ContactForce& { return pl.result[t.k[q + l]]; },
-      [&](unsigned l) -> Vec3& { return pl.history[kSliding][t.k[q + l]]; });
+  if (s.fn) {
+    store_normal_forces_and_histories(
+        o, lanes, [&](unsigned l) -> Vec3& { return s.fn[t.k[q + l]]; },
+        [&](unsigned l) -> Vec3& { return pl.history[kSliding][t.k[q + l]]; });
+  } else {
+    store_lanes(
+        o, lanes, [&](unsigned l) -> ContactForce& { return pl.result[t.k[q + l]]; },
+        [&](unsigned l) -> Vec3& { return pl.history[kSliding][t.k[q + l]]; });
+  }
   rows.take(o, t.i + q, lanes);
-  if (j_results)
-    for (unsigned l = 0; l < lanes; ++l) _mm512_store_pd(&j_results[t.slot[q + l]].force.x, o.head[l]);
+  if (s.j_results)
+    for (unsigned l = 0; l < lanes; ++l) _mm512_mask_storeu_pd(&s.j_results[t.slot[q + l]].force.x, 0x3F, o.head[l]);
 }
 
 // The fields of the particles a pair range's rows will meet as partners, asked of memory
@@ -527,9 +553,9 @@ unsigned pair_range(const ParticleStore& p, PairList& pl, const PairSpan& s, con
       const unsigned lanes = std::min(8u, t.n - q);
       const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
       if (update_shear)
-        law_block<Factor, true>(p, pl, law, dt, t, q, lanes, live, best, rows, s.j_results);
+        law_block<Factor, true>(p, pl, law, dt, t, q, lanes, live, best, rows, s);
       else
-        law_block<Factor, false>(p, pl, law, dt, t, q, lanes, live, best, rows, s.j_results);
+        law_block<Factor, false>(p, pl, law, dt, t, q, lanes, live, best, rows, s);
     }
     n_touching += t.n;
   }
@@ -555,7 +581,12 @@ double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<F
                            bool update_shear, std::optional<Rows> rows = std::nullopt, double close_gap = 0.0) {
   const bool close = !rows && use_close_pairs(p, pl, close_gap);
   if (rows) pl.close.valid = false;  // the gather then reads the whole list
-  const simd::PairSpan s = close ? simd::PairSpan::close(pl.close) : simd::PairSpan::whole(pl);
+  // The rolling stage reads the step's normal forces from the list. An evaluation that
+  // writes the results there starts from whole ones (over some rows it writes theirs only).
+  const bool in_copies = close && !pl.keeps(kRolling);
+  if (!in_copies) pl.settle_results();
+  pl.results_in_copies = in_copies;
+  const simd::PairSpan s = close ? simd::PairSpan::close(pl.close, pl.results_in_copies) : simd::PairSpan::whole(pl);
   const std::vector<uint32_t>& offsets = close ? pl.close.offsets : pl.i_offsets;
   const size_t n_rows = rows ? rows->size() : p.size();
   auto row = [&](size_t q) -> size_t { return rows ? (*rows)[q] : q; };

@@ -91,7 +91,10 @@ class Simulation {
   // After the particles were changed from outside (their features may have changed).
   void particles_changed();
 
-  const PairList& pairs() const { return pairs_; }
+  const PairList& pairs() const {
+    pairs_.settle_results();
+    return pairs_;
+  }
   const WallContacts& walls() const { return walls_; }
   // The walls of the container (2: side and base; 3 with a hopper's cone), 2 without one.
   size_t wall_count() const { return config_.container ? config_.container->wall_count() : 2; }
@@ -191,7 +194,12 @@ class Simulation {
   void enable_histories();
   void book_removal(const std::vector<uint8_t>& leaving);
   // The rank's contacts for the observables (core/observables.hpp).
-  ContactView view() const { return {particles_, pairs_, walls_, config_.container, n_owned_}; }
+  // Every look at the contacts from outside the step goes through here (or pairs(),
+  // capture()): the pair results are settled first (PairList::results_in_copies).
+  ContactView view() const {
+    pairs_.settle_results();
+    return {particles_, pairs_, walls_, config_.container, n_owned_};
+  }
   void forget_step_agreement();
   EnergyLedger ledger_over_ranks() const;
   double rebuild_limit2() const { return 0.25 * config_.skin * config_.skin; }  // as NeighborFinder

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <random>
+#include <unordered_map>
+#include <vector>
 
 #include "core/lammps_data.hpp"
 #include "core/simulation.hpp"
@@ -87,6 +89,40 @@ TEST(CoulombCap, NeverExceededInADenseFrictionalPack) {
   }
   EXPECT_GT(checked, 50000u);
   EXPECT_GT(at_limit, 100u);  // the cap was actually active
+}
+
+// The contact forces handed out after a step are that step's: with gravity, each
+// particle's force is the sum of its contacts' (+ on i, - on j) and its weight. In close
+// mode the pair kernel keeps the results in the gather's copies and the list's are
+// settled only when asked (PairList::results_in_copies): a look that missed it would
+// see those of an older step (or none).
+TEST(ContactForces, ThoseHandedOutAreOfTheLastStep) {
+  auto data = read_lammps_data(std::string(GRANPACK_TEST_DATA) + "/settled-s2-n8000-r10.data");
+  std::mt19937 gen(3);
+  std::uniform_real_distribution<double> u(-0.3, 0.3);
+  for (auto& v : data.particles.velocity) v = Vec3{u(gen), u(gen), u(gen)};
+  SceneConfig scene;
+  scene.container = Container{10.0};
+  Simulation sim(scene, std::move(data.particles));
+  for (int round = 0; round < 3; ++round) {
+    sim.step(25);
+    const ParticleStore& p = sim.particles();
+    std::unordered_map<int64_t, size_t> index;
+    for (size_t k = 0; k < p.size(); ++k) index.emplace(p.id[k], k);
+    std::vector<Vec3> sum(p.size());
+    for (const auto& c : sim.contacts()) {
+      const Vec3 f = c.force_normal + c.force_tangential;
+      sum[index.at(c.i)] += f;
+      if (c.j >= 0) sum[index.at(c.j)] -= f;
+    }
+    ASSERT_TRUE(sim.pairs().close.valid) << "the step ran in close mode";
+    double worst = 0.0;
+    for (size_t k = 0; k < p.size(); ++k) {
+      const Vec3 weight{0.0, 0.0, -p.mass[k] * scene.gravity};
+      worst = std::max(worst, norm(p.force[k] - (sum[k] + weight)) / (norm(sum[k]) + norm(weight)));
+    }
+    EXPECT_LT(worst, 1e-12) << "round " << round;  // sums in another order: rounding only
+  }
 }
 
 TEST(WallContacts, SphereAtRestOnTheBaseCarriesItsWeight) {

@@ -118,6 +118,7 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
         use.off = use.off || b.pl.close.off;
       }
       ASSERT_EQ(std::memcmp(&oa, &ob, sizeof(double)), 0) << "step " << step;
+      b.pl.settle_results();  // where close mode kept them in the copies
       sparse_steps += b.pl.touching_share < kSparseTouchingShare;
       for (size_t k = 0; k < a.pl.size(); ++k) {
         ASSERT_EQ(a.pl.touching[k], b.pl.touching[k]) << "pair " << k << " step " << step;

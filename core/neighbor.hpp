@@ -47,8 +47,9 @@ struct ClosePairs {
   std::vector<uint32_t> offsets;    // per particle, its close pairs as i: [offsets[a], offsets[a+1])
   std::vector<uint32_t> j_offsets;  // per particle, its close pairs as j: [j_offsets[a], j_offsets[a+1]), by partner id
   // The force and n x F_t of the close pairs as j at e, in that order (zero when apart), kept by the
-  // vector kernel as it writes the list's results: the gather reads them in its order,
-  // one stream instead of a read of the result per pair; j_slot[q]: close pair q's e.
+  // vector kernel beside (or, PairList::results_in_copies, instead of) the list's results:
+  // the gather reads them in its order, one stream instead of a read of the result per
+  // pair; j_slot[q]: close pair q's e.
   std::vector<PairForce> j_results;
   std::vector<uint32_t> j_slot;
   // Per pair of the list, its normal force where the kernel keeps the results in the

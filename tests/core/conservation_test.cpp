@@ -67,15 +67,24 @@ TEST(Conservation, AngularMomentumWithFrictionUpToTheOverlapArm) {
   EXPECT_LT(norm(angular_momentum(sim.particles()) - l0), 1e-3 * s0);
 }
 
-TEST(CoulombCap, NeverExceededInADenseFrictionalPack) {
-  // The shared settled pack, stirred so that many contacts slide.
-  auto data = read_lammps_data(std::string(GRANPACK_TEST_DATA) + "/settled-s2-n8000-r10.data");
-  std::mt19937 gen(7);
-  std::uniform_real_distribution<double> u(-0.3, 0.3);
-  for (auto& v : data.particles.velocity) v = Vec3{u(gen), u(gen), u(gen)};
+// The shared settled pack in its cylinder (R = 10 d), stirred (velocities uniform in
+// +-0.3) so that many contacts slide.
+SceneConfig settled_pack_scene() {
   SceneConfig scene;
   scene.container = Container{10.0};
-  Simulation sim(scene, std::move(data.particles));
+  return scene;
+}
+ParticleStore stirred_settled_pack(uint32_t seed) {
+  auto data = read_lammps_data(std::string(GRANPACK_TEST_DATA) + "/settled-s2-n8000-r10.data");
+  std::mt19937 gen(seed);
+  std::uniform_real_distribution<double> u(-0.3, 0.3);
+  for (auto& v : data.particles.velocity) v = Vec3{u(gen), u(gen), u(gen)};
+  return std::move(data.particles);
+}
+
+TEST(CoulombCap, NeverExceededInADenseFrictionalPack) {
+  const SceneConfig scene = settled_pack_scene();
+  Simulation sim(scene, stirred_settled_pack(7));
   size_t checked = 0, at_limit = 0;
   for (int round = 0; round < 5; ++round) {
     sim.step(40);
@@ -97,13 +106,8 @@ TEST(CoulombCap, NeverExceededInADenseFrictionalPack) {
 // settled only when asked (PairList::results_in_copies): a look that missed it would
 // see those of an older step (or none).
 TEST(ContactForces, ThoseHandedOutAreOfTheLastStep) {
-  auto data = read_lammps_data(std::string(GRANPACK_TEST_DATA) + "/settled-s2-n8000-r10.data");
-  std::mt19937 gen(3);
-  std::uniform_real_distribution<double> u(-0.3, 0.3);
-  for (auto& v : data.particles.velocity) v = Vec3{u(gen), u(gen), u(gen)};
-  SceneConfig scene;
-  scene.container = Container{10.0};
-  Simulation sim(scene, std::move(data.particles));
+  const SceneConfig scene = settled_pack_scene();
+  Simulation sim(scene, stirred_settled_pack(3));
   for (int round = 0; round < 3; ++round) {
     sim.step(25);
     const ParticleStore& p = sim.particles();

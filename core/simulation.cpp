@@ -211,8 +211,7 @@ SimulationState Simulation::capture() const {
   if (std::optional<GatheredContacts> g = share_->gather(view())) return gathered_state(std::move(*g));
   SimulationState s;
   s.particles = particles_;
-  pairs_.settle_results();
-  s.pairs = pairs_;
+  s.pairs = pairs_;  // its results settled by view() above
   s.walls = walls_;
   s.positions_at_build = neighbors_.positions_at_build();
   s.step = step_;

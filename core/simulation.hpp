@@ -194,8 +194,8 @@ class Simulation {
   void enable_histories();
   void book_removal(const std::vector<uint8_t>& leaving);
   // The rank's contacts for the observables (core/observables.hpp).
-  // Every look at the contacts from outside the step goes through here (or pairs(),
-  // capture()): the pair results are settled first (PairList::results_in_copies).
+  // Every look at the contacts from outside the step goes through here (capture() too) or
+  // pairs(): the pair results are settled first (PairList::results_in_copies).
   ContactView view() const {
     pairs_.settle_results();
     return {particles_, pairs_, walls_, config_.container, n_owned_};

@@ -64,6 +64,51 @@ inline V fabs(V x) {
   return _mm512_castsi512_pd(_mm512_and_si512(_mm512_castpd_si512(x), _mm512_set1_epi64(0x7fffffffffffffffLL)));
 }
 
+// Eight indices, one a lane, valid in every lane: `from` itself where all eight are
+// live, else a copy with 0 in the dead lanes.
+class LaneIndices {
+ public:
+  [[gnu::always_inline]] LaneIndices(const uint32_t* from, __mmask8 live) : at_(from) {
+    if (live != 0xFF) {
+      _mm256_store_si256(reinterpret_cast<__m256i*>(copy_), _mm256_maskz_loadu_epi32(live, from));
+      at_ = copy_;
+    }
+  }
+  uint32_t operator[](unsigned l) const { return at_[l]; }
+
+ private:
+  const uint32_t* at_;
+  alignas(32) uint32_t copy_[8];
+};
+
+// A Vec3 field of eight particles (or pairs), its x, y and z a vector each: eight loads
+// and a transpose in registers. On Zen 5 a gather of eight doubles costs about 15 cycles
+// where eight loads cost 4: a Vec3 field's three gathers some 45 cycles, this about 10
+// (the settled pack's pair stage 1.64 -> 1.48 s per 5,000 steps, docs/BENCHMARKS.md). The
+// loads are masked to three doubles, so the last element's read stays inside its array.
+struct V3 {
+  V x, y, z;
+};
+// Inlined always: a call per field costs the pair stage 17 % (the compiler's own choice
+// once the walls used it too).
+[[gnu::always_inline]] inline V3 load_vec3s(const Vec3* base, const LaneIndices& at) {
+  auto pair = [&](unsigned lo, unsigned hi) {  // x y z 0 of lane lo | of lane hi
+    const V low = _mm512_maskz_loadu_pd(0x7, &base[at[lo]].x);
+    return _mm512_mask_insertf64x4(low, 0xFF, low, _mm256_maskz_loadu_pd(0x7, &base[at[hi]].x), 1);
+  };
+  const V p0 = pair(0, 4), p1 = pair(1, 5), p2 = pair(2, 6), p3 = pair(3, 7);
+  const V t0 = unpacklo(p0, p1), t1 = unpackhi(p0, p1);  // x0 x1 z0 z1 | x4 x5 z4 z5; y0 y1 0 0 | y4 y5 0 0
+  const V t2 = unpacklo(p2, p3), t3 = unpackhi(p2, p3);
+  const __m512i low = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13), high = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
+  return {_mm512_permutex2var_pd(t0, low, t2), _mm512_permutex2var_pd(t1, low, t3),
+          _mm512_permutex2var_pd(t0, high, t2)};
+}
+// One double of eight particles, by eight scalar loads (cheaper than a gather).
+[[gnu::always_inline]] inline V load_doubles(const double* base, const LaneIndices& at) {
+  return _mm512_setr_pd(base[at[0]], base[at[1]], base[at[2]], base[at[3]], base[at[4]], base[at[5]], base[at[6]],
+                        base[at[7]]);
+}
+
 // The law's scale factor sqrt(overlap / d) per lane: none for Hooke, Hertz's for Hertz.
 template <class Factor>
 struct VectorFactor;
@@ -123,17 +168,14 @@ struct LaneTest {
   V dx, dy, dz, rsq, ra, rb;
   __mmask8 touch;
 };
-inline LaneTest contact_test(const ParticleStore& p, __m256i ii, __m256i jj, __mmask8 live) {
-  const V zero = _mm512_setzero_pd();
-  const double* X = &p.position[0].x;
-  const __m256i i3 = _mm256_add_epi32(ii, _mm256_add_epi32(ii, ii));
-  const __m256i j3 = _mm256_add_epi32(jj, _mm256_add_epi32(jj, jj));
-  auto g = [&](const double* base, __m256i idx) { return _mm512_mask_i32gather_pd(zero, live, idx, base, 8); };
+inline LaneTest contact_test(const ParticleStore& p, const uint32_t* i, const uint32_t* j, __mmask8 live) {
+  const LaneIndices ii(i, live), jj(j, live);
+  const V3 xi = load_vec3s(p.position.data(), ii), xj = load_vec3s(p.position.data(), jj);
   LaneTest c;
-  c.dx = sub(g(X, i3), g(X, j3)), c.dy = sub(g(X + 1, i3), g(X + 1, j3)), c.dz = sub(g(X + 2, i3), g(X + 2, j3));
+  c.dx = sub(xi.x, xj.x), c.dy = sub(xi.y, xj.y), c.dz = sub(xi.z, xj.z);
   c.rsq = dot(c.dx, c.dy, c.dz, c.dx, c.dy, c.dz);
   const V half = splat(0.5);
-  c.ra = mul(half, g(p.diameter.data(), ii)), c.rb = mul(half, g(p.diameter.data(), jj));
+  c.ra = mul(half, load_doubles(p.diameter.data(), ii)), c.rb = mul(half, load_doubles(p.diameter.data(), jj));
   const V radsum = add(c.ra, c.rb);
   c.touch = _mm512_mask_cmp_pd_mask(live, c.rsq, mul(radsum, radsum), _CMP_NGE_UQ);
   return c;
@@ -162,7 +204,7 @@ inline void test_block(const ParticleStore& p, PairList& pl, const PairSpan& s, 
                        Touching& t) {
   const __m256i ii = _mm256_maskz_loadu_epi32(live, s.i + q);
   const __m256i jj = _mm256_maskz_loadu_epi32(live, s.j + q);
-  const LaneTest c = contact_test(p, ii, jj, live);
+  const LaneTest c = contact_test(p, s.i + q, s.j + q, live);
   const __mmask8 touch = c.touch;
 
   const __m128i was = _mm_maskz_loadu_epi8(live, s.touching + q);
@@ -230,7 +272,7 @@ inline void sort_out_due(const PairList& pl, uint32_t q, __mmask8 live, Due& d) 
 inline void test_due(const ParticleStore& p, PairList& pl, const Due& d, unsigned u, __mmask8 live, Touching& t) {
   const __m256i ii = _mm256_maskz_loadu_epi32(live, d.i + u);
   const __m256i jj = _mm256_maskz_loadu_epi32(live, d.j + u);
-  const LaneTest c = contact_test(p, ii, jj, live);
+  const LaneTest c = contact_test(p, d.i + u, d.j + u, live);
   const __mmask8 touch = c.touch;
   const __mmask8 had =
       _mm256_mask_test_epi32_mask(live, _mm256_maskz_loadu_epi32(live, d.was + u), _mm256_set1_epi32(1));
@@ -434,31 +476,23 @@ template <class Factor, bool kUpdate>
 inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
                       const Touching& t, unsigned q, unsigned lanes, __mmask8 live, V& best, RowAccumulator& rows,
                       const PairSpan& s) {
-  const V zero = _mm512_setzero_pd();
-  const double* Vel = &p.velocity[0].x;
-  const double* W = &p.angular_velocity[0].x;
-  const __m256i ii = _mm256_maskz_loadu_epi32(live, t.i + q);
-  const __m256i jj = _mm256_maskz_loadu_epi32(live, t.j + q);
-  const __m256i kk = _mm256_maskz_loadu_epi32(live, t.k + q);
-  const __m256i i3 = _mm256_add_epi32(ii, _mm256_add_epi32(ii, ii));
-  const __m256i j3 = _mm256_add_epi32(jj, _mm256_add_epi32(jj, jj));
-  const __m256i k3 = _mm256_add_epi32(kk, _mm256_add_epi32(kk, kk));
-  auto g = [&](const double* base, __m256i idx) { return _mm512_mask_i32gather_pd(zero, live, idx, base, 8); };
   auto ld = [&](const double* a) { return _mm512_maskz_loadu_pd(live, a + q); };
   LaneContact c;
   c.dx = ld(t.dx), c.dy = ld(t.dy), c.dz = ld(t.dz), c.rsq = ld(t.rsq);
   const V ra = ld(t.ra), rb = ld(t.rb);
   c.radsum = add(ra, rb);
   c.scale_length = c.radsum;  // the mean diameter of the pair
-  const V ma = g(p.mass.data(), ii), mb = g(p.mass.data(), jj);
+  const LaneIndices i_at(t.i + q, live), j_at(t.j + q, live);
+  const V ma = load_doubles(p.mass.data(), i_at), mb = load_doubles(p.mass.data(), j_at);
   c.meff = div(mul(ma, mb), add(ma, mb));
-  c.vrx = sub(g(Vel, i3), g(Vel, j3)), c.vry = sub(g(Vel + 1, i3), g(Vel + 1, j3)),
-  c.vrz = sub(g(Vel + 2, i3), g(Vel + 2, j3));
-  c.wsx = add(mul(ra, g(W, i3)), mul(rb, g(W, j3)));
-  c.wsy = add(mul(ra, g(W + 1, i3)), mul(rb, g(W + 1, j3)));
-  c.wsz = add(mul(ra, g(W + 2, i3)), mul(rb, g(W + 2, j3)));
-  const double* S = &pl.history[kSliding][0].x;
-  c.sx = g(S, k3), c.sy = g(S + 1, k3), c.sz = g(S + 2, k3);
+  const V3 vi = load_vec3s(p.velocity.data(), i_at), vj = load_vec3s(p.velocity.data(), j_at);
+  c.vrx = sub(vi.x, vj.x), c.vry = sub(vi.y, vj.y), c.vrz = sub(vi.z, vj.z);
+  const V3 wi = load_vec3s(p.angular_velocity.data(), i_at), wj = load_vec3s(p.angular_velocity.data(), j_at);
+  c.wsx = add(mul(ra, wi.x), mul(rb, wj.x));
+  c.wsy = add(mul(ra, wi.y), mul(rb, wj.y));
+  c.wsz = add(mul(ra, wi.z), mul(rb, wj.z));
+  const V3 sh = load_vec3s(pl.history[kSliding].data(), LaneIndices(t.k + q, live));
+  c.sx = sh.x, c.sy = sh.y, c.sz = sh.z;
 
   const LaneRecords o = transpose(law_lanes<Factor, kUpdate>(law, dt, c, live));
   best = _mm512_mask_min_pd(best, live, div(c.rsq, mul(c.radsum, c.radsum)), best);
@@ -686,24 +720,20 @@ bool scan_wall(const ParticleStore& p, const Wall& wall, const uint8_t* flags, s
 template <class Factor, bool kUpdate>
 inline void wall_law_block(ParticleStore& p, WallContacts& w, size_t slot, const SpringDashpot<Factor, true>& law,
                            double dt, const WallTouching& t, unsigned q, unsigned lanes, __mmask8 live) {
-  const V zero = _mm512_setzero_pd();
-  const __m256i kk = _mm256_maskz_loadu_epi32(live, t.k + q);
-  const __m256i k3 = _mm256_add_epi32(kk, _mm256_add_epi32(kk, kk));
-  auto g = [&](const double* base, __m256i idx) { return _mm512_mask_i32gather_pd(zero, live, idx, base, 8); };
+  const LaneIndices at(t.k + q, live);
   auto ld = [&](const double* a) { return _mm512_maskz_loadu_pd(live, a + q); };
-  const double* Vel = &p.velocity[0].x;
-  const double* W = &p.angular_velocity[0].x;
   std::vector<Vec3>& history = p.wall_history[kSliding][slot];
-  const double* S = &history[0].x;
   LaneContact c;
   c.dx = ld(t.dx), c.dy = ld(t.dy), c.dz = ld(t.dz), c.rsq = ld(t.rsq);
-  c.scale_length = g(p.diameter.data(), kk);
+  c.scale_length = load_doubles(p.diameter.data(), at);
   const V rad = mul(splat(0.5), c.scale_length);
   c.radsum = rad;
-  c.meff = g(p.mass.data(), kk);
-  c.vrx = g(Vel, k3), c.vry = g(Vel + 1, k3), c.vrz = g(Vel + 2, k3);
-  c.wsx = mul(rad, g(W, k3)), c.wsy = mul(rad, g(W + 1, k3)), c.wsz = mul(rad, g(W + 2, k3));
-  c.sx = g(S, k3), c.sy = g(S + 1, k3), c.sz = g(S + 2, k3);
+  c.meff = load_doubles(p.mass.data(), at);
+  const V3 v = load_vec3s(p.velocity.data(), at), w_ = load_vec3s(p.angular_velocity.data(), at),
+           sh = load_vec3s(history.data(), at);
+  c.vrx = v.x, c.vry = v.y, c.vrz = v.z;
+  c.wsx = mul(rad, w_.x), c.wsy = mul(rad, w_.y), c.wsz = mul(rad, w_.z);
+  c.sx = sh.x, c.sy = sh.y, c.sz = sh.z;
   store_lanes(
       transpose(law_lanes<Factor, kUpdate>(law, dt, c, live)), lanes,
       [&](unsigned l) -> ContactForce& { return w.result[slot][t.k[q + l]]; },

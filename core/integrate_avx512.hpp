@@ -16,24 +16,6 @@ namespace granpack {
 #ifdef GRANPACK_SIMD_PAIRS
 namespace simd {
 
-// Eight consecutive Vec3 as their x, y and z lanes.
-struct Xyz {
-  V x, y, z;
-};
-
-inline Xyz load_xyz(const Vec3* a) {
-  const double* d = &a->x;
-  const V a0 = _mm512_loadu_pd(d), a1 = _mm512_loadu_pd(d + 8), a2 = _mm512_loadu_pd(d + 16);
-  // Component c of record r is element 3r + c of a0:a1:a2: the first five or six from
-  // a0:a1 (indices below 16), the rest from a2.
-  auto pick = [&](__m512i from01, __m512i from2) {
-    return _mm512_permutex2var_pd(_mm512_permutex2var_pd(a0, from01, a1), from2, a2);
-  };
-  return {pick(_mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0), _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13)),
-          pick(_mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0), _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14)),
-          pick(_mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0), _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15))};
-}
-
 inline void store_xyz(Vec3* a, const Xyz& v) {
   double* d = &a->x;
   // Each output vector from x:y first (index 8 + i: y's lane i), then z's lanes put in.

@@ -86,12 +86,12 @@ class LaneIndices {
 // where eight loads cost 4: a Vec3 field's three gathers some 45 cycles, this about 10
 // (the settled pack's pair stage 1.64 -> 1.48 s per 5,000 steps, docs/BENCHMARKS.md). The
 // loads are masked to three doubles, so the last element's read stays inside its array.
-struct V3 {
+struct Xyz {
   V x, y, z;
 };
 // Inlined always: a call per field costs the pair stage 17 % (the compiler's own choice
 // once the walls used it too).
-[[gnu::always_inline]] inline V3 load_vec3s(const Vec3* base, const LaneIndices& at) {
+[[gnu::always_inline]] inline Xyz load_vec3s(const Vec3* base, const LaneIndices& at) {
   auto pair = [&](unsigned lo, unsigned hi) {  // x y z 0 of lane lo | of lane hi
     const V low = _mm512_maskz_loadu_pd(0x7, &base[at[lo]].x);
     return _mm512_mask_insertf64x4(low, 0xFF, low, _mm256_maskz_loadu_pd(0x7, &base[at[hi]].x), 1);
@@ -103,10 +103,35 @@ struct V3 {
   return {_mm512_permutex2var_pd(t0, low, t2), _mm512_permutex2var_pd(t1, low, t3),
           _mm512_permutex2var_pd(t0, high, t2)};
 }
-// One double of eight particles, by eight scalar loads (cheaper than a gather).
+// One double (float) of eight particles, by eight scalar loads (cheaper than a gather).
 [[gnu::always_inline]] inline V load_doubles(const double* base, const LaneIndices& at) {
   return _mm512_setr_pd(base[at[0]], base[at[1]], base[at[2]], base[at[3]], base[at[4]], base[at[5]], base[at[6]],
                         base[at[7]]);
+}
+
+[[gnu::always_inline]] inline __m256 load_floats(const float* base, const LaneIndices& at) {
+  return _mm256_setr_ps(base[at[0]], base[at[1]], base[at[2]], base[at[3]], base[at[4]], base[at[5]], base[at[6]],
+                        base[at[7]]);
+}
+// Eight consecutive Vec3 (the first `n` of them; the others 0) as their x, y and z
+// lanes: three loads and permutes.
+inline Xyz load_xyz(const Vec3* a, unsigned n = 8) {
+  const double* d = &a->x;
+  const unsigned doubles = 3 * n;
+  auto part = [&](unsigned from) {  // the mask of doubles [from, from + 8) among the first `doubles`
+    const unsigned k = doubles > from ? std::min(8u, doubles - from) : 0u;
+    return static_cast<__mmask8>((1u << k) - 1u);
+  };
+  const V a0 = _mm512_maskz_loadu_pd(part(0), d), a1 = _mm512_maskz_loadu_pd(part(8), d + 8),
+          a2 = _mm512_maskz_loadu_pd(part(16), d + 16);
+  // Component c of record r is element 3r + c of a0:a1:a2: the first five or six from
+  // a0:a1 (indices below 16), the rest from a2.
+  auto pick = [&](__m512i from01, __m512i from2) {
+    return _mm512_permutex2var_pd(_mm512_permutex2var_pd(a0, from01, a1), from2, a2);
+  };
+  return {pick(_mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0), _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13)),
+          pick(_mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0), _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14)),
+          pick(_mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0), _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15))};
 }
 
 // The law's scale factor sqrt(overlap / d) per lane: none for Hooke, Hertz's for Hertz.
@@ -170,7 +195,7 @@ struct LaneTest {
 };
 inline LaneTest contact_test(const ParticleStore& p, const uint32_t* i, const uint32_t* j, __mmask8 live) {
   const LaneIndices ii(i, live), jj(j, live);
-  const V3 xi = load_vec3s(p.position.data(), ii), xj = load_vec3s(p.position.data(), jj);
+  const Xyz xi = load_vec3s(p.position.data(), ii), xj = load_vec3s(p.position.data(), jj);
   LaneTest c;
   c.dx = sub(xi.x, xj.x), c.dy = sub(xi.y, xj.y), c.dz = sub(xi.z, xj.z);
   c.rsq = dot(c.dx, c.dy, c.dz, c.dx, c.dy, c.dz);
@@ -248,9 +273,8 @@ struct Due {
 inline void sort_out_due(const PairList& pl, uint32_t q, __mmask8 live, Due& d) {
   const __m256i ii = _mm256_maskz_loadu_epi32(live, pl.i.data() + q);
   const __m256i jj = _mm256_maskz_loadu_epi32(live, pl.j.data() + q);
-  const __m256 zero = _mm256_setzero_ps();
-  const __m256 moves = _mm256_add_ps(_mm256_mmask_i32gather_ps(zero, live, ii, pl.moved.data(), 4),
-                                     _mm256_mmask_i32gather_ps(zero, live, jj, pl.moved.data(), 4));
+  const __m256 moves = _mm256_add_ps(load_floats(pl.moved.data(), LaneIndices(pl.i.data() + q, live)),
+                                     load_floats(pl.moved.data(), LaneIndices(pl.j.data() + q, live)));
   const __m256 gap = _mm256_maskz_loadu_ps(live, pl.gap_at_build.data() + q);
   const __mmask8 apart = _mm256_mask_cmp_ps_mask(live, gap, moves, _CMP_GT_OQ);  // a NaN is due
   const __m128i was = _mm_maskz_loadu_epi8(live, pl.touching.data() + q);
@@ -485,13 +509,13 @@ inline void law_block(const ParticleStore& p, PairList& pl, const SpringDashpot<
   const LaneIndices i_at(t.i + q, live), j_at(t.j + q, live);
   const V ma = load_doubles(p.mass.data(), i_at), mb = load_doubles(p.mass.data(), j_at);
   c.meff = div(mul(ma, mb), add(ma, mb));
-  const V3 vi = load_vec3s(p.velocity.data(), i_at), vj = load_vec3s(p.velocity.data(), j_at);
+  const Xyz vi = load_vec3s(p.velocity.data(), i_at), vj = load_vec3s(p.velocity.data(), j_at);
   c.vrx = sub(vi.x, vj.x), c.vry = sub(vi.y, vj.y), c.vrz = sub(vi.z, vj.z);
-  const V3 wi = load_vec3s(p.angular_velocity.data(), i_at), wj = load_vec3s(p.angular_velocity.data(), j_at);
+  const Xyz wi = load_vec3s(p.angular_velocity.data(), i_at), wj = load_vec3s(p.angular_velocity.data(), j_at);
   c.wsx = add(mul(ra, wi.x), mul(rb, wj.x));
   c.wsy = add(mul(ra, wi.y), mul(rb, wj.y));
   c.wsz = add(mul(ra, wi.z), mul(rb, wj.z));
-  const V3 sh = load_vec3s(pl.history[kSliding].data(), LaneIndices(t.k + q, live));
+  const Xyz sh = load_vec3s(pl.history[kSliding].data(), LaneIndices(t.k + q, live));
   c.sx = sh.x, c.sy = sh.y, c.sz = sh.z;
 
   const LaneRecords o = transpose(law_lanes<Factor, kUpdate>(law, dt, c, live));
@@ -698,14 +722,12 @@ bool scan_wall(const ParticleStore& p, const Wall& wall, const uint8_t* flags, s
   if constexpr (!VectorWallTest<Wall>::kHas) {
     return false;
   } else {
-    const double* X = &p.position[0].x;
-    const __m256i lane3 = _mm256_setr_epi32(0, 3, 6, 9, 12, 15, 18, 21);
     for (size_t k = c; k < c1; k += 8) {
-      const auto live = static_cast<__mmask8>((1u << std::min<size_t>(8, c1 - k)) - 1u);
-      const double* at = X + 3 * k;
-      auto g = [&](int field) { return _mm512_mask_i32gather_pd(_mm512_setzero_pd(), live, lane3, at + field, 8); };
+      const auto n = static_cast<unsigned>(std::min<size_t>(8, c1 - k));
+      const auto live = static_cast<__mmask8>((1u << n) - 1u);
+      const Xyz x = load_xyz(&p.position[k], n);
       const V rad = mul(splat(0.5), _mm512_maskz_loadu_pd(live, p.diameter.data() + k));
-      const unsigned touch = VectorWallTest<Wall>::touches(wall, g(0), g(1), g(2), rad) & live;
+      const unsigned touch = VectorWallTest<Wall>::touches(wall, x.x, x.y, x.z, rad) & live;
       const unsigned had = _mm_mask_cmpneq_epi8_mask(live, _mm_maskz_loadu_epi8(live, flags + k), _mm_setzero_si128());
       for (unsigned open = had & ~touch; open; open &= open - 1) opened(k + static_cast<unsigned>(__builtin_ctz(open)));
       for (unsigned t = touch; t; t &= t - 1) touching(k + static_cast<unsigned>(__builtin_ctz(t)));
@@ -729,8 +751,8 @@ inline void wall_law_block(ParticleStore& p, WallContacts& w, size_t slot, const
   const V rad = mul(splat(0.5), c.scale_length);
   c.radsum = rad;
   c.meff = load_doubles(p.mass.data(), at);
-  const V3 v = load_vec3s(p.velocity.data(), at), w_ = load_vec3s(p.angular_velocity.data(), at),
-           sh = load_vec3s(history.data(), at);
+  const Xyz v = load_vec3s(p.velocity.data(), at), w_ = load_vec3s(p.angular_velocity.data(), at),
+            sh = load_vec3s(history.data(), at);
   c.vrx = v.x, c.vry = v.y, c.vrz = v.z;
   c.wsx = mul(rad, w_.x), c.wsy = mul(rad, w_.y), c.wsz = mul(rad, w_.z);
   c.sx = sh.x, c.sy = sh.y, c.sz = sh.z;

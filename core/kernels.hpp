@@ -364,27 +364,31 @@ struct KickFactors {
   }
 };
 
-// Velocity Verlet as LAMMPS nve/sphere: half kick of v, drift of x, half kick of w.
+// Velocity Verlet as LAMMPS nve/sphere: half kick of v, drift of x, half kick of w; over
+// the particles [begin, end).
 template <bool kFrozen>
-void integrate_first_half(ParticleStore& p, double dt, size_t n_owned) {
+void first_half_of(ParticleStore& p, double dt, size_t begin, size_t end) {
   const double dtf = 0.5 * dt;
   const double dtfrotate = dtf / 0.4;
-  parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
-    KickFactors f;
-    for (size_t b = r.begin(); b < r.end(); b += KickFactors::kBlock) {
-      const size_t n = std::min(KickFactors::kBlock, r.end() - b);
-      f.fill(p, b, n, dtf, dtfrotate);
-      for (size_t l = 0; l < n; ++l) {
-        const size_t k = b + l;
-        if constexpr (kFrozen) {
-          if (p.frozen[k]) continue;
-        }
-        p.velocity[k] += f.linear[l] * p.force[k];
-        p.position[k] += dt * p.velocity[k];
-        p.angular_velocity[k] += f.angular[l] * p.torque[k];
+  KickFactors f;
+  for (size_t b = begin; b < end; b += KickFactors::kBlock) {
+    const size_t n = std::min(KickFactors::kBlock, end - b);
+    f.fill(p, b, n, dtf, dtfrotate);
+    for (size_t l = 0; l < n; ++l) {
+      const size_t k = b + l;
+      if constexpr (kFrozen) {
+        if (p.frozen[k]) continue;
       }
+      p.velocity[k] += f.linear[l] * p.force[k];
+      p.position[k] += dt * p.velocity[k];
+      p.angular_velocity[k] += f.angular[l] * p.torque[k];
     }
-  });
+  }
+}
+template <bool kFrozen>
+void integrate_first_half(ParticleStore& p, double dt, size_t n_owned) {
+  parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain),
+                 [&](const tbb::blocked_range<size_t>& r) { first_half_of<kFrozen>(p, dt, r.begin(), r.end()); });
 }
 
 // Totals of a finished step: soundness, and the power of all forces (for the energy

@@ -125,7 +125,11 @@ SceneKernels select_kernels(const SceneConfig& scene, KernelData d) {
       return integrate_second_half<true>(p, dt, box ? &*box : nullptr, g, b, n, predicted, limit2, kinetic);
     };
   } else {
+#ifdef GRANPACK_SIMD_PAIRS
+    k.first_half = [&p, &n, dt] { integrate_first_half_simd(p, dt, n); };
+#else
     k.first_half = [&p, &n, dt] { integrate_first_half<false>(p, dt, n); };
+#endif
     k.second_half = [&p, &n, dt, box, g, b](const std::vector<Vec3>* predicted, double limit2, bool kinetic) {
 #ifdef GRANPACK_SIMD_PAIRS
       return integrate_second_half_simd(p, dt, box ? &*box : nullptr, g, b, n, predicted, limit2, kinetic);

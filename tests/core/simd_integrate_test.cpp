@@ -1,7 +1,8 @@
-// The AVX-512 second half kick against the scalar one: the same bits in the velocities
-// and spins and in every total (soundness, the power sums, the exact kinetic energy, the
-// count, the rebuild prediction), in a cylinder and a hopper, with particles that are not
-// finite or have left the container, and with a count of particles that leaves a tail.
+// The AVX-512 half kicks against the scalar ones, to the bit: the first's velocities,
+// positions and spins; the second's velocities and spins and every total (soundness, the
+// power sums, the exact kinetic energy, the count, the rebuild prediction), in a cylinder
+// and a hopper, with particles that are not finite or have left the container; both with
+// a count of particles that leaves a tail.
 #include <gtest/gtest.h>
 #include <tbb/task_arena.h>
 
@@ -123,6 +124,27 @@ TEST(SimdIntegrate, InAHopperWithItsOutletOpenMatchesTheScalarKernel) {
   EXPECT_FALSE(expect_same_kick(s, &hopper, s.p.size(), &s.x_build, 1.0).ok);
   hopper.cone_top = 0.5;  // a cone below the pack holds every sphere
   EXPECT_TRUE(expect_same_kick(s, &hopper, s.p.size(), &s.x_build, 1.0).ok);
+}
+
+TEST(SimdIntegrate, FirstHalfMatchesTheScalarKernelBitForBit) {
+  SKIP_WITHOUT_SIMD();
+  const Kicked s = kicked_pack(0.01);
+  // 8000 particles, and a count that leaves a tail of 5 to the scalar loop.
+  for (const size_t n_owned : {s.p.size(), size_t{8 * 777 + 5}}) {
+    ParticleStore a = s.p, b = s.p;
+    integrate_first_half<false>(a, 1e-4, n_owned);
+#ifdef GRANPACK_SIMD_PAIRS
+    integrate_first_half_simd(b, 1e-4, n_owned);
+#endif
+    size_t moved = 0;
+    for (size_t k = 0; k < a.size(); ++k) {
+      EXPECT_TRUE(same_bits(a.velocity[k], b.velocity[k])) << "particle " << k;
+      EXPECT_TRUE(same_bits(a.position[k], b.position[k])) << "particle " << k;
+      EXPECT_TRUE(same_bits(a.angular_velocity[k], b.angular_velocity[k])) << "particle " << k;
+      moved += !same_bits(a.position[k], s.p.position[k]);
+    }
+    EXPECT_EQ(moved, n_owned);  // the kick reached every owned particle, and only those
+  }
 }
 
 }  // namespace

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The whole P1 campaign side by side: COUNT spheres poured into R = 5 d (flat base) from
-# 40 d at fill fraction 0.13, relaxed to 1e-8 (at most 60 tau), measured. granpack on 2
-# ranks and with 2 threads against LAMMPS built with the same flags on 2 ranks
+# 40 d at fill fraction 0.13, relaxed to 1e-8 (at most 60 tau; the energy compared every
+# 1000 steps on both sides, as fix halt 1000), measured. granpack on 2 ranks and with 2
+# threads against LAMMPS built with the same flags on 2 ranks
 # (bench/lammps/in.p1: fix pour, wall/gran, halt, balance), alternated, REPS rounds.
 # Prints each run's wall time (whole process), the medians and the ratio, and the pack
 # statistics of both (phi_core, phi_section, height from granpack's analysis; LAMMPS'
@@ -21,7 +22,7 @@ campaign() {  # seed
   "contact": { "law": "hooke", "kn": 2.0e5, "gamma_n": 50.0, "mu": 0.5, "mu_wall": 0.5 },
   "container": { "radius": 5.0, "base": "flat" }, "timestep": 1.0e-4,
   "phases": [ { "type": "pour", "mode": "fixed", "count": $COUNT, "height": 40.0, "fill_fraction": 0.13 },
-              { "type": "relax", "ke_per_particle": 1.0e-8, "max_time": 60.0 },
+              { "type": "relax", "ke_per_particle": 1.0e-8, "max_time": 60.0, "check_every_steps": 1000 },
               { "type": "measure", "name": "final", "plots": "none" } ],
   "checkpoint": { "every_steps": 0 }, "output": { "log_every_steps": 100000 } }
 JSON

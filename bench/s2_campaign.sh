@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The whole S2 campaign side by side: COUNT spheres sedimented with Stokes drag b = 0.2
 # in R = 10 d (flat base) from a cloud at fill fraction 0.13 above z = 10 d, relaxed with
-# the drag to 1e-8 (at most 100 tau), measured. granpack on 2 ranks and with 2 threads
+# the drag to 1e-8 (at most 100 tau; the energy compared every 1000 steps on both sides,
+# as fix halt 1000), measured. granpack on 2 ranks and with 2 threads
 # against LAMMPS built with the same flags on 2 ranks (bench/lammps/in.s2: the same
 # cloud, read from the data file granpack's sediment phase gives after its first step;
 # fix viscous, wall/gran, halt, balance), alternated, REPS rounds, a seed per round.
@@ -30,7 +31,7 @@ SEDIMENT="{ \"type\": \"sediment\", \"count\": $COUNT, \"fill_fraction\": 0.13, 
 
 for rep in $(seq 1 "$REPS"); do
   campaign "$rep" "$SEDIMENT },
-    { \"type\": \"relax\", \"ke_per_particle\": 1.0e-8, \"max_time\": 100.0, \"drag\": 0.2 },
+    { \"type\": \"relax\", \"ke_per_particle\": 1.0e-8, \"max_time\": 100.0, \"drag\": 0.2, \"check_every_steps\": 1000 },
     { \"type\": \"measure\", \"name\": \"final\", \"plots\": \"none\" }" > "$WORK/s2-$rep.json"
   run_granpack_modes "$WORK/s2-$rep.json" "$rep"
   # The same cloud for LAMMPS: the sediment phase of this seed, one step long.

@@ -10,19 +10,25 @@ namespace {
 
 class RelaxPhase : public PhaseWithProgress<StartStep> {
  public:
-  RelaxPhase(double threshold, double max_time, double drag)
-      : threshold_(threshold), max_time_(max_time), drag_(drag) {}
+  RelaxPhase(double threshold, double max_time, double drag, int64_t check_every)
+      : threshold_(threshold), max_time_(max_time), drag_(drag), check_every_(check_every) {}
   std::string type() const override { return "relax"; }
   double drag() const override { return drag_; }
-  bool reads_kinetic_energy_each_step() const override { return true; }
+  // Checked every step, the kinetic energy is summed in the step's second half-kick;
+  // checked every N steps (LAMMPS' fix halt N), it is taken on demand at those steps only
+  // (the exact sum costs a settled pack's step some 5 %).
+  bool reads_kinetic_energy_each_step() const override { return check_every_ == 1; }
   void begin(PhaseContext& ctx) override { state_.start_step = ctx.sim.step_count(); }
   double elapsed(const PhaseContext& ctx) const {
     return static_cast<double>(ctx.sim.step_count() - state_.start_step) * ctx.sim.config().dt;
   }
   bool done(PhaseContext& ctx) override {
-    last_ke_ = ctx.sim.kinetic_energy_per_particle();
-    if (last_ke_ < threshold_) return true;
-    if (elapsed(ctx) >= max_time_ - 1e-12) {
+    const bool at_limit = elapsed(ctx) >= max_time_ - 1e-12;
+    if ((ctx.sim.step_count() - state_.start_step) % check_every_ == 0 || at_limit) {
+      last_ke_ = ctx.sim.kinetic_energy_per_particle();
+      if (last_ke_ < threshold_) return true;
+    }
+    if (at_limit) {
       timed_out_ = true;
       return true;
     }
@@ -67,6 +73,7 @@ class RelaxPhase : public PhaseWithProgress<StartStep> {
 
  private:
   double threshold_, max_time_, drag_;
+  int64_t check_every_;  // steps from the phase's start
   double last_ke_ = INFINITY;
   bool timed_out_ = false;
   // Decay-rate samples for the time-left guess (not part of the run's state).
@@ -102,8 +109,9 @@ std::shared_ptr<Phase> make_relax_phase(ObjectReader& in, const CampaignConfig& 
   // presence of a viscous damping term" until it is quiescent (SPEC.md section 4).
   const double inherited = c.phases.empty() ? 0.0 : c.phases.back()->drag();
   const double drag = read_drag(in, "drag", inherited, c);
+  const int64_t check_every = in.integer("check_every_steps", 1, 1);
   in.finish({"type"});
-  return std::make_shared<RelaxPhase>(ke, max_time, drag);
+  return std::make_shared<RelaxPhase>(ke, max_time, drag, check_every);
 }
 
 std::shared_ptr<Phase> make_run_phase(ObjectReader& in, const CampaignConfig& c) {

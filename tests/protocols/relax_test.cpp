@@ -33,6 +33,36 @@ TEST(Relax, StopsAtTheFirstStepBelowTheThreshold) {
   EXPECT_FALSE(d.last_result.relax_timed_out);
 }
 
+TEST(Relax, CheckedEveryNStepsStopsAtTheFirstCheckBelowTheThreshold) {
+  // The same pour relaxed twice: checked every step, and every 1000 steps (the physics
+  // the same, so the first check below the threshold is the first multiple of 1000 at or
+  // after the every-step stop where the energy is below it).
+  test::Driver every(test::campaign_from(kSmallPour));
+  every.run_phase(0);
+  const int64_t start = every.sim.step_count();
+  std::vector<double> ke;
+  const int64_t steps = every.run_phase(1, 100000000, [&] { ke.push_back(every.sim.kinetic_energy_per_particle()); });
+  ASSERT_TRUE(every.last_result.extra["reached_threshold"].get<bool>());
+
+  std::string c = kSmallPour;
+  c.replace(c.find("\"max_time\":100.0"), 16, "\"max_time\":100.0,\"check_every_steps\":1000");
+  test::Driver sparse(test::campaign_from(c));
+  sparse.run_phase(0);
+  ASSERT_EQ(sparse.sim.step_count(), start);
+  const int64_t sparse_steps = sparse.run_phase(1, 100000000, [&] {
+    const int64_t k = sparse.sim.step_count() - start;  // steps into the relax
+    if (k > steps) ke.push_back(sparse.sim.kinetic_energy_per_particle());
+  });
+  EXPECT_TRUE(sparse.last_result.extra["reached_threshold"].get<bool>());
+  EXPECT_EQ(sparse_steps % 1000, 0);
+  EXPECT_GE(sparse_steps, steps);
+  ASSERT_GE(ke.size(), static_cast<size_t>(sparse_steps));
+  EXPECT_LT(ke[sparse_steps - 1], 1e-6);
+  for (int64_t check = 1000; check < sparse_steps; check += 1000)  // the checks before were above
+    EXPECT_GE(ke[check - 1], 1e-6) << "step " << check;
+  EXPECT_DOUBLE_EQ(sparse.last_result.extra["ke_per_particle"].get<double>(), ke[sparse_steps - 1]);
+}
+
 TEST(TimeLeft, PourFollowsItsScheduleAndRelaxGuessesFromTheDecay) {
   test::Driver d(test::campaign_from(kSmallPour));
   Phase& pour = *d.campaign.phases[0];

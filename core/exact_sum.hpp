@@ -11,6 +11,10 @@ namespace granpack {
 
 class ExactSum {
  public:
+  static constexpr double kScale = 18446744073709551616.0;      // 2^64
+  static constexpr double kLimit = 4.6e18;                      // below 2^62
+  static constexpr double kInt64Range = 9223372036854775808.0;  // 2^63
+
   void add(double x) {
     // Clamped as fmax(fmin(x, limit), -limit) would (a NaN gives +limit), by comparisons:
     // fmin and fmax are calls into the C library, which cost the second half-kick's loop
@@ -26,6 +30,9 @@ class ExactSum {
     else
       acc_ += static_cast<__int128>(scaled);
   }
+  // A term that add() would have clamped, scaled and rounded to `scaled` (below 2^63 in
+  // magnitude), those steps taken elsewhere (in vector lanes).
+  void add_scaled(int64_t scaled) { acc_ += scaled; }
   ExactSum& operator+=(const ExactSum& o) {
     acc_ += o.acc_;
     return *this;
@@ -33,9 +40,6 @@ class ExactSum {
   double value() const { return static_cast<double>(acc_) / kScale; }
 
  private:
-  static constexpr double kScale = 18446744073709551616.0;      // 2^64
-  static constexpr double kLimit = 4.6e18;                      // below 2^62
-  static constexpr double kInt64Range = 9223372036854775808.0;  // 2^63
   __int128 acc_ = 0;
 };
 

@@ -3,7 +3,8 @@
 // test, the power terms and the rebuild prediction in lanes, each lane doing
 // second_half_one's operations in its order (no FMA contraction: the same bits); the
 // sums of the totals stay one particle after another, in storage order, as the scalar
-// kernel adds them, and the container test and the exact kinetic sum stay scalar. Where
+// kernel adds them, and the container test stays scalar (the exact kinetic sum's terms
+// are rounded in lanes and added as integers, in any order). Where
 // a particle's kick is a few dozen scalar operations on three-component records, the
 // vector form takes the records apart and back with permutes. Built where the pair kernel
 // is (GRANPACK_SIMD_PAIRS); integrate_second_half is the reference and the fallback
@@ -33,6 +34,39 @@ inline Xyz kick(const Xyz& v, V s, const Xyz& f) {  // v + s f, as Vec3's v += s
   return {add(v.x, mul(s, f.x)), add(v.y, mul(s, f.y)), add(v.z, mul(s, f.z))};
 }
 inline V dot(const Xyz& a, const Xyz& b) { return simd::dot(a.x, a.y, a.z, b.x, b.y, b.z); }
+
+// nearbyint in the default rounding mode, per lane (through the masked form: GCC 12
+// warns on the plain one's undefined start).
+inline V round_to_nearest(V x) {
+  return _mm512_mask_roundscale_pd(x, 0xFF, x, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+}
+
+// Eight particles' kinetic energies (kinetic_energy_of, operation for operation) added to
+// `sum` as ExactSum::add adds each: the same clamp, rounding and integer, in lanes (the
+// scalar form cost the relax's half-kick some 2.6 ns a particle); a lane that does not
+// fit 64 bits once scaled goes through add() itself. The order of the terms does not
+// matter to an exact sum.
+inline void add_kinetic_energies(ExactSum& sum, V m, V rad, const Xyz& v, const Xyz& w) {
+  const V half = splat(0.5);
+  const V inertia = mul(mul(mul(splat(0.4), m), rad), rad);
+  const V ke = add(mul(mul(half, m), dot(v, v)), mul(mul(half, inertia), dot(w, w)));
+  const V limit = splat(ExactSum::kLimit), low = splat(-ExactSum::kLimit);
+  // x < limit ? x : limit, then below > -limit ? below : -limit (a NaN gives +limit).
+  const V below = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(ke, limit, _CMP_LT_OQ), limit, ke);
+  const V clamped = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(below, low, _CMP_GT_OQ), low, below);
+  const V scaled = round_to_nearest(mul(clamped, splat(ExactSum::kScale)));
+  const __mmask8 fits = _mm512_cmp_pd_mask(simd::fabs(scaled), splat(ExactSum::kInt64Range), _CMP_LT_OQ);
+  alignas(64) int64_t whole[8];
+  _mm512_store_si512(whole, _mm512_cvtpd_epi64(scaled));
+  alignas(64) double terms[8];
+  if (fits != 0xFF) _mm512_store_pd(terms, ke);
+  for (unsigned l = 0; l < 8; ++l) {
+    if ((fits >> l) & 1u)
+      sum.add_scaled(whole[l]);
+    else
+      sum.add(terms[l]);
+  }
+}
 
 }  // namespace simd
 
@@ -92,8 +126,8 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
         t.power += power[l];
         t.gravity_power += gravity[l];
         t.drag_power += drag[l];
-        if (with_kinetic) t.kinetic.add(kinetic_energy_of(p, k + l));
       }
+      if (with_kinetic) add_kinetic_energies(t.kinetic, m, rad, v, w);
       t.mobile += 8;
       if (h.predict && !t.will_move_past_skin) {
         if (!h.x_build) {

@@ -88,6 +88,16 @@ TEST(SimdIntegrate, SecondHalfMatchesTheScalarKernelBitForBit) {
   EXPECT_FALSE(quiet.will_move_past_skin);
   EXPECT_EQ(quiet.mobile, static_cast<int64_t>(n));
   EXPECT_GT(quiet.kinetic.value(), 0.0);
+  // The exact kinetic sum's two paths: terms below 0.5 fit 64 bits once scaled by 2^64,
+  // the others go through the 128-bit conversion; the pack has both after the kick.
+  {
+    ParticleStore kicked = s.p;
+    integrate_second_half<false>(kicked, 1e-4, &cylinder, 1.0, 0.2, n, nullptr, 0.0, false);
+    size_t large = 0;
+    for (size_t k = 0; k < n; ++k) large += kinetic_energy_of(kicked, k) >= 0.5;
+    EXPECT_GT(large, 8u);
+    EXPECT_LT(large, n / 2);
+  }
   // Some particles predicted past the limit (0.01 d per coordinate off, a limit of 0.005 d).
   EXPECT_TRUE(expect_same_kick(s, &cylinder, n, &s.x_build, 0.005 * 0.005).will_move_past_skin);
   // Build positions that do not fit the store: a rebuild.

@@ -83,9 +83,10 @@ class LaneIndices {
 
 // A Vec3 field of eight particles (or pairs), its x, y and z a vector each: eight loads
 // and a transpose in registers. On Zen 5 a gather of eight doubles costs about 15 cycles
-// where eight loads cost 4: a Vec3 field's three gathers some 45 cycles, this about 10
-// (the settled pack's pair stage 1.64 -> 1.48 s per 5,000 steps, docs/BENCHMARKS.md). The
-// loads are masked to three doubles, so the last element's read stays inside its array.
+// where eight scalar loads cost 4: a Vec3 field's three gathers 15 ns, this 6.5 ns
+// (granpack-load-benchmark; the settled pack's pair stage 1.63 -> 1.37 s per 5,000 steps,
+// docs/BENCHMARKS.md). The loads are masked to three doubles, so the last element's read
+// stays inside its array.
 struct Xyz {
   V x, y, z;
 };
@@ -103,12 +104,11 @@ struct Xyz {
   return {_mm512_permutex2var_pd(t0, low, t2), _mm512_permutex2var_pd(t1, low, t3),
           _mm512_permutex2var_pd(t0, high, t2)};
 }
-// One double (float) of eight particles, by eight scalar loads (cheaper than a gather).
+// One double (or float) of eight particles, by eight scalar loads (cheaper than a gather).
 [[gnu::always_inline]] inline V load_doubles(const double* base, const LaneIndices& at) {
   return _mm512_setr_pd(base[at[0]], base[at[1]], base[at[2]], base[at[3]], base[at[4]], base[at[5]], base[at[6]],
                         base[at[7]]);
 }
-
 [[gnu::always_inline]] inline __m256 load_floats(const float* base, const LaneIndices& at) {
   return _mm256_setr_ps(base[at[0]], base[at[1]], base[at[2]], base[at[3]], base[at[4]], base[at[5]], base[at[6]],
                         base[at[7]]);

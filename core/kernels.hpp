@@ -63,6 +63,16 @@ inline double max_of(double a, double b) { return a > b ? a : b; }
 // with or without ghost partners.
 using Rows = std::span<const uint32_t>;
 
+// One pair evaluation of a step: over every particle's pairs (no rows), or over some rows
+// (under MPI, those without ghost partners in slices, then those with). The step's first
+// evaluation chooses the pairs the vector kernel tests (the close pairs where they hold,
+// else the whole list); the later ones (`later_in_step`) keep that choice, so that every
+// row of the step is evaluated over one set and the gather reads that set.
+struct PairPass {
+  std::optional<Rows> rows;
+  bool later_in_step = false;
+};
+
 // Evaluates the pairs of the particles in `rows` (by default all; under MPI the pairs
 // with ghosts wait for the ghosts), particle by particle over its pairs as i, summing
 // those into row_sums in the list's order. Returns the largest overlap over

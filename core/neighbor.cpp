@@ -71,12 +71,13 @@ void PairList::set_history(size_t k, const ContactHistory& h) {
 
 namespace {
 
-// Whether some particle lies further than sqrt(limit2) from x_ref (as many positions);
-// where `nan_moves`, a position that is not a number counts as moved. On the step's
-// thread team, as the kernels' loops.
-bool some_moved_beyond(const ParticleStore& p, const std::vector<Vec3>& x_ref, double limit2, bool nan_moves) {
+// Whether one of the first n particles lies further than sqrt(limit2) from x_ref (as many
+// positions); where `nan_moves`, a position that is not a number counts as moved. On the
+// step's thread team, as the kernels' loops.
+bool some_moved_beyond(const ParticleStore& p, size_t n, const std::vector<Vec3>& x_ref, double limit2,
+                       bool nan_moves) {
   return reduce_parts(
-      tbb::blocked_range<size_t>(0, p.size(), 4096), false,
+      tbb::blocked_range<size_t>(0, n, 4096), false,
       [&](const tbb::blocked_range<size_t>& r, bool moved) {
         for (size_t k = r.begin(); k < r.end() && !moved; ++k) {
           const double d2 = norm2(p.position[k] - x_ref[k]);
@@ -120,7 +121,8 @@ bool measure_moves(const ParticleStore& p, const std::vector<Vec3>& x_ref, std::
 bool NeighborFinder::needs_rebuild(const ParticleStore& p, std::vector<float>* moved) const {
   if (x_at_build_.size() != p.size()) return true;
   const double limit2 = 0.25 * skin_ * skin_;
-  return moved ? measure_moves(p, x_at_build_, *moved, limit2) : some_moved_beyond(p, x_at_build_, limit2, false);
+  return moved ? measure_moves(p, x_at_build_, *moved, limit2)
+               : some_moved_beyond(p, p.size(), x_at_build_, limit2, false);
 }
 
 namespace {
@@ -518,9 +520,10 @@ namespace {
 
 // The close pairs of the list at the present positions: within `gap` of touching (a
 // distance that is not a number counts as close, as the kernel's test counts it as
-// touching); those left out are apart, and lose what they held as a contact. On the
-// step's thread team: it runs inside the pair stage.
-void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap) {
+// touching), and every pair with a ghost (particles from n_owned on); those left out are
+// apart, and lose what they held as a contact. On the step's thread team: it runs inside
+// the pair stage.
+void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap, size_t n_owned) {
   const size_t n = p.size(), m = pl.size();
   pl.settle_results();  // from the copies about to be replaced
   ClosePairs& c = pl.close;
@@ -533,7 +536,7 @@ void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap) {
       for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
         const uint32_t b = pl.j[k];
         const double reach = 0.5 * (p.diameter[a] + p.diameter[b]) + gap;
-        is_close[k] = !(norm2(p.position[a] - p.position[b]) >= reach * reach);
+        is_close[k] = a >= n_owned || b >= n_owned || !(norm2(p.position[a] - p.position[b]) >= reach * reach);
         count += is_close[k];
         if (!is_close[k] && pl.touching[k]) {
           pl.touching[k] = 0;
@@ -583,11 +586,13 @@ void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap) {
 
 }  // namespace
 
-bool use_close_pairs(const ParticleStore& p, PairList& pairs, double gap) {
+bool use_close_pairs(const ParticleStore& p, PairList& pairs, double gap, size_t n_owned) {
   ClosePairs& c = pairs.close;
   if (c.off || !(gap > 0.0) || pairs.i_offsets.size() != p.size() + 1) return c.valid = false;
+  n_owned = std::min(n_owned, p.size());
   const double limit = 0.49 * gap;
-  if (c.valid && c.gap == gap && c.x_ref.size() == p.size() && !some_moved_beyond(p, c.x_ref, limit * limit, true)) {
+  if (c.valid && c.gap == gap && c.x_ref.size() == p.size() &&
+      !some_moved_beyond(p, n_owned, c.x_ref, limit * limit, true)) {
     ++c.evaluations;
     return true;
   }
@@ -595,7 +600,7 @@ bool use_close_pairs(const ParticleStore& p, PairList& pairs, double gap) {
     c.off = c.gave_up = true;
     return c.valid = false;
   }
-  sort_out_close_pairs(p, pairs, gap);
+  sort_out_close_pairs(p, pairs, gap, n_owned);
   ++c.evaluations;
   return true;
 }

@@ -170,11 +170,13 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs);
 // the list and some lists after it (ClosePairs::renew), once a set went stale within
 // kCloseMinEvaluations evaluations (a pour's falling spheres). A pair
 // left out that still touched at the last evaluation is apart now: its result, history
-// and flag are cleared, as the kernel's test would.
+// and flag are cleared, as the kernel's test would. Under MPI the particles from n_owned
+// on are ghosts, whose positions may be a step old while the interior rows are evaluated:
+// their pairs are always close, so only the owned particles' moves count.
 constexpr long kCloseMinEvaluations = 16;
 // The close gap the kernels use, as a share of the skin.
 constexpr double kCloseShareOfSkin = 0.1;
-bool use_close_pairs(const ParticleStore& p, PairList& pairs, double gap);
+bool use_close_pairs(const ParticleStore& p, PairList& pairs, double gap, size_t n_owned = SIZE_MAX);
 
 // Brute-force O(N^2) list of pairs closer than cutoff + skin; the oracle for tests.
 std::vector<std::pair<int64_t, int64_t>> brute_force_pairs(const ParticleStore& p, double skin);

@@ -630,15 +630,17 @@ inline double lowest_lane(V v) {
 
 }  // namespace simd
 
-// evaluate_pairs<Law, true, false> over every particle's pairs, or over those of `rows`
-// (ascending storage indices, as the MPI split makes them): rows whose pairs follow one
-// another in the list make one range of pairs for the vector loop. Over every particle
-// with a close gap (> 0), only the close pairs where use_close_pairs allows.
+// evaluate_pairs<Law, true, false> over every particle's pairs, or over those of the
+// pass's rows (ascending storage indices, as the MPI split makes them): rows whose pairs
+// follow one another in the list make one range of pairs for the vector loop. With a close
+// gap (> 0), only the close pairs where use_close_pairs allows (the particles from n_owned
+// on being ghosts), as the step's first pass chose.
 template <class Factor>
 double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<Factor, true>& law, double dt,
-                           bool update_shear, std::optional<Rows> rows = std::nullopt, double close_gap = 0.0) {
-  const bool close = !rows && use_close_pairs(p, pl, close_gap);
-  if (rows) pl.close.valid = false;  // the gather then reads the whole list
+                           bool update_shear, const PairPass& pass = {}, double close_gap = 0.0,
+                           size_t n_owned = SIZE_MAX) {
+  const std::optional<Rows>& rows = pass.rows;
+  const bool close = pass.later_in_step ? pl.close.valid : use_close_pairs(p, pl, close_gap, n_owned);
   // The rolling stage reads the step's normal forces from the list. An evaluation that
   // writes the results there starts from whole ones (over some rows it writes theirs only).
   const bool in_copies = close && !pl.keeps(kRolling);

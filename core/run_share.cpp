@@ -97,9 +97,8 @@ class WholeRun final : public RunShare {
   void particles_replaced(RankData, bool) const override {}
 
   void add_contact_stages(StepGraph& g, const SceneKernels& k, bool has_walls, ContactOverlaps& o, RankData) override {
-    g.add({"pair_forces", {"pair_list"}, {}, {"pair_contacts"}, [&o, pairs = k.pairs] {
-             o.pairs = pairs(std::nullopt);
-           }});
+    g.add(
+        {"pair_forces", {"pair_list"}, {}, {"pair_contacts"}, [&o, pairs = k.pairs] { o.pairs = pairs(PairPass{}); }});
     // Walls after the pairs (optional need) rather than beside them: two loops sharing the
     // cores lose the cache affinity of the static partition (16.1 against 13.3 M
     // particle-steps/s at 2 threads on the shared packing, docs/BENCHMARKS.md).
@@ -316,7 +315,8 @@ void SlabShare::add_contact_stages(StepGraph& g, const SceneKernels& k, bool has
            for (size_t s = 0; s < kSlices; ++s) {
              const size_t lo = n * s / kSlices, hi = n * (s + 1) / kSlices;
              d.pairs.moves_valid = true;  // measured or zeroed at this step's neighbour stage
-             o.interior_pairs = std::max(o.interior_pairs, pairs(Rows(interior_rows_).subspan(lo, hi - lo)));
+             const PairPass pass{Rows(interior_rows_).subspan(lo, hi - lo), s > 0};
+             o.interior_pairs = std::max(o.interior_pairs, pairs(pass));
              if (ghost_update_pending_) domain_.progress_ghost_update();
            }
          }});
@@ -333,7 +333,7 @@ void SlabShare::add_contact_stages(StepGraph& g, const SceneKernels& k, bool has
          }});
   g.add({"pair_forces(boundary)", {"ghosts"}, {}, {"pair_contacts"}, [this, &o, d, pairs = k.pairs] {
            d.pairs.moves_valid = false;  // the ghosts' moves are not known
-           o.pairs = pairs(Rows(boundary_rows_));
+           o.pairs = pairs(PairPass{Rows(boundary_rows_), true});
          }});
 }
 

@@ -8,21 +8,22 @@ namespace granpack {
 namespace {
 
 // A pair evaluation over every particle's pairs (no rows given) or over some rows.
-using PairFn = std::function<double(std::optional<Rows> rows)>;
+using PairFn = std::function<double(const PairPass&)>;
 
 template <class Law, bool kFriction>
-PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, bool update, bool frozen, double close_gap) {
+PairFn pair_stage(ParticleStore& p, PairList& pl, Law law, double dt, bool update, bool frozen, double close_gap,
+                  const size_t& n_owned) {
   if (frozen)
-    return [&p, &pl, law, dt, update](std::optional<Rows> rows) {
-      return evaluate_pairs<Law, kFriction, true>(p, pl, law, dt, update, rows);
+    return [&p, &pl, law, dt, update](const PairPass& pass) {
+      return evaluate_pairs<Law, kFriction, true>(p, pl, law, dt, update, pass.rows);
     };
-  return [&p, &pl, law, dt, update, close_gap](std::optional<Rows> rows) {
+  return [&p, &pl, law, dt, update, close_gap, &n_owned](const PairPass& pass) {
     // A frictional scene's pairs take the vector kernel where the build has one; it
     // reproduces the scalar kernel's results to the bit, and tests only the close pairs where they hold.
     if constexpr (kSimdPairs && kFriction) {
-      if (pl.shear().size() == pl.size()) return evaluate_pairs_simd(p, pl, law, dt, update, rows, close_gap);
+      if (pl.shear().size() == pl.size()) return evaluate_pairs_simd(p, pl, law, dt, update, pass, close_gap, n_owned);
     }
-    return evaluate_pairs<Law, kFriction, false>(p, pl, law, dt, update, rows);
+    return evaluate_pairs<Law, kFriction, false>(p, pl, law, dt, update, pass.rows);
   };
 }
 
@@ -50,13 +51,15 @@ void make_contact_stages(const ContactParams& c, bool friction, ParticleStore& p
                          const size_t& n_owned, PairFn& pairs, std::function<double()>& walls) {
   if (friction) {
     using Law = SpringDashpot<Factor, true>;
-    pairs = pair_stage<Law, true>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu), dt, update, frozen, close_gap);
+    pairs = pair_stage<Law, true>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu), dt, update, frozen, close_gap,
+                                  n_owned);
     if (box)
       walls = wall_stage<Law, true>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, c.mu_wall), *box, dt, update, frozen,
                                     n_owned);
   } else {
     using Law = SpringDashpot<Factor, false>;
-    pairs = pair_stage<Law, false>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), dt, update, frozen, close_gap);
+    pairs = pair_stage<Law, false>(p, pl, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), dt, update, frozen, close_gap,
+                                   n_owned);
     if (box)
       walls =
           wall_stage<Law, false>(p, w, Law(c.kn, c.kt, c.gamma_n, c.gamma_t, 0.0), *box, dt, update, frozen, n_owned);

@@ -25,8 +25,8 @@ struct KernelData {
 };
 
 struct SceneKernels {
-  // Pairs of all rows or of the given rows; returns the deepest overlap over d.
-  std::function<double(std::optional<Rows>)> pairs;
+  // Pairs of all rows or of the pass's rows; returns the deepest overlap over d.
+  std::function<double(const PairPass&)> pairs;
   std::function<double()> walls;  // empty without a container
   std::function<void()> gather;   // contact forces and torques per particle
   std::function<void()> rolling;  // empty without rolling resistance

@@ -25,7 +25,7 @@ struct Shaken {
   PairList pl;
   std::vector<Vec3> x_build;  // the positions of the list's build
 };
-Shaken shaken_pack(double shake, double spread = 0.0) {
+Shaken shaken_pack(double shake, double spread = 0.0, size_t ghosts = 0) {
   auto data = read_lammps_data(std::string(GRANPACK_TEST_DATA) + "/settled-s2-n8000-r10.data");
   Shaken s{std::move(data.particles), {}, {}};
   for (Vec3& x : s.p.position) x = (1.0 + spread) * x;
@@ -37,7 +37,7 @@ Shaken shaken_pack(double shake, double spread = 0.0) {
   }
   NeighborFinder nf(0.3);
   s.pl.channels = history_bit(kSliding);
-  nf.rebuild(s.p, s.pl);
+  nf.rebuild(s.p, s.pl, s.p.size() - ghosts);
   s.x_build = nf.positions_at_build();
   return s;
 }
@@ -59,25 +59,43 @@ void count_skippable(const PairList& pl, size_t& skippable, size_t& due) {
   }
 }
 
-// rows_split: evaluate in two calls over row subsets (as the MPI split does), alternating
-// runs of rows so that the vector kernel's ranges break. close_gap: the vector kernel's
-// (0: the whole list); the gather of each side is compared too.
+// One comparison of the vector kernel with the scalar one over 60 evaluations of a shaken
+// pack. rows_split: evaluate in two calls over row subsets (as the MPI split does),
+// alternating runs of rows so that the vector kernel's ranges break; the vector kernel's
+// second call keeps the pair set its first chose (PairPass::later_in_step). close_gap: the
+// vector kernel's (0: the whole list); the gather of each side is compared too.
 // spread: shaken_pack's; a pack so spread that few listed pairs touch is evaluated as a
 // sparse one (row sums over the touching pairs, a gather that skips those apart), which
 // the comparison then checks it was at every step after the first. with_moves: the
 // vector kernel is given the particles' moves since the build (PairList::moved, as the
 // neighbour stage measures them) and skips the test of pairs they cannot have closed.
+// ghosts: the last particles of the store are taken for another rank's ghosts (the list
+// without pairs between two of them, the gather over the owned ones), as under MPI.
+struct Case {
+  double shake = 0.02, gamma_t = 10.0, mu = 0.5;
+  bool rows_split = false;
+  double close_gap = 0.0;
+  double spread = 0.0;
+  bool with_moves = false;
+  size_t ghosts = 0;
+};
+
+// How far the ghosts move per evaluation, in dt x velocity: twenty times as far as the owned
+// particles (20), so that pairs with a ghost close within the life of a close set (left
+// out of the set, they would be missed: the comparison fails).
+constexpr double kGhostStride = 400.0;
+
 template <class Factor>
-void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_split = false, double close_gap = 0.0,
-                           CloseUse* close_use = nullptr, double spread = 0.0, bool with_moves = false) {
+void expect_same_as_scalar(const Case& cs, CloseUse* close_use = nullptr) {
   if constexpr (!kSimdPairs) {
     GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
   } else {
     CloseUse use;
     using Law = SpringDashpot<Factor, true>;
-    const Law law(2.0e5, 2.0e5 * 2.0 / 7.0, 50.0, gamma_t, mu);
-    Shaken a = shaken_pack(shake, spread);
+    const Law law(2.0e5, 2.0e5 * 2.0 / 7.0, 50.0, cs.gamma_t, cs.mu);
+    Shaken a = shaken_pack(cs.shake, cs.spread, cs.ghosts);
     Shaken b = a;
+    const size_t n_owned = a.p.size() - cs.ghosts;
     const double dt = 1e-4;
     size_t touching = 0, opened = 0, closed = 0, sliding = 0;
     int sparse_steps = 0;
@@ -86,37 +104,36 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
     std::vector<uint8_t> was = a.pl.touching;
     for (int step = 0; step < 60; ++step) {
       const bool update = step % 7 != 3;  // the first force evaluation of a run does not update
+      if (cs.with_moves) {
+        measure_moves(b.p, b.x_build, b.pl.moved, INFINITY);
+        moved_most = std::max(moved_most, static_cast<double>(*std::max_element(b.pl.moved.begin(), b.pl.moved.end())));
+        count_skippable(b.pl, skippable, due);
+      }
       double oa, ob;
-      if (rows_split) {
+      if (cs.rows_split) {
         std::vector<uint32_t> first, second;
         for (uint32_t q = 0; q < a.p.size(); ++q) ((q / 37) % 3 == 1 ? second : first).push_back(q);
-        oa = std::max(evaluate_pairs<Law, true, false>(a.p, a.pl, law, dt, update, Rows(first)),
-                      evaluate_pairs<Law, true, false>(a.p, a.pl, law, dt, update, Rows(second)));
-        if (with_moves) {
-          measure_moves(b.p, b.x_build, b.pl.moved, INFINITY);
-          moved_most =
-              std::max(moved_most, static_cast<double>(*std::max_element(b.pl.moved.begin(), b.pl.moved.end())));
-        }
-        if (with_moves) count_skippable(b.pl, skippable, due);
-        b.pl.moves_valid = with_moves;  // every particle's position is the present one
-        const double first_part = evaluate_pairs_simd(b.p, b.pl, law, dt, update, Rows(first));
-        b.pl.moves_valid = with_moves;
-        ob = std::max(first_part, evaluate_pairs_simd(b.p, b.pl, law, dt, update, Rows(second)));
+        oa = evaluate_pairs<Law, true, false>(a.p, a.pl, law, dt, update, Rows(first));
+        b.pl.moves_valid = cs.with_moves;  // every particle's position is the present one
+        ob = evaluate_pairs_simd(b.p, b.pl, law, dt, update, PairPass{Rows(first)}, cs.close_gap, n_owned);
+        // The ghosts' update arrives between the passes, as the ghost exchange's between
+        // the interior and the boundary rows: the first pass chose the set with the
+        // ghosts where they were a step before.
+        for (Shaken* s : {&a, &b})
+          for (size_t q = n_owned; q < s->p.size(); ++q) s->p.position[q] += kGhostStride * dt * s->p.velocity[q];
+        oa = std::max(oa, evaluate_pairs<Law, true, false>(a.p, a.pl, law, dt, update, Rows(second)));
+        b.pl.moves_valid = cs.with_moves;
+        ob = std::max(
+            ob, evaluate_pairs_simd(b.p, b.pl, law, dt, update, PairPass{Rows(second), true}, cs.close_gap, n_owned));
       } else {
         oa = evaluate_pairs<Law, true, false>(a.p, a.pl, law, dt, update);
-        if (with_moves) {
-          measure_moves(b.p, b.x_build, b.pl.moved, INFINITY);
-          b.pl.moves_valid = true;
-          moved_most =
-              std::max(moved_most, static_cast<double>(*std::max_element(b.pl.moved.begin(), b.pl.moved.end())));
-          count_skippable(b.pl, skippable, due);
-        }
-        ob = evaluate_pairs_simd(b.p, b.pl, law, dt, update, std::nullopt, close_gap);
+        b.pl.moves_valid = cs.with_moves;
+        ob = evaluate_pairs_simd(b.p, b.pl, law, dt, update, PairPass{}, cs.close_gap, n_owned);
         EXPECT_FALSE(b.pl.moves_valid);  // spent
-        use.evaluations += b.pl.close.valid;
-        use.builds = std::max(use.builds, b.pl.close.builds);
-        use.off = use.off || b.pl.close.off;
       }
+      use.evaluations += b.pl.close.valid;
+      use.builds = std::max(use.builds, b.pl.close.builds);
+      use.off = use.off || b.pl.close.off;
       ASSERT_EQ(std::memcmp(&oa, &ob, sizeof(double)), 0) << "step " << step;
       b.pl.settle_results();  // where close mode kept them in the copies
       sparse_steps += b.pl.touching_share < kSparseTouchingShare;
@@ -130,12 +147,12 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
         opened += was[k] && !a.pl.touching[k];
         closed += !was[k] && a.pl.touching[k];
         const Vec3 ft = a.pl.result[k].ft();
-        if (a.pl.touching[k] && norm(ft) >= mu * norm(a.pl.result[k].fn) * (1 - 1e-12)) ++sliding;
+        if (a.pl.touching[k] && norm(ft) >= cs.mu * norm(a.pl.result[k].fn) * (1 - 1e-12)) ++sliding;
       }
       WallContacts none;
-      gather_forces<true, false>(a.p, a.pl, none, a.p.size());
-      gather_forces<true, false>(b.p, b.pl, none, b.p.size());
-      for (size_t q = 0; q < a.p.size(); ++q) {
+      gather_forces<true, false>(a.p, a.pl, none, n_owned);
+      gather_forces<true, false>(b.p, b.pl, none, n_owned);
+      for (size_t q = 0; q < n_owned; ++q) {
         ASSERT_TRUE(same_bits(a.pl.row_sums[q].force, b.pl.row_sums[q].force)) << "particle " << q;
         ASSERT_TRUE(same_bits(a.pl.row_sums[q].torque, b.pl.row_sums[q].torque)) << "particle " << q;
         ASSERT_TRUE(same_bits(a.p.force[q], b.p.force[q])) << "particle " << q << " step " << step;
@@ -146,21 +163,24 @@ void expect_same_as_scalar(double shake, double gamma_t, double mu, bool rows_sp
       // pack, where few touch at first, those that closed open again once the spheres
       // turn back halfway).
       for (Shaken* s : {&a, &b})
-        for (size_t q = 0; q < s->p.size(); ++q) {
-          if (spread > 0.0 && step == 30) s->p.velocity[q] = -1.0 * s->p.velocity[q];
+        for (size_t q = 0; q < n_owned; ++q) {
+          if (cs.spread > 0.0 && step == 30) s->p.velocity[q] = -1.0 * s->p.velocity[q];
           s->p.position[q] += 20.0 * dt * s->p.velocity[q];
         }
+      if (!cs.rows_split)  // else they moved between the passes
+        for (Shaken* s : {&a, &b})
+          for (size_t q = n_owned; q < s->p.size(); ++q) s->p.position[q] += kGhostStride * dt * s->p.velocity[q];
     }
     // The comparison covered what it claims: contacts in every state, and the sparse
     // evaluation where the pack was spread.
-    EXPECT_GT(touching, spread > 0.0 ? 60u * 1000u : 60u * 8000u);
+    EXPECT_GT(touching, cs.spread > 0.0 ? 60u * 1000u : 60u * 8000u);
     EXPECT_GT(sliding, 1000u);
     EXPECT_GT(opened, 100u);
     EXPECT_GT(closed, 100u);
-    if (spread > 0.0 && close_gap == 0.0) {
+    if (cs.spread > 0.0 && cs.close_gap == 0.0) {
       EXPECT_EQ(sparse_steps, 60);
     }
-    if (with_moves) {
+    if (cs.with_moves) {
       EXPECT_GT(moved_most, 0.005);  // far enough for pairs to close and open
       // Both ways of the kernel's choice were taken, many times.
       EXPECT_GT(skippable, 60u * 1000u);
@@ -242,35 +262,35 @@ TEST(SimdWalls, HertzInAnOpenHopperMatchesTheScalarKernelBitForBit) {
   expect_walls_same_as_scalar<HertzFactor>(open_hopper(1.0), 25.0, 0.3);
 }
 
-TEST(SimdPairs, HookeMatchesTheScalarKernelBitForBit) { expect_same_as_scalar<HookeFactor>(0.02, 0.0, 0.5); }
+TEST(SimdPairs, HookeMatchesTheScalarKernelBitForBit) { expect_same_as_scalar<HookeFactor>({.gamma_t = 0.0}); }
 TEST(SimdPairs, HookeWithTangentialDampingMatchesTheScalarKernel) {
-  expect_same_as_scalar<HookeFactor>(0.05, 25.0, 0.3);
+  expect_same_as_scalar<HookeFactor>({.shake = 0.05, .gamma_t = 25.0, .mu = 0.3});
 }
-TEST(SimdPairs, HertzMatchesTheScalarKernelBitForBit) { expect_same_as_scalar<HertzFactor>(0.02, 10.0, 0.5); }
+TEST(SimdPairs, HertzMatchesTheScalarKernelBitForBit) { expect_same_as_scalar<HertzFactor>({}); }
 TEST(SimdPairs, RowSubsetsAsTheMpiSplitMakesThemMatchTheScalarKernel) {
-  expect_same_as_scalar<HookeFactor>(0.02, 10.0, 0.5, true);
+  expect_same_as_scalar<HookeFactor>({.rows_split = true});
 }
 
 // Where few listed pairs touch (a pour's falling spheres, a sedimenting cloud): the
 // sparse evaluation, on the whole list and on row subsets.
 TEST(SimdPairs, SparseContactsMatchTheScalarKernelBitForBit) {
-  expect_same_as_scalar<HookeFactor>(0.05, 10.0, 0.5, false, 0.0, nullptr, 0.002);
+  expect_same_as_scalar<HookeFactor>({.shake = 0.05, .spread = 0.002});
 }
 TEST(SimdPairs, SparseContactsOnRowSubsetsMatchTheScalarKernelBitForBit) {
-  expect_same_as_scalar<HertzFactor>(0.05, 10.0, 0.5, true, 0.0, nullptr, 0.002);
+  expect_same_as_scalar<HertzFactor>({.shake = 0.05, .rows_split = true, .spread = 0.002});
 }
 
 // With the moves since the build, in a sparse pack (where the kernel uses them): the test
 // skipped where a pair's gap at the build exceeds the moves of its particles (nearly
 // every pair at first, fewer as they move), on the whole list and on row subsets.
 TEST(SimdPairs, SkippingPairsTheMovesCannotHaveClosedKeepsTheBits) {
-  expect_same_as_scalar<HookeFactor>(0.05, 10.0, 0.5, false, 0.0, nullptr, 0.002, true);
+  expect_same_as_scalar<HookeFactor>({.shake = 0.05, .spread = 0.002, .with_moves = true});
 }
 TEST(SimdPairs, SkippingPairsOnRowSubsetsKeepsTheBits) {
-  expect_same_as_scalar<HookeFactor>(0.05, 10.0, 0.5, true, 0.0, nullptr, 0.002, true);
+  expect_same_as_scalar<HookeFactor>({.shake = 0.05, .rows_split = true, .spread = 0.002, .with_moves = true});
 }
 TEST(SimdPairs, SkippingPairsWithHertzKeepsTheBits) {
-  expect_same_as_scalar<HertzFactor>(0.05, 10.0, 0.5, false, 0.0, nullptr, 0.002, true);
+  expect_same_as_scalar<HertzFactor>({.shake = 0.05, .spread = 0.002, .with_moves = true});
 }
 
 // Close pairs only, sorted out again as the pack moves (at most 0.49 of the gap between
@@ -278,26 +298,31 @@ TEST(SimdPairs, SkippingPairsWithHertzKeepsTheBits) {
 // results, flags, histories and gathered forces those of the scalar kernel on the whole
 // list, through contacts that open and close, with the close pairs in use throughout.
 template <class Factor>
-void expect_close_pairs_match(double shake, double gamma_t, double mu, double gap) {
+void expect_close_pairs_match(const Case& c) {
   if constexpr (!kSimdPairs) GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
   CloseUse use;
-  expect_same_as_scalar<Factor>(shake, gamma_t, mu, false, gap, &use);
+  expect_same_as_scalar<Factor>(c, &use);
   EXPECT_EQ(use.evaluations, 60);
   EXPECT_GE(use.builds, 2);
   EXPECT_FALSE(use.off);
 }
 TEST(SimdPairs, CloseHookeMatchesTheScalarKernelBitForBit) {
-  expect_close_pairs_match<HookeFactor>(0.02, 10.0, 0.5, 0.008);
+  expect_close_pairs_match<HookeFactor>({.close_gap = 0.008});
 }
 TEST(SimdPairs, CloseHertzMatchesTheScalarKernelBitForBit) {
-  expect_close_pairs_match<HertzFactor>(0.05, 25.0, 0.3, 0.02);
+  expect_close_pairs_match<HertzFactor>({.shake = 0.05, .gamma_t = 25.0, .mu = 0.3, .close_gap = 0.02});
+}
+// As under MPI: the rows in two passes of a step, the second keeping the set the first
+// chose, and a sixth of the particles another rank's ghosts, whose pairs stay in the set.
+TEST(SimdPairs, CloseOnRowSubsetsWithGhostsMatchesTheScalarKernelBitForBit) {
+  expect_close_pairs_match<HookeFactor>({.rows_split = true, .close_gap = 0.008, .ghosts = 1300});
 }
 // A gap so small that the set goes stale within a few evaluations: the kernel gives the
 // close pairs up (for this list and the next ones), with the same bits.
 TEST(SimdPairs, CloseSetStaleTooSoonIsGivenUpWithTheSameBits) {
   if constexpr (!kSimdPairs) GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
   CloseUse use;
-  expect_same_as_scalar<HookeFactor>(0.02, 10.0, 0.5, false, 0.001, &use);
+  expect_same_as_scalar<HookeFactor>({.close_gap = 0.001}, &use);
   EXPECT_TRUE(use.off);
   EXPECT_GE(use.evaluations, 1);
   EXPECT_LT(use.evaluations, kCloseMinEvaluations);

@@ -29,7 +29,8 @@ size_t PairList::bytes() const {
 
 size_t ClosePairs::bytes() const {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
-  return b(i) + b(j) + b(k) + b(touching) + b(offsets) + b(j_offsets) + b(j_results) + b(j_slot) + b(fn) + b(x_ref);
+  return b(i) + b(j) + b(k) + b(touching) + b(offsets) + b(j_offsets) + b(j_results) + b(j_slot) + b(fn) + b(x_ref) +
+         b(move_limit2);
 }
 
 void ClosePairs::renew() {
@@ -71,18 +72,26 @@ void PairList::set_history(size_t k, const ContactHistory& h) {
 
 namespace {
 
-// Whether one of the first n particles lies further than sqrt(limit2) from x_ref (as many
-// positions); where `nan_moves`, a position that is not a number counts as moved. On the
-// step's thread team, as the kernels' loops.
-bool some_moved_beyond(const ParticleStore& p, size_t n, const std::vector<Vec3>& x_ref, double limit2,
-                       bool nan_moves) {
+// Whether some particle lies further than sqrt(limit2) from x_ref (as many positions). On
+// the step's thread team, as the kernels' loops.
+bool some_moved_beyond(const ParticleStore& p, const std::vector<Vec3>& x_ref, double limit2) {
+  return reduce_parts(
+      tbb::blocked_range<size_t>(0, p.size(), 4096), false,
+      [&](const tbb::blocked_range<size_t>& r, bool moved) {
+        for (size_t k = r.begin(); k < r.end() && !moved; ++k) moved = norm2(p.position[k] - x_ref[k]) > limit2;
+        return moved;
+      },
+      [](bool a, bool b) { return a || b; });
+}
+
+// Whether one of the first n particles lies further than sqrt(limit2[k]) from x_ref[k]; a
+// position that is not a number counts as moved.
+bool some_moved_past_limits(const ParticleStore& p, size_t n, const std::vector<Vec3>& x_ref,
+                            const std::vector<double>& limit2) {
   return reduce_parts(
       tbb::blocked_range<size_t>(0, n, 4096), false,
       [&](const tbb::blocked_range<size_t>& r, bool moved) {
-        for (size_t k = r.begin(); k < r.end() && !moved; ++k) {
-          const double d2 = norm2(p.position[k] - x_ref[k]);
-          moved = nan_moves ? !(d2 <= limit2) : d2 > limit2;
-        }
+        for (size_t k = r.begin(); k < r.end() && !moved; ++k) moved = !(norm2(p.position[k] - x_ref[k]) <= limit2[k]);
         return moved;
       },
       [](bool a, bool b) { return a || b; });
@@ -121,8 +130,7 @@ bool measure_moves(const ParticleStore& p, const std::vector<Vec3>& x_ref, std::
 bool NeighborFinder::needs_rebuild(const ParticleStore& p, std::vector<float>* moved) const {
   if (x_at_build_.size() != p.size()) return true;
   const double limit2 = 0.25 * skin_ * skin_;
-  return moved ? measure_moves(p, x_at_build_, *moved, limit2)
-               : some_moved_beyond(p, p.size(), x_at_build_, limit2, false);
+  return moved ? measure_moves(p, x_at_build_, *moved, limit2) : some_moved_beyond(p, x_at_build_, limit2);
 }
 
 namespace {
@@ -518,15 +526,28 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs) {
 
 namespace {
 
-// The close pairs of the list at the present positions: within `gap` of touching (a
-// distance that is not a number counts as close, as the kernel's test counts it as
-// touching), and every pair with a ghost (particles from n_owned on); those left out are
-// apart, and lose what they held as a contact. On the step's thread team: it runs inside
-// the pair stage.
-void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap, size_t n_owned) {
+// Each particle's close gap (ClosePairs): the common `gap`, wider for a particle whose
+// present speed would carry it 0.49 of that within kCloseLifeSteps steps of `dt`,
+// unbounded for a ghost (from n_owned on).
+std::vector<double> close_gaps(const ParticleStore& p, double gap, double dt, size_t n_owned) {
+  std::vector<double> g(p.size());
+  const double horizon = kCloseLifeSteps * dt / 0.49;
+  parallel_parts(tbb::blocked_range<size_t>(0, p.size(), 4096), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t a = r.begin(); a < r.end(); ++a)
+      g[a] = a >= n_owned ? INFINITY : std::max(gap, std::sqrt(norm2(p.velocity[a])) * horizon);
+  });
+  return g;
+}
+
+// The close pairs of the list at the present positions (a distance that is not a number
+// counts as close, as the kernel's test counts it as touching); those left out are apart,
+// and lose what they held as a contact. On the step's thread team: it runs inside the
+// pair stage.
+void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap, double dt, size_t n_owned) {
   const size_t n = p.size(), m = pl.size();
   pl.settle_results();  // from the copies about to be replaced
   ClosePairs& c = pl.close;
+  const std::vector<double> g = close_gaps(p, gap, dt, n_owned);
   std::vector<uint8_t> is_close(m);
   std::vector<uint32_t> close_index(m);  // pair k's index among the close pairs, where close
   c.offsets.assign(n + 1, 0);
@@ -535,8 +556,8 @@ void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap, size
       uint32_t count = 0;
       for (uint32_t k = pl.i_offsets[a]; k < pl.i_offsets[a + 1]; ++k) {
         const uint32_t b = pl.j[k];
-        const double reach = 0.5 * (p.diameter[a] + p.diameter[b]) + gap;
-        is_close[k] = a >= n_owned || b >= n_owned || !(norm2(p.position[a] - p.position[b]) >= reach * reach);
+        const double reach = 0.5 * (p.diameter[a] + p.diameter[b]) + 0.5 * (g[a] + g[b]);
+        is_close[k] = !(norm2(p.position[a] - p.position[b]) >= reach * reach);
         count += is_close[k];
         if (!is_close[k] && pl.touching[k]) {
           pl.touching[k] = 0;
@@ -578,6 +599,8 @@ void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap, size
     }
   });
   c.x_ref = p.position;
+  c.move_limit2.resize(n);
+  for (size_t a = 0; a < n; ++a) c.move_limit2[a] = (0.49 * g[a]) * (0.49 * g[a]);
   c.gap = gap;
   c.evaluations = 0;
   ++c.builds;
@@ -586,13 +609,12 @@ void sort_out_close_pairs(const ParticleStore& p, PairList& pl, double gap, size
 
 }  // namespace
 
-bool use_close_pairs(const ParticleStore& p, PairList& pairs, double gap, size_t n_owned) {
+bool use_close_pairs(const ParticleStore& p, PairList& pairs, double gap, double dt, size_t n_owned) {
   ClosePairs& c = pairs.close;
   if (c.off || !(gap > 0.0) || pairs.i_offsets.size() != p.size() + 1) return c.valid = false;
   n_owned = std::min(n_owned, p.size());
-  const double limit = 0.49 * gap;
-  if (c.valid && c.gap == gap && c.x_ref.size() == p.size() &&
-      !some_moved_beyond(p, n_owned, c.x_ref, limit * limit, true)) {
+  if (c.valid && c.gap == gap && c.x_ref.size() == p.size() && c.move_limit2.size() == p.size() &&
+      !some_moved_past_limits(p, n_owned, c.x_ref, c.move_limit2)) {
     ++c.evaluations;
     return true;
   }
@@ -600,7 +622,7 @@ bool use_close_pairs(const ParticleStore& p, PairList& pairs, double gap, size_t
     c.off = c.gave_up = true;
     return c.valid = false;
   }
-  sort_out_close_pairs(p, pairs, gap, n_owned);
+  sort_out_close_pairs(p, pairs, gap, dt, n_owned);
   ++c.evaluations;
   return true;
 }

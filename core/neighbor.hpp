@@ -27,12 +27,15 @@ struct PairForce {
   Vec3 force, torque;
 };
 
-// The pairs of a list that were within `gap` of touching when last sorted out
-// (use_close_pairs), in the list's order. While no particle has moved gap/2 from where it
-// was then, no other pair can touch: the vector kernel tests only these, and the gather
-// sums only these (every other result is zero, and adding +0 changes no sum: the same
-// bits). In the shared settled pack two pairs in three of the list are close at a gap of
-// a tenth of the skin (docs/BENCHMARKS.md, "Close pairs").
+// The pairs of a list that were close to touching when last sorted out (use_close_pairs),
+// in the list's order: pair (a, b) where its gap was below (g_a + g_b) / 2, each
+// particle's close gap g being the common `gap`, or wider for a particle whose speed then
+// would carry it 0.49 of that within kCloseLifeSteps steps (a pour's falling spheres), or
+// unbounded for a ghost. While no particle has moved 0.49 of its g from where it was
+// then, no other pair can touch: the vector kernel tests only these, and the gather sums
+// only these (every other result is zero, and adding +0 changes no sum: the same bits).
+// In the shared settled pack two pairs in three of the list are close at a gap of a tenth
+// of the skin (docs/BENCHMARKS.md, "Close pairs"); every sphere's g is the common one.
 struct ClosePairs {
   bool valid = false;
   bool off = false;      // not used with the present list
@@ -55,7 +58,8 @@ struct ClosePairs {
   // Per pair of the list, its normal force where the kernel keeps the results in the
   // copies (PairList::results_in_copies; written for the touching close pairs only).
   std::vector<Vec3> fn;
-  std::vector<Vec3> x_ref;  // the positions it was sorted out at
+  std::vector<Vec3> x_ref;          // the positions it was sorted out at
+  std::vector<double> move_limit2;  // per particle, (0.49 g)^2: how far it may move from x_ref, squared
   size_t bytes() const;
   // For a rebuilt list: its set is sorted out afresh at the next evaluation, except that
   // after one went stale too soon the next 2, 4, ... 64 lists do without (a pour's falling
@@ -164,19 +168,24 @@ void sort_by_cell(ParticleStore& p, double cell);
 // which must be sorted by i; throws std::invalid_argument otherwise.
 void build_pair_entries(const ParticleStore& p, PairList& pairs);
 
-// Whether the pair kernel may test only the close pairs of `pairs` at a gap of `gap` (> 0):
-// sorts them out again where some particle has moved more than 0.49 gap since the last
-// time (the 2 % margin covers the rounding of the distances), or says no, for the rest of
-// the list and some lists after it (ClosePairs::renew), once a set went stale within
-// kCloseMinEvaluations evaluations (a pour's falling spheres). A pair
-// left out that still touched at the last evaluation is apart now: its result, history
-// and flag are cleared, as the kernel's test would. Under MPI the particles from n_owned
-// on are ghosts, whose positions may be a step old while the interior rows are evaluated:
-// their pairs are always close, so only the owned particles' moves count.
+// Whether the pair kernel may test only the close pairs of `pairs` at a common gap of `gap`
+// (> 0), steps of `dt` (the speeds' horizon; 0: every particle at the common gap): sorts
+// them out again where some particle has moved more than 0.49 of its close gap since the
+// last time (the 2 % margin covers the rounding of the distances), or says no, for the
+// rest of the list and some lists after it (ClosePairs::renew), once a set went stale
+// within kCloseMinEvaluations evaluations. A pair left out that still touched at the last
+// evaluation is apart now: its result, history and flag are cleared, as the kernel's test
+// would. Under MPI the particles from n_owned on are ghosts, whose positions may be a step
+// old while the interior rows are evaluated: their pairs are always close, so only the
+// owned particles' moves count.
 constexpr long kCloseMinEvaluations = 16;
 // The close gap the kernels use, as a share of the skin.
 constexpr double kCloseShareOfSkin = 0.1;
-bool use_close_pairs(const ParticleStore& p, PairList& pairs, double gap, size_t n_owned = SIZE_MAX);
+// The steps a set should last at the particles' speeds when sorted out: a sphere falling
+// at 9 d/tau (a pour from 40 d) gets a close gap beyond the skin, every pair of its list,
+// and the list's rebuild (at half the skin) comes before its move makes the set stale.
+constexpr double kCloseLifeSteps = 128.0;
+bool use_close_pairs(const ParticleStore& p, PairList& pairs, double gap, double dt = 0.0, size_t n_owned = SIZE_MAX);
 
 // Brute-force O(N^2) list of pairs closer than cutoff + skin; the oracle for tests.
 std::vector<std::pair<int64_t, int64_t>> brute_force_pairs(const ParticleStore& p, double skin);

@@ -640,7 +640,7 @@ double evaluate_pairs_simd(ParticleStore& p, PairList& pl, const SpringDashpot<F
                            bool update_shear, const PairPass& pass = {}, double close_gap = 0.0,
                            size_t n_owned = SIZE_MAX) {
   const std::optional<Rows>& rows = pass.rows;
-  const bool close = pass.later_in_step ? pl.close.valid : use_close_pairs(p, pl, close_gap, n_owned);
+  const bool close = pass.later_in_step ? pl.close.valid : use_close_pairs(p, pl, close_gap, dt, n_owned);
   // The rolling stage reads the step's normal forces from the list. An evaluation that
   // writes the results there starts from whole ones (over some rows it writes theirs only).
   const bool in_copies = close && !pl.keeps(kRolling);

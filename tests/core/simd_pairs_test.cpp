@@ -71,6 +71,8 @@ void count_skippable(const PairList& pl, size_t& skippable, size_t& due) {
 // neighbour stage measures them) and skips the test of pairs they cannot have closed.
 // ghosts: the last particles of the store are taken for another rank's ghosts (the list
 // without pairs between two of them, the gather over the owned ones), as under MPI.
+// hot_every: every so many particles is thrown at hot_speed d/tau and moves by its
+// velocity times dt per evaluation (as a step moves it), the others 20 times that.
 struct Case {
   double shake = 0.02, gamma_t = 10.0, mu = 0.5;
   bool rows_split = false;
@@ -78,6 +80,8 @@ struct Case {
   double spread = 0.0;
   bool with_moves = false;
   size_t ghosts = 0;
+  size_t hot_every = 0;
+  double hot_speed = 3.0;
 };
 
 // How far the ghosts move per evaluation, in dt x velocity: twenty times as far as the owned
@@ -94,10 +98,18 @@ void expect_same_as_scalar(const Case& cs, CloseUse* close_use = nullptr) {
     using Law = SpringDashpot<Factor, true>;
     const Law law(2.0e5, 2.0e5 * 2.0 / 7.0, 50.0, cs.gamma_t, cs.mu);
     Shaken a = shaken_pack(cs.shake, cs.spread, cs.ghosts);
+    auto hot = [&](size_t q) { return cs.hot_every > 0 && q % cs.hot_every == 0; };
+    std::mt19937_64 rng(11);
+    std::normal_distribution<double> nd;
+    for (size_t q = 0; q < a.p.size(); ++q)
+      if (hot(q)) {
+        const Vec3 u{nd(rng), nd(rng), nd(rng)};
+        a.p.velocity[q] = (cs.hot_speed / norm(u)) * u;
+      }
     Shaken b = a;
     const size_t n_owned = a.p.size() - cs.ghosts;
     const double dt = 1e-4;
-    size_t touching = 0, opened = 0, closed = 0, sliding = 0;
+    size_t touching = 0, opened = 0, closed = 0, sliding = 0, hot_touching = 0;
     int sparse_steps = 0;
     double moved_most = 0.0;
     size_t skippable = 0, due = 0;  // with_moves: pairs apart the kernel may skip, and the rest
@@ -144,6 +156,7 @@ void expect_same_as_scalar(const Case& cs, CloseUse* close_use = nullptr) {
         ASSERT_TRUE(same_bits(a.pl.result[k].n_cross_ft, b.pl.result[k].n_cross_ft)) << "pair " << k;
         ASSERT_TRUE(same_bits(a.pl.result[k].fn, b.pl.result[k].fn)) << "pair " << k;
         touching += a.pl.touching[k];
+        hot_touching += a.pl.touching[k] && (hot(a.pl.i[k]) || hot(a.pl.j[k]));
         opened += was[k] && !a.pl.touching[k];
         closed += !was[k] && a.pl.touching[k];
         const Vec3 ft = a.pl.result[k].ft();
@@ -165,7 +178,7 @@ void expect_same_as_scalar(const Case& cs, CloseUse* close_use = nullptr) {
       for (Shaken* s : {&a, &b})
         for (size_t q = 0; q < n_owned; ++q) {
           if (cs.spread > 0.0 && step == 30) s->p.velocity[q] = -1.0 * s->p.velocity[q];
-          s->p.position[q] += 20.0 * dt * s->p.velocity[q];
+          s->p.position[q] += (hot(q) ? 1.0 : 20.0) * dt * s->p.velocity[q];
         }
       if (!cs.rows_split)  // else they moved between the passes
         for (Shaken* s : {&a, &b})
@@ -177,6 +190,9 @@ void expect_same_as_scalar(const Case& cs, CloseUse* close_use = nullptr) {
     EXPECT_GT(sliding, 1000u);
     EXPECT_GT(opened, 100u);
     EXPECT_GT(closed, 100u);
+    if (cs.hot_every > 0) {
+      EXPECT_GT(hot_touching, 60u * 100u);
+    }
     if (cs.spread > 0.0 && cs.close_gap == 0.0) {
       EXPECT_EQ(sparse_steps, 60);
     }
@@ -316,6 +332,13 @@ TEST(SimdPairs, CloseHertzMatchesTheScalarKernelBitForBit) {
 // chose, and a sixth of the particles another rank's ghosts, whose pairs stay in the set.
 TEST(SimdPairs, CloseOnRowSubsetsWithGhostsMatchesTheScalarKernelBitForBit) {
   expect_close_pairs_match<HookeFactor>({.rows_split = true, .close_gap = 0.008, .ghosts = 1300});
+}
+// A twentieth of the spheres thrown at 3 d/tau, moving 0.018 d over the comparison,
+// more than 0.49 of the common gap (0.004) within 13 evaluations: their close gaps are
+// widened for their speed (0.078 d), so the set lasts as the slow spheres let it, and
+// their pairs within it are tested at every evaluation.
+TEST(SimdPairs, CloseWithFastSpheresMatchesTheScalarKernelBitForBit) {
+  expect_close_pairs_match<HookeFactor>({.close_gap = 0.008, .hot_every = 20});
 }
 // A gap so small that the set goes stale within a few evaluations: the kernel gives the
 // close pairs up (for this list and the next ones), with the same bits.

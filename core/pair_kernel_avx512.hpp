@@ -324,6 +324,33 @@ struct LaneResult {
   V r;  // |del|
 };
 
+// The scalar law's slip test, |F_t| > fn_cap with |F_t| = sqrt(fs2), without waiting on
+// the square root where it can: the square root ends the law's longest chain (a fifth of
+// the law's samples sat on the comparison after it). Outside a band of 16 units in the
+// last place around fn_cap^2, fs2 against fn_cap^2 gives the same answer (the square root
+// and the product each round by half a unit); within it, or where fn_cap^2 is not well
+// above the normal range, or not a number, the square root decides. |F_t| is computed
+// where some lane slips (its ratio needs it) or is unsure: the same lanes slip as in the
+// scalar law, with the same |F_t|.
+struct SlipTest {
+  __mmask8 slip;
+  V fs_mag;  // sqrt(fs2), where slip is not empty
+};
+inline SlipTest slip_test(V fs2, V fn_cap, __mmask8 live) {
+  constexpr double kBand = 8.0 * 2.220446049250313e-16;  // 8 DBL_EPSILON: 1 +- kBand are exact
+  const V cap2 = mul(fn_cap, fn_cap);
+  const __mmask8 sure = _mm512_mask_cmp_pd_mask(live, cap2, splat(1e-300), _CMP_GE_OQ);
+  const __mmask8 above = _mm512_mask_cmp_pd_mask(sure, fs2, mul(cap2, splat(1.0 + kBand)), _CMP_GT_OQ);
+  const __mmask8 below = _mm512_mask_cmp_pd_mask(sure, fs2, mul(cap2, splat(1.0 - kBand)), _CMP_LT_OQ);
+  const auto unsure = static_cast<__mmask8>(live & ~(above | below));
+  SlipTest t{above, _mm512_setzero_pd()};
+  if (t.slip | unsure) {
+    t.fs_mag = simd::sqrt(fs2);
+    t.slip |= _mm512_mask_cmp_pd_mask(unsure, t.fs_mag, fn_cap, _CMP_GT_OQ);
+  }
+  return t;
+}
+
 // SpringDashpot::evaluate on the `live` lanes, operation for operation.
 template <class Factor, bool kUpdate>
 inline LaneResult law_lanes(const SpringDashpot<Factor, true>& law, double dt, const LaneContact& c, __mmask8 live) {
@@ -373,10 +400,12 @@ inline LaneResult law_lanes(const SpringDashpot<Factor, true>& law, double dt, c
   V fsx = mul(npoly, add(mul(kt, sx), mul(mg, vtrx)));
   V fsy = mul(npoly, add(mul(kt, sy), mul(mg, vtry)));
   V fsz = mul(npoly, add(mul(kt, sz), mul(mg, vtrz)));
-  const V fs_mag = simd::sqrt(dot(fsx, fsy, fsz, fsx, fsy, fsz));
+  const V fs2 = dot(fsx, fsy, fsz, fsx, fsy, fsz);
   const V fn_cap = mul(splat(law.mu()), fabs(mul(ccel, r)));
-  const __mmask8 slip = _mm512_mask_cmp_pd_mask(live, fs_mag, fn_cap, _CMP_GT_OQ);
-  if (slip) {
+  const SlipTest st = slip_test(fs2, fn_cap, live);
+  if (st.slip) {
+    const __mmask8 slip = st.slip;
+    const V fs_mag = st.fs_mag;
     const __mmask8 rescale = _mm512_mask_cmp_pd_mask(slip, shr2, zero, _CMP_NEQ_UQ);
     const V ratio = div(fn_cap, fs_mag);
     const V cm = div(mg, kt);

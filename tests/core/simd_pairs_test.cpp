@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cfloat>
 #include <cmath>
 #include <cstring>
 #include <random>
@@ -340,6 +341,53 @@ TEST(SimdPairs, CloseOnRowSubsetsWithGhostsMatchesTheScalarKernelBitForBit) {
 TEST(SimdPairs, CloseWithFastSpheresMatchesTheScalarKernelBitForBit) {
   expect_close_pairs_match<HookeFactor>({.close_gap = 0.008, .hot_every = 20});
 }
+// The vector law's slip test against the scalar law's sqrt(fs2) > fn_cap, lane for lane:
+// fs2 within a few units in the last place of fn_cap^2 on either side (where the test
+// falls back on the square root), farther off, and zero, subnormal, huge, infinite and
+// not-a-number values of either.
+TEST(SimdPairs, SlipTestAgreesWithTheSquareRootEverywhere) {
+  if constexpr (!kSimdPairs) {
+    GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
+  } else {
+    std::vector<double> caps{0.0, 1e-170, 1e-160, 1e-155,  1.5e-154, 1e-3,     0.37,
+                             1.0, 2.5e3,  1e150,  1.2e154, 1e155,    INFINITY, NAN};
+    std::mt19937_64 rng(3);
+    std::uniform_real_distribution<double> ud(-3.0, 3.0);
+    for (int k = 0; k < 200; ++k) caps.push_back(std::pow(10.0, ud(rng)));
+    std::vector<std::pair<double, double>> cases;  // (fs2, fn_cap)
+    for (double cap : caps) {
+      const double c2 = cap * cap;
+      double up = c2, down = c2;
+      for (int step = 0; step < 24; ++step) {  // the neighbours of fn_cap^2 a ulp apart
+        cases.push_back({up, cap}), cases.push_back({down, cap});
+        up = std::nextafter(up, INFINITY), down = std::nextafter(down, 0.0);
+      }
+      for (double f : {0.0, 0.5, 0.999, 1.001, 2.0}) cases.push_back({f * c2, cap});
+      for (double fs2 : std::initializer_list<double>{0.0, 5e-324, 1e-320, 1e300, DBL_MAX, INFINITY, NAN})
+        cases.push_back({fs2, cap});
+    }
+    size_t slipped = 0;
+    for (size_t q = 0; q < cases.size(); q += 8) {
+      alignas(64) double fs2[8] = {}, cap[8] = {}, mag[8];
+      const unsigned lanes = static_cast<unsigned>(std::min<size_t>(8, cases.size() - q));
+      for (unsigned l = 0; l < lanes; ++l) fs2[l] = cases[q + l].first, cap[l] = cases[q + l].second;
+      const auto live = static_cast<__mmask8>((1u << lanes) - 1u);
+      const simd::SlipTest t = simd::slip_test(_mm512_load_pd(fs2), _mm512_load_pd(cap), live);
+      _mm512_store_pd(mag, t.fs_mag);
+      for (unsigned l = 0; l < lanes; ++l) {
+        const double fs_mag = std::sqrt(fs2[l]);
+        const bool slip = fs_mag > cap[l];
+        ASSERT_EQ(((t.slip >> l) & 1u) != 0, slip) << "fs2 " << fs2[l] << " fn_cap " << cap[l];
+        if (slip) {
+          EXPECT_EQ(std::memcmp(&mag[l], &fs_mag, sizeof(double)), 0) << "fs2 " << fs2[l];
+        }
+        slipped += slip;
+      }
+    }
+    EXPECT_GT(slipped, cases.size() / 4);
+  }
+}
+
 // A gap so small that the set goes stale within a few evaluations: the kernel gives the
 // close pairs up (for this list and the next ones), with the same bits.
 TEST(SimdPairs, CloseSetStaleTooSoonIsGivenUpWithTheSameBits) {

@@ -27,12 +27,25 @@ struct WallContacts {
   std::array<std::vector<ContactForce>, kMaxWalls> result;
   std::array<std::vector<uint8_t>, kMaxWalls> touching;
   size_t count = 2;
+  // Per wall, the particles that may touch it before the next rebuild, ascending: those
+  // within `candidate_reach` (half the skin: no particle moves farther before the next
+  // rebuild) and kMoveMargin of touching where they stood at the rebuild. Where valid, the
+  // vector kernel tests those only; every other particle is apart, its flag clear. Chosen
+  // by the vector kernel at its first evaluation after a rebuild (choose_candidates, set
+  // by the neighbour stage: the positions are still the rebuild's); derived state, not
+  // checkpointed, dropped when the walls change.
+  std::array<std::vector<uint32_t>, kMaxWalls> candidates;
+  bool candidates_valid = false;
+  bool choose_candidates = false;
+  double candidate_reach = 0.0;
   void resize(size_t n) {
     for (size_t w = 0; w < kMaxWalls; ++w) {
       result[w].assign(w < count ? n : 0, ContactForce{});
       touching[w].assign(w < count ? n : 0, 0);
     }
+    forget_candidates();
   }
+  void forget_candidates() { candidates_valid = choose_candidates = false; }
   void resize(size_t n, size_t walls) {
     count = walls;
     resize(n);
@@ -146,6 +159,28 @@ inline void open_wall_contact(ContactForce& result, uint8_t& touching, std::vect
     touching = 0;
     if constexpr (kFriction) shear[k] = Vec3{};
   }
+}
+
+// WallContacts::candidates from the present positions (a rebuild's), for the frictional
+// vector kernel: for each wall, the particles of [0, n_owned) whose gap to it (less the
+// radius) is within the reach; the gaps only shrink by the particle's move, which stays
+// within half the skin until the next rebuild. A particle left out that still touched at
+// the last evaluation is apart now, and opened as the full test would open it.
+template <class Walls>
+void choose_wall_candidates(ParticleStore& p, WallContacts& w, const Walls& walls, size_t n_owned) {
+  const double reach = w.candidate_reach + kMoveMargin;
+  walls.for_each_wall([&](const auto& wall, size_t slot) {
+    std::vector<uint32_t>& c = w.candidates[slot];
+    c.clear();
+    for (size_t k = 0; k < n_owned; ++k) {
+      if (!(wall.gap(p.position[k]) - 0.5 * p.diameter[k] >= reach))  // a NaN is a candidate
+        c.push_back(static_cast<uint32_t>(k));
+      else
+        open_wall_contact<true>(w.result[slot][k], w.touching[slot][k], p.wall_history[kSliding][slot], k);
+    }
+  });
+  w.candidates_valid = true;
+  w.choose_candidates = false;
 }
 
 // Every wall of the container against every mobile particle, the same law for each.

@@ -767,6 +767,31 @@ bool scan_wall(const ParticleStore& p, const Wall& wall, const uint8_t* flags, s
   }
 }
 
+// The particles idx[0, n) that touch `wall`, by its vector test eight at a time, as
+// scan_wall does for consecutive particles. Returns false (nothing done) where the wall
+// has no vector test.
+template <class Wall, class TakeFn, class OpenFn>
+bool scan_wall_at(const ParticleStore& p, const Wall& wall, const uint8_t* flags, const uint32_t* idx, size_t n,
+                  TakeFn&& touching, OpenFn&& opened) {
+  if constexpr (!VectorWallTest<Wall>::kHas) {
+    return false;
+  } else {
+    for (size_t s = 0; s < n; s += 8) {
+      const auto lanes = static_cast<unsigned>(std::min<size_t>(8, n - s));
+      const auto live = static_cast<__mmask8>((1u << lanes) - 1u);
+      const LaneIndices at(idx + s, live);
+      const Xyz x = load_vec3s(p.position.data(), at);
+      const V rad = mul(splat(0.5), load_doubles(p.diameter.data(), at));
+      const unsigned touch = VectorWallTest<Wall>::touches(wall, x.x, x.y, x.z, rad) & live;
+      unsigned had = 0;
+      for (unsigned l = 0; l < lanes; ++l) had |= (flags[at[l]] != 0 ? 1u : 0u) << l;
+      for (unsigned open = had & ~touch; open; open &= open - 1) opened(at[static_cast<unsigned>(__builtin_ctz(open))]);
+      for (unsigned t = touch; t; t &= t - 1) touching(at[static_cast<unsigned>(__builtin_ctz(t))]);
+    }
+    return true;
+  }
+}
+
 // The law on packed wall contacts [q, q + 8) against wall slot `slot`: the partner is the
 // wall's contact point, so radsum = R_i, scale length d_i, v_r = v_i, wsum = R_i w_i and
 // m_eff = m_i, as evaluate_walls gives the scalar law.
@@ -802,40 +827,74 @@ inline void wall_law_block(ParticleStore& p, WallContacts& w, size_t slot, const
 template <class Factor, class Walls>
 double evaluate_walls_simd(ParticleStore& p, WallContacts& w, const SpringDashpot<Factor, true>& law,
                            const Walls& walls, double dt, bool update_shear, size_t n_owned) {
+  if (w.choose_candidates) choose_wall_candidates(p, w, walls, n_owned);
+  // The touching particles of [c, c1) of `at` (a particle's index) against wall `slot`, in
+  // stretches: found by the vector test (or the wall's own), their law eight at a time.
+  auto stretch = [&](const auto& wall, size_t slot, auto&& at, auto&& scan, size_t c, size_t c1, double& worst,
+                     simd::WallTouching& t) {
+    t.n = 0;
+    auto open = [&](size_t k) {
+      open_wall_contact<true>(w.result[slot][k], w.touching[slot][k], p.wall_history[kSliding][slot], k);
+    };
+    auto take = [&](size_t k) {
+      const WallTouch touch = wall.touch(p.position[k]);
+      t.dx[t.n] = touch.del.x, t.dy[t.n] = touch.del.y, t.dz[t.n] = touch.del.z, t.rsq[t.n] = touch.rsq;
+      t.k[t.n++] = static_cast<uint32_t>(k);
+      w.touching[slot][k] = 1;
+      worst = max_of(worst, (0.5 * p.diameter[k] - touch.gap) / p.diameter[k]);
+    };
+    if (!scan(c, c1, take, open))
+      for (size_t e = c; e < c1; ++e) {
+        const size_t k = at(e);
+        if (wall.touches(p.position[k], 0.5 * p.diameter[k]))
+          take(k);
+        else
+          open(k);
+      }
+    for (unsigned q = 0; q < t.n; q += 8) {
+      const unsigned lanes = std::min(8u, t.n - q);
+      const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
+      if (update_shear)
+        simd::wall_law_block<Factor, true>(p, w, slot, law, dt, t, q, lanes, live);
+      else
+        simd::wall_law_block<Factor, false>(p, w, slot, law, dt, t, q, lanes, live);
+    }
+  };
+  constexpr size_t kStretch = simd::WallTouching::kStretch;
+  if (w.candidates_valid) {
+    // Each wall over its candidates (in a pack a tenth of the particles or fewer).
+    double worst = 0.0;
+    walls.for_each_wall([&](const auto& wall, size_t slot) {
+      const std::vector<uint32_t>& cand = w.candidates[slot];
+      const uint8_t* flags = w.touching[slot].data();
+      worst = max_of(worst, reduce_parts(
+                                tbb::blocked_range<size_t>(0, cand.size(), kGrain), 0.0,
+                                [&](const tbb::blocked_range<size_t>& r, double part_worst) {
+                                  simd::WallTouching t;
+                                  auto at = [&](size_t e) { return static_cast<size_t>(cand[e]); };
+                                  auto scan = [&](size_t c, size_t c1, auto&& take, auto&& open) {
+                                    return simd::scan_wall_at(p, wall, flags, cand.data() + c, c1 - c, take, open);
+                                  };
+                                  for (size_t c = r.begin(); c < r.end(); c += kStretch)
+                                    stretch(wall, slot, at, scan, c, std::min(r.end(), c + kStretch), part_worst, t);
+                                  return part_worst;
+                                },
+                                max_of));
+    });
+    return worst;
+  }
   return reduce_parts(
       tbb::blocked_range<size_t>(0, n_owned, kGrain), 0.0,
       [&](const tbb::blocked_range<size_t>& r, double worst) {
         simd::WallTouching t;
-        walls.for_each_wall([&](const auto& wall, size_t i) {
-          for (size_t c = r.begin(); c < r.end(); c += simd::WallTouching::kStretch) {
-            const size_t c1 = std::min(r.end(), c + simd::WallTouching::kStretch);
-            t.n = 0;
-            auto open = [&](size_t k) {
-              open_wall_contact<true>(w.result[i][k], w.touching[i][k], p.wall_history[kSliding][i], k);
-            };
-            auto take = [&](size_t k) {
-              const WallTouch touch = wall.touch(p.position[k]);
-              t.dx[t.n] = touch.del.x, t.dy[t.n] = touch.del.y, t.dz[t.n] = touch.del.z, t.rsq[t.n] = touch.rsq;
-              t.k[t.n++] = static_cast<uint32_t>(k);
-              w.touching[i][k] = 1;
-              worst = max_of(worst, (0.5 * p.diameter[k] - touch.gap) / p.diameter[k]);
-            };
-            if (!simd::scan_wall(p, wall, w.touching[i].data(), c, c1, take, open))
-              for (size_t k = c; k < c1; ++k) {
-                if (wall.touches(p.position[k], 0.5 * p.diameter[k]))
-                  take(k);
-                else
-                  open(k);
-              }
-            for (unsigned q = 0; q < t.n; q += 8) {
-              const unsigned lanes = std::min(8u, t.n - q);
-              const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
-              if (update_shear)
-                simd::wall_law_block<Factor, true>(p, w, i, law, dt, t, q, lanes, live);
-              else
-                simd::wall_law_block<Factor, false>(p, w, i, law, dt, t, q, lanes, live);
-            }
-          }
+        walls.for_each_wall([&](const auto& wall, size_t slot) {
+          const uint8_t* flags = w.touching[slot].data();
+          auto at = [](size_t e) { return e; };
+          auto scan = [&](size_t c, size_t c1, auto&& take, auto&& open) {
+            return simd::scan_wall(p, wall, flags, c, c1, take, open);
+          };
+          for (size_t c = r.begin(); c < r.end(); c += kStretch)
+            stretch(wall, slot, at, scan, c, std::min(r.end(), c + kStretch), worst, t);
         });
         return worst;
       },

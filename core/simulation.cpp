@@ -228,6 +228,7 @@ void Simulation::restore(SimulationState s) {
   n_owned_ = particles_.size();
   pairs_ = std::move(s.pairs);
   walls_ = std::move(s.walls);
+  walls_.forget_candidates();  // tested in full until the next rebuild
   neighbors_.set_positions_at_build(std::move(s.positions_at_build));
   if (walls_.size() != particles_.size() || walls_.count != wall_count()) {
     walls_.count = wall_count();
@@ -247,6 +248,7 @@ void Simulation::restore(SimulationState s) {
 void Simulation::set_outlet_open(bool open) {
   if (!config_.container || config_.container->outlet_open == open) return;
   config_.container->outlet_open = open;
+  walls_.forget_candidates();  // the plate back may touch spheres that were far from the open outlet
   build_graph();
 }
 
@@ -260,8 +262,12 @@ void Simulation::add_force_stages(StepGraph& g, const SceneKernels& k, StepProdu
   g.add({"neighbors", {}, {"positions"}, {"pair_list"}, [this] {
            // A rebuild reorders the particles: wall results start afresh (the wall history
            // moved with the particles; touching contacts are recomputed now).
-           if (share_->refresh_neighbors(data()) || walls_.size() != particles_.size())
-             walls_.reset_from_history(particles_);
+           const bool rebuilt = share_->refresh_neighbors(data());
+           if (rebuilt || walls_.size() != particles_.size()) walls_.reset_from_history(particles_);
+           if (rebuilt) {  // the positions of the rebuild: the walls' candidates are chosen from them
+             walls_.choose_candidates = true;
+             walls_.candidate_reach = 0.5 * config_.skin;
+           }
          }});
   share_->add_contact_stages(g, k, config_.container.has_value(), overlaps_, data());
 

@@ -210,8 +210,11 @@ void expect_same_as_scalar(const Case& cs, CloseUse* close_use = nullptr) {
 // The vector wall kernel against the scalar one on every wall contact: the shaken pack in
 // its cylinder, or in a hopper whose cone cuts through it (deep overlaps, sliding) with its
 // outlet open (the rim); contacts open and close as the pack moves.
+// candidates: the vector kernel chooses its candidates at the first evaluation (as after a
+// rebuild, within half a skin of 0.2 d) and tests only those from then on; the spheres
+// move less than that over the comparison.
 template <class Factor>
-void expect_walls_same_as_scalar(const Container& box, double gamma_t, double mu) {
+void expect_walls_same_as_scalar(const Container& box, double gamma_t, double mu, bool candidates = false) {
   if constexpr (!kSimdPairs) {
     GTEST_SKIP() << "the build does not target AVX-512: no vector kernel to compare";
   } else {
@@ -223,6 +226,10 @@ void expect_walls_same_as_scalar(const Container& box, double gamma_t, double mu
     wa.resize(a.p.size(), box.wall_count());
     Shaken b = a;
     WallContacts wb = wa;
+    if (candidates) {
+      wb.choose_candidates = true;
+      wb.candidate_reach = 0.1;
+    }
     const double dt = 1e-4;
     size_t touching = 0, opened = 0, sliding = 0;
     for (int step = 0; step < 60; ++step) {
@@ -234,6 +241,13 @@ void expect_walls_same_as_scalar(const Container& box, double gamma_t, double mu
       const double ob = box.visit_walls(
           [&](const auto& walls) { return evaluate_walls_simd(b.p, wb, law, walls, dt, update, b.p.size()); });
       ASSERT_EQ(std::memcmp(&oa, &ob, sizeof(double)), 0) << "step " << step;
+      if (candidates) {
+        ASSERT_TRUE(wb.candidates_valid);
+        for (size_t w = 0; w < box.wall_count(); ++w) {
+          EXPECT_LT(wb.candidates[w].size(), b.p.size() / 4) << "wall " << w;  // the others skipped
+          EXPECT_GT(wb.candidates[w].size(), 0u) << "wall " << w;
+        }
+      }
       for (size_t w = 0; w < box.wall_count(); ++w)
         for (size_t k = 0; k < a.p.size(); ++k) {
           ASSERT_EQ(wa.touching[w][k], wb.touching[w][k]) << "wall " << w << " particle " << k << " step " << step;
@@ -277,6 +291,14 @@ TEST(SimdWalls, HookeThroughAnOpenHopperMatchesTheScalarKernelBitForBit) {
 }
 TEST(SimdWalls, HertzInAnOpenHopperMatchesTheScalarKernelBitForBit) {
   expect_walls_same_as_scalar<HertzFactor>(open_hopper(1.0), 25.0, 0.3);
+}
+// Each wall's candidates only (WallContacts::candidates), the cylinder's and base's vector
+// tests and the cone's and rim's own, with the same bits.
+TEST(SimdWalls, CandidatesOfACylinderMatchTheScalarKernelOnEveryParticle) {
+  expect_walls_same_as_scalar<HookeFactor>(Container{10.0}, 10.0, 0.5, true);
+}
+TEST(SimdWalls, CandidatesOfAnOpenHopperMatchTheScalarKernelOnEveryParticle) {
+  expect_walls_same_as_scalar<HookeFactor>(open_hopper(6.0), 25.0, 0.3, true);
 }
 
 TEST(SimdPairs, HookeMatchesTheScalarKernelBitForBit) { expect_same_as_scalar<HookeFactor>({.gamma_t = 0.0}); }

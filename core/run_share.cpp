@@ -1,9 +1,10 @@
 #include "core/run_share.hpp"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <stdexcept>
+
+#include "core/tick_clock.hpp"
 
 namespace granpack {
 
@@ -147,7 +148,7 @@ class SlabShare final : public RunShare {
   }
 
   bool refresh_neighbors(RankData d) override {
-    work_from_ = Clock::now();
+    work_from_ = TickClock::now();
     timing_step_ = true;
     // The moves since the rebuild come with the check; those of the owned particles are
     // for the present positions (the ghosts' are a step old), so only the interior rows,
@@ -170,9 +171,12 @@ class SlabShare final : public RunShare {
   void agree_step(StepTotals& t, double& max_overlap) override {
     // Every rank stops together, with the same message source: the overlap and the
     // soundness are agreed first, and the next step's rebuild with them (one reduction).
-    if (timing_step_) measured_.add_step(seconds_since(work_from_) - ghost_wait_);
+    if (timing_step_) {
+      const uint64_t worked = TickClock::now() - work_from_;
+      measured_.add_step(TickClock::seconds(worked > ghost_wait_ ? worked - ghost_wait_ : 0));
+    }
     timing_step_ = false;
-    ghost_wait_ = 0.0;
+    ghost_wait_ = 0;
     StepAgreement a{max_overlap, t.ok ? 0.0 : 1.0, t.will_move_past_skin ? 1.0 : 0.0, t.kinetic, t.mobile};
     domain_.agree(a);
     max_overlap = a.max_overlap;
@@ -218,18 +222,15 @@ class SlabShare final : public RunShare {
   void split_rows_at_ghosts(const RankData& d);
   size_t put_near_faces_last(ParticleStore& p, double cut) const;
 
-  using Clock = std::chrono::steady_clock;
-  static double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
-
   Domain& domain_;
   double skin_;
   // The rank's work of a step: from its neighbour stage to its agreement, less the
   // rebuild (whose collectives wait for the others) and the wait for the ghosts; the
   // first half kick before it is per particle, as the second half kick counted is.
   MeasuredCost measured_;
-  Clock::time_point work_from_;
+  uint64_t work_from_ = 0;  // TickClock ticks
   bool timing_step_ = false;
-  double ghost_wait_ = 0.0;
+  uint64_t ghost_wait_ = 0;
   std::optional<bool> agreed_rebuild_;  // the next step's rebuild, agreed at the end of the last
   // Particles whose pairs as i involve no ghost (evaluated while the ghost update is in
   // flight) and the others with pairs (evaluated once it has arrived).
@@ -264,7 +265,7 @@ void SlabShare::refresh(RankData d, const std::vector<uint8_t>* leaving) {
   domain_.build_ghosts(d.particles, dmax + skin_);
   d.neighbors.rebuild(d.particles, d.pairs, d.n_owned, &history, true);  // the order the ghosts were sent in
   split_rows_at_ghosts(d);
-  work_from_ = Clock::now();
+  work_from_ = TickClock::now();
 }
 
 // The owned particles in two blocks, each still by cell: those far from the faces the
@@ -326,9 +327,9 @@ void SlabShare::add_contact_stages(StepGraph& g, const SceneKernels& k, bool has
            }});
   g.add({"ghost_exchange", {"pair_list"}, {"interior_contacts", "wall_contacts"}, {"ghosts"}, [this, d] {
            if (!ghost_update_pending_) return;  // a rebuild step sent whole ghosts
-           const Clock::time_point from = Clock::now();
+           const uint64_t from = TickClock::now();
            domain_.finish_ghost_update(d.particles, d.n_owned);
-           ghost_wait_ += seconds_since(from);
+           ghost_wait_ += TickClock::now() - from;
            ghost_update_pending_ = false;
          }});
   g.add({"pair_forces(boundary)", {"ghosts"}, {}, {"pair_contacts"}, [this, &o, d, pairs = k.pairs] {

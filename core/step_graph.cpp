@@ -1,11 +1,12 @@
 #include "core/step_graph.hpp"
 
 #include <algorithm>
-#include <chrono>
 #include <map>
 #include <stdexcept>
 
 #include <tbb/task_arena.h>
+
+#include "core/tick_clock.hpp"
 
 namespace granpack {
 
@@ -66,15 +67,15 @@ void StepGraph::compile() {
   graph_ = std::make_unique<tbb::flow::graph>();
   start_ = std::make_unique<tbb::flow::broadcast_node<tbb::flow::continue_msg>>(*graph_);
   nodes_.clear();
-  seconds_.assign(stages_.size(), 0.0);
+  ticks_.assign(stages_.size(), 0);
   for (size_t s = 0; s < stages_.size(); ++s) {
     auto* fn = &stages_[s].run;
-    double* sec = &seconds_[s];
+    uint64_t* ticks = &ticks_[s];
     nodes_.push_back(std::make_unique<tbb::flow::continue_node<tbb::flow::continue_msg>>(
-        *graph_, [fn, sec](const tbb::flow::continue_msg&) {
-          const auto t0 = std::chrono::steady_clock::now();
+        *graph_, [fn, ticks](const tbb::flow::continue_msg&) {
+          const uint64_t t0 = TickClock::now();
           (*fn)();
-          *sec += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          *ticks += TickClock::now() - t0;
         }));
   }
   for (size_t s = 0; s < stages_.size(); ++s) {
@@ -86,7 +87,7 @@ void StepGraph::compile() {
 std::vector<std::pair<std::string, double>> StepGraph::stage_seconds() const {
   std::vector<std::pair<std::string, double>> out;
   for (size_t s = 0; s < stages_.size(); ++s)
-    out.emplace_back(stages_[s].name, s < seconds_.size() ? seconds_[s] : 0.0);
+    out.emplace_back(stages_[s].name, s < ticks_.size() ? TickClock::seconds(ticks_[s]) : 0.0);
   return out;
 }
 
@@ -106,10 +107,13 @@ void StepGraph::run() {
 
 void StepGraph::run_in_order() {
   if (!graph_) compile();
+  // One clock read per stage: each stage's end is the next one's start.
+  uint64_t from = TickClock::now();
   for (size_t s : sequence_) {
-    const auto t0 = std::chrono::steady_clock::now();
     stages_[s].run();
-    seconds_[s] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const uint64_t to = TickClock::now();
+    ticks_[s] += to - from;
+    from = to;
   }
 }
 

@@ -5,6 +5,7 @@
 // Stages that do not depend on each other run concurrently in a TBB flow graph.
 #include <tbb/flow_graph.h>
 
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
@@ -48,7 +49,7 @@ class StepGraph {
   std::unique_ptr<tbb::flow::graph> graph_;
   std::unique_ptr<tbb::flow::broadcast_node<tbb::flow::continue_msg>> start_;
   std::vector<std::unique_ptr<tbb::flow::continue_node<tbb::flow::continue_msg>>> nodes_;
-  std::vector<double> seconds_;
+  std::vector<uint64_t> ticks_;  // TickClock ticks spent in each stage
 };
 
 }  // namespace granpack

@@ -140,8 +140,9 @@ TEST(Cli, RedirectedOutputGetsPlainProgressLines) {
   const std::string out = temp("progress");
   fs::remove_all(out);
   const auto c = write("progress.json", R"({"name":"progress","container":{"radius":3.0},"phases":[
-    {"type":"pour","mode":"fixed","count":20,"height":10.0,"fill_fraction":0.3},{"type":"run","steps":40000}],
+    {"type":"pour","mode":"fixed","count":20,"height":10.0,"fill_fraction":0.3},{"type":"run","steps":250000}],
     "checkpoint":{"every_steps":0}})");
+  // The run phase lasts some 0.25 s (20 spheres at about 1e6 steps/s): several lines.
   const auto r = test::run_granpack({"run", c, "--out", out, "--threads", "1", "--progress-every", "0.05"});
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("granpack: [2/2 run] step "), std::string::npos) << r.output;

@@ -4,14 +4,56 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <mutex>
+#include <thread>
 
 #include "core/simulation.hpp"
 #include "core/step_graph.hpp"
+#include "core/tick_clock.hpp"
 #include "test_scenes.hpp"
 
 namespace granpack {
 namespace {
+
+// The stage timers' clock against steady_clock over the same span: its ticks, at its
+// calibrated rate, give the seconds within the span (which brackets them) and not far
+// below (a wrong rate, such as nanoseconds taken for ticks of a 3 GHz counter, is off
+// by 3x); and it never runs backwards.
+TEST(TickClock, TicksAtItsRateGiveTheSecondsOfSteadyClock) {
+  using Clock = std::chrono::steady_clock;
+  for (int round = 0; round < 3; ++round) {
+    const Clock::time_point t0 = Clock::now();
+    const uint64_t c0 = TickClock::now();
+    uint64_t last = c0;
+    while (Clock::now() - t0 < std::chrono::milliseconds(30)) {
+      const uint64_t c = TickClock::now();
+      ASSERT_GE(c, last);
+      last = c;
+    }
+    const uint64_t c1 = TickClock::now();
+    const double steady = std::chrono::duration<double>(Clock::now() - t0).count();
+    const double ticks = TickClock::seconds(c1 - c0);
+    EXPECT_LE(ticks, steady * 1.01) << "round " << round;
+    EXPECT_GE(ticks, steady * 0.5) << "round " << round;
+  }
+}
+
+// A stage's seconds are its own: one that sleeps 20 ms is timed at 20 ms or more, the
+// quick one after it at less (each stage's end is the next one's start).
+TEST(StepGraph, TimesEachStageApart) {
+  StepGraph g;
+  g.add({"slow", {}, {}, {"a"}, [] { std::this_thread::sleep_for(std::chrono::milliseconds(20)); }});
+  g.add({"quick", {"a"}, {}, {"b"}, [] {}});
+  tbb::task_arena one(1);
+  one.execute([&] { g.run(); });
+  double slow = -1.0, quick = -1.0;
+  for (const auto& [name, sec] : g.stage_seconds()) (name == "slow" ? slow : quick) = sec;
+  EXPECT_GE(slow, 0.019);
+  EXPECT_LT(slow, 5.0);
+  EXPECT_GE(quick, 0.0);
+  EXPECT_LT(quick, 0.019);  // below the slow one's sleep: not charged with it
+}
 
 TEST(StepGraph, OrderFollowsDataNotRegistration) {
   StepGraph g;

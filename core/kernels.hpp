@@ -165,19 +165,29 @@ inline void open_wall_contact(ContactForce& result, uint8_t& touching, std::vect
 // vector kernel: for each wall, the particles of [0, n_owned) whose gap to it (less the
 // radius) is within the reach; the gaps only shrink by the particle's move, which stays
 // within half the skin until the next rebuild. A particle left out that still touched at
-// the last evaluation is apart now, and opened as the full test would open it.
+// the last evaluation is apart now, and opened as the full test would open it. The gaps
+// on the team (a square root each for the cylinder), the lists then from a byte per
+// particle in ascending order.
 template <class Walls>
 void choose_wall_candidates(ParticleStore& p, WallContacts& w, const Walls& walls, size_t n_owned) {
   const double reach = w.candidate_reach + kMoveMargin;
-  walls.for_each_wall([&](const auto& wall, size_t slot) {
+  std::array<std::vector<uint8_t>, kMaxWalls> near;
+  walls.for_each_wall([&](const auto&, size_t slot) { near[slot].resize(n_owned); });
+  parallel_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), [&](const tbb::blocked_range<size_t>& r) {
+    walls.for_each_wall([&](const auto& wall, size_t slot) {
+      for (size_t k = r.begin(); k < r.end(); ++k) {
+        const bool candidate = !(wall.gap(p.position[k]) - 0.5 * p.diameter[k] >= reach);  // a NaN is one
+        near[slot][k] = candidate ? 1 : 0;
+        if (!candidate)
+          open_wall_contact<true>(w.result[slot][k], w.touching[slot][k], p.wall_history[kSliding][slot], k);
+      }
+    });
+  });
+  walls.for_each_wall([&](const auto&, size_t slot) {
     std::vector<uint32_t>& c = w.candidates[slot];
     c.clear();
-    for (size_t k = 0; k < n_owned; ++k) {
-      if (!(wall.gap(p.position[k]) - 0.5 * p.diameter[k] >= reach))  // a NaN is a candidate
-        c.push_back(static_cast<uint32_t>(k));
-      else
-        open_wall_contact<true>(w.result[slot][k], w.touching[slot][k], p.wall_history[kSliding][slot], k);
-    }
+    for (size_t k = 0; k < n_owned; ++k)
+      if (near[slot][k]) c.push_back(static_cast<uint32_t>(k));
   });
   w.candidates_valid = true;
   w.choose_candidates = false;

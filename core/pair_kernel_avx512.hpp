@@ -744,49 +744,53 @@ struct VectorWallTest<FlatBase> {
   static __mmask8 touches(const FlatBase&, V, V, V z, V rad) { return _mm512_cmp_pd_mask(z, rad, _CMP_LT_OQ); }
 };
 
-// The particles [c, c1) that touch `wall`, by its vector test eight at a time: calls
-// touching(k) for each in order, open(k) for each whose contact opened (flag set, no
-// longer touching). Returns false (nothing done) where the wall has no vector test.
-template <class Wall, class TakeFn, class OpenFn>
-bool scan_wall(const ParticleStore& p, const Wall& wall, const uint8_t* flags, size_t c, size_t c1, TakeFn&& touching,
-               OpenFn&& opened) {
-  if constexpr (!VectorWallTest<Wall>::kHas) {
-    return false;
-  } else {
-    for (size_t k = c; k < c1; k += 8) {
-      const auto n = static_cast<unsigned>(std::min<size_t>(8, c1 - k));
-      const auto live = static_cast<__mmask8>((1u << n) - 1u);
-      const Xyz x = load_xyz(&p.position[k], n);
-      const V rad = mul(splat(0.5), _mm512_maskz_loadu_pd(live, p.diameter.data() + k));
-      const unsigned touch = VectorWallTest<Wall>::touches(wall, x.x, x.y, x.z, rad) & live;
-      const unsigned had = _mm_mask_cmpneq_epi8_mask(live, _mm_maskz_loadu_epi8(live, flags + k), _mm_setzero_si128());
-      for (unsigned open = had & ~touch; open; open &= open - 1) opened(k + static_cast<unsigned>(__builtin_ctz(open)));
-      for (unsigned t = touch; t; t &= t - 1) touching(k + static_cast<unsigned>(__builtin_ctz(t)));
-    }
-    return true;
+// The particles a wall's scan meets, eight a block: consecutive ones from `first`, or
+// those listed at `idx` (a wall's candidates). load() gives a block's positions, radii and
+// flags (`live` of its lanes), index() a lane's particle.
+struct WallLanes {
+  Xyz x;
+  V rad;
+  unsigned had;  // the lanes whose flag says touching
+};
+struct ConsecutiveParticles {
+  size_t first;
+  [[gnu::always_inline]] WallLanes load(const ParticleStore& p, const uint8_t* flags, size_t s, unsigned n,
+                                        __mmask8 live) const {
+    const size_t k = first + s;
+    return {load_xyz(&p.position[k], n), mul(splat(0.5), _mm512_maskz_loadu_pd(live, p.diameter.data() + k)),
+            _mm_mask_cmpneq_epi8_mask(live, _mm_maskz_loadu_epi8(live, flags + k), _mm_setzero_si128())};
   }
-}
+  size_t index(size_t s, unsigned l) const { return first + s + l; }
+};
+struct ListedParticles {
+  const uint32_t* idx;
+  [[gnu::always_inline]] WallLanes load(const ParticleStore& p, const uint8_t* flags, size_t s, unsigned n,
+                                        __mmask8 live) const {
+    const LaneIndices at(idx + s, live);
+    unsigned had = 0;
+    for (unsigned l = 0; l < n; ++l) had |= (flags[at[l]] != 0 ? 1u : 0u) << l;
+    return {load_vec3s(p.position.data(), at), mul(splat(0.5), load_doubles(p.diameter.data(), at)), had};
+  }
+  size_t index(size_t s, unsigned l) const { return idx[s + l]; }
+};
 
-// The particles idx[0, n) that touch `wall`, by its vector test eight at a time, as
-// scan_wall does for consecutive particles. Returns false (nothing done) where the wall
-// has no vector test.
-template <class Wall, class TakeFn, class OpenFn>
-bool scan_wall_at(const ParticleStore& p, const Wall& wall, const uint8_t* flags, const uint32_t* idx, size_t n,
-                  TakeFn&& touching, OpenFn&& opened) {
+// The `n` particles of `lanes` that touch `wall`, by its vector test eight at a time:
+// calls touching(k) for each in order, open(k) for each whose contact opened (flag set, no
+// longer touching). Returns false (nothing done) where the wall has no vector test.
+template <class Wall, class Lanes, class TakeFn, class OpenFn>
+bool scan_wall(const ParticleStore& p, const Wall& wall, const uint8_t* flags, const Lanes& lanes, size_t n,
+               TakeFn&& touching, OpenFn&& opened) {
   if constexpr (!VectorWallTest<Wall>::kHas) {
     return false;
   } else {
     for (size_t s = 0; s < n; s += 8) {
-      const auto lanes = static_cast<unsigned>(std::min<size_t>(8, n - s));
-      const auto live = static_cast<__mmask8>((1u << lanes) - 1u);
-      const LaneIndices at(idx + s, live);
-      const Xyz x = load_vec3s(p.position.data(), at);
-      const V rad = mul(splat(0.5), load_doubles(p.diameter.data(), at));
-      const unsigned touch = VectorWallTest<Wall>::touches(wall, x.x, x.y, x.z, rad) & live;
-      unsigned had = 0;
-      for (unsigned l = 0; l < lanes; ++l) had |= (flags[at[l]] != 0 ? 1u : 0u) << l;
-      for (unsigned open = had & ~touch; open; open &= open - 1) opened(at[static_cast<unsigned>(__builtin_ctz(open))]);
-      for (unsigned t = touch; t; t &= t - 1) touching(at[static_cast<unsigned>(__builtin_ctz(t))]);
+      const auto count = static_cast<unsigned>(std::min<size_t>(8, n - s));
+      const auto live = static_cast<__mmask8>((1u << count) - 1u);
+      const WallLanes b = lanes.load(p, flags, s, count, live);
+      const unsigned touch = VectorWallTest<Wall>::touches(wall, b.x.x, b.x.y, b.x.z, b.rad) & live;
+      for (unsigned open = b.had & ~touch; open; open &= open - 1)
+        opened(lanes.index(s, static_cast<unsigned>(__builtin_ctz(open))));
+      for (unsigned t = touch; t; t &= t - 1) touching(lanes.index(s, static_cast<unsigned>(__builtin_ctz(t))));
     }
     return true;
   }
@@ -873,7 +877,8 @@ double evaluate_walls_simd(ParticleStore& p, WallContacts& w, const SpringDashpo
                                   simd::WallTouching t;
                                   auto at = [&](size_t e) { return static_cast<size_t>(cand[e]); };
                                   auto scan = [&](size_t c, size_t c1, auto&& take, auto&& open) {
-                                    return simd::scan_wall_at(p, wall, flags, cand.data() + c, c1 - c, take, open);
+                                    return simd::scan_wall(p, wall, flags, simd::ListedParticles{cand.data() + c},
+                                                           c1 - c, take, open);
                                   };
                                   for (size_t c = r.begin(); c < r.end(); c += kStretch)
                                     stretch(wall, slot, at, scan, c, std::min(r.end(), c + kStretch), part_worst, t);
@@ -891,7 +896,7 @@ double evaluate_walls_simd(ParticleStore& p, WallContacts& w, const SpringDashpo
           const uint8_t* flags = w.touching[slot].data();
           auto at = [](size_t e) { return e; };
           auto scan = [&](size_t c, size_t c1, auto&& take, auto&& open) {
-            return simd::scan_wall(p, wall, flags, c, c1, take, open);
+            return simd::scan_wall(p, wall, flags, simd::ConsecutiveParticles{c}, c1 - c, take, open);
           };
           for (size_t c = r.begin(); c < r.end(); c += kStretch)
             stretch(wall, slot, at, scan, c, std::min(r.end(), c + kStretch), worst, t);

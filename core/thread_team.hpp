@@ -13,11 +13,15 @@
 // not compete with them for long.
 //
 // The loops run on the team set for the calling thread (TeamScope), else on TBB with the
-// static partitioner, as before. No result depends on which: each particle's sums are
-// fixed-order and every reduction the kernels make is exact or a maximum.
+// static partitioner, as before, or in the calling thread at once where its arena has one
+// thread (TBB's task for a loop costs more than the loop of a small pack: a 1,000-sphere
+// pour spent 3.7 % of its samples in TBB on one thread per rank, docs/BENCHMARKS.md). No
+// result depends on which: each particle's sums are fixed-order and every reduction the
+// kernels make is exact or a maximum.
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <array>
@@ -118,7 +122,10 @@ void parallel_parts(const tbb::blocked_range<size_t>& range, const Body& body) {
   }
   ThreadTeam* team = ThreadTeam::current();
   if (!team) {
-    tbb::parallel_for(range, body, tbb::static_partitioner());
+    if (tbb::this_task_arena::max_concurrency() == 1)
+      body(range);
+    else
+      tbb::parallel_for(range, body, tbb::static_partitioner());
     return;
   }
   const size_t lo = range.begin(), n = range.size();
@@ -135,7 +142,10 @@ template <class T, class Body, class Join>
 T reduce_parts(const tbb::blocked_range<size_t>& range, const T& identity, const Body& body, const Join& join) {
   if (ThreadTeam::inside_chunk()) return body(range, identity);
   ThreadTeam* team = ThreadTeam::current();
-  if (!team) return tbb::parallel_reduce(range, identity, body, join, tbb::static_partitioner());
+  if (!team) {
+    if (tbb::this_task_arena::max_concurrency() == 1) return body(range, identity);
+    return tbb::parallel_reduce(range, identity, body, join, tbb::static_partitioner());
+  }
   const size_t lo = range.begin(), n = range.size();
   const unsigned chunks = team_detail::chunks_for(n, team->size());
   std::vector<T> partial(chunks, identity);

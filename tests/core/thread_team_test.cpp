@@ -12,6 +12,7 @@
 #include <stdexcept>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 namespace granpack {
@@ -122,6 +123,32 @@ TEST(ThreadTeam, TheTeamAndTbbGiveTheSameReduction) {
   ThreadTeam team(2);
   TeamScope scope(&team);
   EXPECT_EQ(reduce_parts(tbb::blocked_range<size_t>(0, x.size(), 1024), -1e300, body, join), tbb_max);
+}
+
+// In an arena of one thread and without a team a loop is one call of its body, over the
+// whole range, on the calling thread (no task of TBB's for each loop).
+TEST(ThreadTeam, OnOneThreadALoopIsOneCallOverTheWholeRange) {
+  tbb::task_arena one(1);
+  one.execute([] {
+    const auto me = std::this_thread::get_id();
+    std::vector<std::pair<size_t, size_t>> calls;
+    parallel_parts(tbb::blocked_range<size_t>(3, 50000, 16), [&](const tbb::blocked_range<size_t>& r) {
+      EXPECT_EQ(std::this_thread::get_id(), me);
+      calls.emplace_back(r.begin(), r.end());
+    });
+    ASSERT_EQ(calls.size(), 1u);
+    EXPECT_EQ(calls[0], std::make_pair(size_t{3}, size_t{50000}));
+    int bodies = 0;
+    const size_t n = reduce_parts(
+        tbb::blocked_range<size_t>(0, 40000, 16), size_t{0},
+        [&](const tbb::blocked_range<size_t>& r, size_t acc) {
+          ++bodies;
+          return acc + r.size();
+        },
+        [](size_t a, size_t b) { return a + b; });
+    EXPECT_EQ(n, 40000u);
+    EXPECT_EQ(bodies, 1);
+  });
 }
 
 TEST(ThreadTeam, RefusesSizesOutsideItsRange) {

@@ -91,7 +91,20 @@ bool some_moved_past_limits(const ParticleStore& p, size_t n, const std::vector<
   return reduce_parts(
       tbb::blocked_range<size_t>(0, n, 4096), false,
       [&](const tbb::blocked_range<size_t>& r, bool moved) {
-        for (size_t k = r.begin(); k < r.end() && !moved; ++k) moved = !(norm2(p.position[k] - x_ref[k]) <= limit2[k]);
+        size_t k = r.begin();
+#ifdef GRANPACK_SIMD_PAIRS
+        // Eight at a time, each lane the scalar loop's operations (every step of a run in
+        // close mode asks: a 1,000-sphere pour on one thread spent 6.5 % of its samples in
+        // the scalar loop).
+        using namespace simd;
+        for (; k + 8 <= r.end() && !moved; k += 8) {
+          const Xyz x = load_xyz(&p.position[k]), x0 = load_xyz(&x_ref[k]);
+          const V dx = sub(x.x, x0.x), dy = sub(x.y, x0.y), dz = sub(x.z, x0.z);
+          const V d2 = simd::dot(dx, dy, dz, dx, dy, dz);
+          moved = _mm512_cmp_pd_mask(d2, _mm512_loadu_pd(&limit2[k]), _CMP_NLE_UQ) != 0;  // !(d2 <= limit2)
+        }
+#endif
+        for (; k < r.end() && !moved; ++k) moved = !(norm2(p.position[k] - x_ref[k]) <= limit2[k]);
         return moved;
       },
       [](bool a, bool b) { return a || b; });

@@ -2,9 +2,9 @@
 // The second half kick with AVX-512, eight particles a vector: the kicks, the soundness
 // test, the power terms and the rebuild prediction in lanes, each lane doing
 // second_half_one's operations in its order (no FMA contraction: the same bits); the
-// sums of the totals stay one particle after another, in storage order, as the scalar
-// kernel adds them, and the container test stays scalar (the exact kinetic sum's terms
-// are rounded in lanes and added as integers, in any order). Where
+// power sums in the lanes of PowerLanes, as the scalar kernel adds them, and the
+// container test in lanes where its walls have one (the exact kinetic sum's terms are
+// rounded in lanes and added as integers, in any order). Where
 // a particle's kick is a few dozen scalar operations on three-component records, the
 // vector form takes the records apart and back with permutes. Built where the pair kernel
 // is (GRANPACK_SIMD_PAIRS); integrate_second_half is the reference and the fallback
@@ -92,6 +92,50 @@ inline void integrate_first_half_simd(ParticleStore& p, double dt, size_t n_owne
   });
 }
 
+namespace simd {
+
+// Whether eight particles are held by a wall (its scalar holds(), operation for
+// operation), where the wall has a vector form; the others are asked particle by particle.
+template <class Wall>
+struct VectorHolds {
+  static constexpr bool kHas = false;
+};
+template <>
+struct VectorHolds<CylinderSide> {
+  static constexpr bool kHas = true;
+  static __mmask8 holds(const CylinderSide& w, const Xyz& x, V rad) {
+    const V reach = add(splat(w.radius), rad);
+    return _mm512_cmp_pd_mask(add(mul(x.x, x.x), mul(x.y, x.y)), mul(reach, reach), _CMP_LT_OQ);
+  }
+};
+template <>
+struct VectorHolds<FlatBase> {
+  static constexpr bool kHas = true;
+  static __mmask8 holds(const FlatBase&, const Xyz& x, V rad) { return _mm512_cmp_pd_mask(x.z, neg(rad), _CMP_GT_OQ); }
+};
+template <>
+struct VectorHolds<BaseWithOutlet> {
+  static constexpr bool kHas = true;
+  static __mmask8 holds(const BaseWithOutlet&, const Xyz&, V) { return 0xFF; }
+};
+// The lanes of eight consecutive particles [k, k + 8) that every wall of the set holds.
+template <class... Walls>
+__mmask8 held_lanes(const WallSet<Walls...>& set, const ParticleStore& p, size_t k, const Xyz& x, V rad) {
+  if constexpr ((VectorHolds<Walls>::kHas && ...)) {
+    return std::apply(
+        [&](const auto&... w) {
+          return static_cast<__mmask8>((0xFFu & ... & VectorHolds<std::decay_t<decltype(w)>>::holds(w, x, rad)));
+        },
+        set.walls);
+  } else {
+    unsigned held = 0;
+    for (unsigned l = 0; l < 8; ++l) held |= (set.holds(p.position[k + l], 0.5 * p.diameter[k + l]) ? 1u : 0u) << l;
+    return static_cast<__mmask8>(held);
+  }
+}
+
+}  // namespace simd
+
 // integrate_second_half<false> with eight particles a vector (see above), against the
 // container's walls as a WallSet (null: no container), unrolled in the loop.
 template <class Walls>
@@ -100,7 +144,7 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
   using namespace simd;
   const SecondHalf h(p, dt, x_at_build);
   return totals_over_parts(n_owned, [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
-    alignas(64) double power[8], gravity[8], drag[8];
+    V power = _mm512_setzero_pd(), gravity = power, drag = power;
     size_t k = r.begin();
     for (; k + 8 <= r.end(); k += 8) {
       const V m = _mm512_loadu_pd(&p.mass[k]);
@@ -118,15 +162,10 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
       // Finite exactly where sum - sum is zero (an infinity or a NaN gives a NaN).
       const __mmask8 finite = _mm512_cmp_pd_mask(sub(sum, sum), _mm512_setzero_pd(), _CMP_EQ_OQ);
       t.ok = t.ok && finite == 0xFF;
-      _mm512_store_pd(power, add(dot(f, v), dot(tq, w)));
-      _mm512_store_pd(gravity, mul(mul(m, splat(-g)), v.z));
-      _mm512_store_pd(drag, mul(splat(-b), dot(v, v)));
-      for (size_t l = 0; l < 8; ++l) {
-        if (walls) t.ok = t.ok && walls->holds(p.position[k + l], 0.5 * p.diameter[k + l]);
-        t.power += power[l];
-        t.gravity_power += gravity[l];
-        t.drag_power += drag[l];
-      }
+      power = add(power, add(dot(f, v), dot(tq, w)));
+      gravity = add(gravity, mul(mul(m, splat(-g)), v.z));
+      drag = add(drag, mul(splat(-b), dot(v, v)));
+      if (walls) t.ok = t.ok && held_lanes(*walls, p, k, x, rad) == 0xFF;
       if (with_kinetic) add_kinetic_energies(t.kinetic, m, rad, v, w);
       t.mobile += 8;
       if (h.predict && !t.will_move_past_skin) {
@@ -140,11 +179,18 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
         }
       }
     }
+    PowerLanes lanes;
+    _mm512_storeu_pd(lanes.power, power);
+    _mm512_storeu_pd(lanes.gravity, gravity);
+    _mm512_storeu_pd(lanes.drag, drag);
+    lanes.add_into(t);
     KickFactors tail;
     tail.fill(p, k, r.end() - k, h.dtf, h.dtfrotate);
-    for (size_t l = 0; k < r.end(); ++k, ++l)
+    for (size_t l = 0; k < r.end(); ++k, ++l) {
       second_half_one(p, k, tail.linear[l], tail.angular[l], dt, box, g, b, h.predict, h.x_build, limit2, with_kinetic,
                       t);
+      add_power(p, k, g, b, t);
+    }
     return t;
   });
 }

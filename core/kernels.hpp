@@ -481,6 +481,36 @@ inline void add_power(const ParticleStore& p, size_t k, double g, double b, Step
   t.drag_power += -b * norm2(v);
 }
 
+// A half kick's power sums over a part of the particles: those of its whole blocks of
+// eight (from the part's first particle) in eight partial sums, the particle at offset o
+// into lane o % 8, the lanes then added in order into the totals; the part's last
+// particles (fewer than eight) after them one by one (add_power). The vector kernel keeps
+// the lanes in registers: one sum a particle after another made a chain of dependent
+// additions through the whole loop (a 1,000-sphere pour's second half-kick was 11 % of
+// its samples); the scalar kernel adds the same terms in the same lanes, so both give the
+// same bits. The sums are reports (the energy balance), cut by the parts like every
+// reduction, so their last bits depend on the thread count; nothing else reads them.
+struct PowerLanes {
+  static constexpr size_t kLanes = 8;
+  double power[kLanes] = {}, gravity[kLanes] = {}, drag[kLanes] = {};
+  void add(size_t lane, const ParticleStore& p, size_t k, double g, double b) {
+    const Vec3& v = p.velocity[k];
+    power[lane] += dot(p.force[k], v) + dot(p.torque[k], p.angular_velocity[k]);
+    gravity[lane] += p.mass[k] * -g * v.z;
+    drag[lane] += -b * norm2(v);
+  }
+  void add_into(StepTotals& t) const {
+    auto in_order = [](const double* lanes) {
+      double s = lanes[0];
+      for (size_t l = 1; l < kLanes; ++l) s += lanes[l];
+      return s;
+    };
+    t.power += in_order(power);
+    t.gravity_power += in_order(gravity);
+    t.drag_power += in_order(drag);
+  }
+};
+
 // Second half kick. ok is false when some particle is not finite (or, with a container,
 // has left it: centre further out than one radius beyond the side wall or base).
 // With x_at_build, also whether the next step's first half (the same operations as
@@ -488,9 +518,10 @@ inline void add_power(const ParticleStore& p, size_t k, double g, double b, Step
 // sqrt(limit2) from where it was at the last rebuild: the next rebuild decision, known
 // one step early so that ranks can agree on it with the step's other totals.
 // One particle's second half kick (integrate_second_half), its kick factors given: its
-// velocities, and its share of the totals; with `predict`, the rebuild prediction
-// (against x_build, or a rebuild where there are none). The vector kernel's lanes do these operations
-// in this order (core/integrate_avx512.hpp); its tails call this.
+// velocities, and its share of the totals but the power sums (the caller adds those:
+// PowerLanes); with `predict`, the rebuild prediction (against x_build, or a rebuild where
+// there are none). The vector kernel's lanes do these operations in this order
+// (core/integrate_avx512.hpp); its tails call this.
 [[gnu::always_inline]] inline void second_half_one(ParticleStore& p, size_t k, double dtfm, double dtfrot, double dt,
                                                    const Container* box, double g, double b, bool predict,
                                                    const Vec3* x_build, double limit2, bool with_kinetic,
@@ -503,7 +534,6 @@ inline void add_power(const ParticleStore& p, size_t k, double g, double b, Step
                      p.angular_velocity[k].y + p.angular_velocity[k].z;
   t.ok = t.ok && std::isfinite(sum);
   if (box) t.ok = t.ok && box->holds(x, rad);
-  add_power(p, k, g, b, t);
   if (with_kinetic) t.kinetic.add(kinetic_energy_of(p, k));
   ++t.mobile;
   if (predict) {
@@ -549,14 +579,22 @@ StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* b
   const SecondHalf h(p, dt, x_at_build);
   return totals_over_parts(n_owned, [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
     KickFactors f;
+    PowerLanes lanes;
+    const size_t blocks_end = r.begin() + r.size() / PowerLanes::kLanes * PowerLanes::kLanes;
     for (size_t k = r.begin(); k < r.end(); ++k) {
+      if (k == blocks_end) lanes.add_into(t);
       const size_t l = (k - r.begin()) % KickFactors::kBlock;
       if (l == 0) f.fill(p, k, std::min(KickFactors::kBlock, r.end() - k), h.dtf, h.dtfrotate);
       if constexpr (kFrozen) {
         if (p.frozen[k]) continue;
       }
       second_half_one(p, k, f.linear[l], f.angular[l], dt, box, g, b, h.predict, h.x_build, limit2, with_kinetic, t);
+      if (k < blocks_end)
+        lanes.add((k - r.begin()) % PowerLanes::kLanes, p, k, g, b);
+      else
+        add_power(p, k, g, b, t);
     }
+    if (blocks_end == r.end()) lanes.add_into(t);
     return t;
   });
 }

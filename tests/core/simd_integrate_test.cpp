@@ -120,6 +120,14 @@ TEST(SimdIntegrate, UnsoundParticlesAreFoundAsTheScalarKernelFindsThem) {
   out.p.position[17].x = 12.0;  // beyond the side wall by more than a radius
   EXPECT_FALSE(expect_same_kick(out, &cylinder, out.p.size(), nullptr, 0.0).ok);
   EXPECT_TRUE(expect_same_kick(out, nullptr, out.p.size(), nullptr, 0.0).ok);  // no container: sound
+  Kicked below = kicked_pack(0.0);
+  below.p.position[42].z = -0.75;  // under the base by more than a radius
+  EXPECT_FALSE(expect_same_kick(below, &cylinder, below.p.size(), nullptr, 0.0).ok);
+  below.p.position[42].z = -0.25;  // under the base by less: still held
+  EXPECT_TRUE(expect_same_kick(below, &cylinder, below.p.size(), nullptr, 0.0).ok);
+  Kicked edge = kicked_pack(0.0);
+  edge.p.position[43] = Vec3{10.3, 0.0, 5.0};  // beyond the side by less than a radius: held
+  EXPECT_TRUE(expect_same_kick(edge, &cylinder, edge.p.size(), nullptr, 0.0).ok);
 }
 
 TEST(SimdIntegrate, InAHopperWithItsOutletOpenMatchesTheScalarKernel) {

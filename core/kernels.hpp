@@ -474,11 +474,19 @@ inline double kinetic_energy_of(const ParticleStore& p, size_t k) {
   return 0.5 * p.mass[k] * norm2(p.velocity[k]) + 0.5 * (0.4 * p.mass[k] * rad * rad) * norm2(p.angular_velocity[k]);
 }
 
-inline void add_power(const ParticleStore& p, size_t k, double g, double b, StepTotals& t) {
+// One particle's terms of the power sums: contact power, gravity's, drag's.
+struct PowerTerms {
+  double power, gravity, drag;
+};
+inline PowerTerms power_terms(const ParticleStore& p, size_t k, double g, double b) {
   const Vec3& v = p.velocity[k];
-  t.power += dot(p.force[k], v) + dot(p.torque[k], p.angular_velocity[k]);
-  t.gravity_power += p.mass[k] * -g * v.z;
-  t.drag_power += -b * norm2(v);
+  return {dot(p.force[k], v) + dot(p.torque[k], p.angular_velocity[k]), p.mass[k] * -g * v.z, -b * norm2(v)};
+}
+inline void add_power(const ParticleStore& p, size_t k, double g, double b, StepTotals& t) {
+  const PowerTerms e = power_terms(p, k, g, b);
+  t.power += e.power;
+  t.gravity_power += e.gravity;
+  t.drag_power += e.drag;
 }
 
 // A half kick's power sums over a part of the particles: those of its whole blocks of
@@ -494,10 +502,10 @@ struct PowerLanes {
   static constexpr size_t kLanes = 8;
   double power[kLanes] = {}, gravity[kLanes] = {}, drag[kLanes] = {};
   void add(size_t lane, const ParticleStore& p, size_t k, double g, double b) {
-    const Vec3& v = p.velocity[k];
-    power[lane] += dot(p.force[k], v) + dot(p.torque[k], p.angular_velocity[k]);
-    gravity[lane] += p.mass[k] * -g * v.z;
-    drag[lane] += -b * norm2(v);
+    const PowerTerms e = power_terms(p, k, g, b);
+    power[lane] += e.power;
+    gravity[lane] += e.gravity;
+    drag[lane] += e.drag;
   }
   void add_into(StepTotals& t) const {
     auto in_order = [](const double* lanes) {
@@ -579,22 +587,23 @@ StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* b
   const SecondHalf h(p, dt, x_at_build);
   return totals_over_parts(n_owned, [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
     KickFactors f;
-    PowerLanes lanes;
-    const size_t blocks_end = r.begin() + r.size() / PowerLanes::kLanes * PowerLanes::kLanes;
-    for (size_t k = r.begin(); k < r.end(); ++k) {
-      if (k == blocks_end) lanes.add_into(t);
+    auto kick = [&](size_t k) {  // false for a frozen particle (nothing done)
       const size_t l = (k - r.begin()) % KickFactors::kBlock;
       if (l == 0) f.fill(p, k, std::min(KickFactors::kBlock, r.end() - k), h.dtf, h.dtfrotate);
       if constexpr (kFrozen) {
-        if (p.frozen[k]) continue;
+        if (p.frozen[k]) return false;
       }
       second_half_one(p, k, f.linear[l], f.angular[l], dt, box, g, b, h.predict, h.x_build, limit2, with_kinetic, t);
-      if (k < blocks_end)
-        lanes.add((k - r.begin()) % PowerLanes::kLanes, p, k, g, b);
-      else
-        add_power(p, k, g, b, t);
-    }
-    if (blocks_end == r.end()) lanes.add_into(t);
+      return true;
+    };
+    // The whole blocks of eight into the lanes, the rest one by one (PowerLanes).
+    PowerLanes lanes;
+    const size_t blocks_end = r.begin() + r.size() / PowerLanes::kLanes * PowerLanes::kLanes;
+    for (size_t k = r.begin(); k < blocks_end; ++k)
+      if (kick(k)) lanes.add((k - r.begin()) % PowerLanes::kLanes, p, k, g, b);
+    lanes.add_into(t);
+    for (size_t k = blocks_end; k < r.end(); ++k)
+      if (kick(k)) add_power(p, k, g, b, t);
     return t;
   });
 }

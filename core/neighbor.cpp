@@ -84,6 +84,17 @@ bool some_moved_beyond(const ParticleStore& p, const std::vector<Vec3>& x_ref, d
       [](bool a, bool b) { return a || b; });
 }
 
+#ifdef GRANPACK_SIMD_PAIRS
+// The squared moves |x - x_ref|^2 of the eight particles from k, each lane norm2's
+// operations in its order.
+[[gnu::always_inline]] inline simd::V squared_moves(const ParticleStore& p, const std::vector<Vec3>& x_ref, size_t k) {
+  using namespace simd;
+  const Xyz x = load_xyz(&p.position[k]), x0 = load_xyz(&x_ref[k]);
+  const V dx = sub(x.x, x0.x), dy = sub(x.y, x0.y), dz = sub(x.z, x0.z);
+  return simd::dot(dx, dy, dz, dx, dy, dz);
+}
+#endif
+
 // Whether one of the first n particles lies further than sqrt(limit2[k]) from x_ref[k]; a
 // position that is not a number counts as moved.
 bool some_moved_past_limits(const ParticleStore& p, size_t n, const std::vector<Vec3>& x_ref,
@@ -96,13 +107,8 @@ bool some_moved_past_limits(const ParticleStore& p, size_t n, const std::vector<
         // Eight at a time, each lane the scalar loop's operations (every step of a run in
         // close mode asks: a 1,000-sphere pour on one thread spent 6.5 % of its samples in
         // the scalar loop).
-        using namespace simd;
-        for (; k + 8 <= r.end() && !moved; k += 8) {
-          const Xyz x = load_xyz(&p.position[k]), x0 = load_xyz(&x_ref[k]);
-          const V dx = sub(x.x, x0.x), dy = sub(x.y, x0.y), dz = sub(x.z, x0.z);
-          const V d2 = simd::dot(dx, dy, dz, dx, dy, dz);
-          moved = _mm512_cmp_pd_mask(d2, _mm512_loadu_pd(&limit2[k]), _CMP_NLE_UQ) != 0;  // !(d2 <= limit2)
-        }
+        for (; k + 8 <= r.end() && !moved; k += 8)  // !(d2 <= limit2)
+          moved = _mm512_cmp_pd_mask(squared_moves(p, x_ref, k), _mm512_loadu_pd(&limit2[k]), _CMP_NLE_UQ) != 0;
 #endif
         for (; k < r.end() && !moved; ++k) moved = !(norm2(p.position[k] - x_ref[k]) <= limit2[k]);
         return moved;
@@ -122,9 +128,7 @@ bool measure_moves(const ParticleStore& p, const std::vector<Vec3>& x_ref, std::
         // Eight at a time, each lane the scalar loop's operations (a pour: 0.55 -> 0.2 s).
         using namespace simd;
         for (; k + 8 <= r.end(); k += 8) {
-          const Xyz x = load_xyz(&p.position[k]), x0 = load_xyz(&x_ref[k]);
-          const V dx = sub(x.x, x0.x), dy = sub(x.y, x0.y), dz = sub(x.z, x0.z);
-          const V d2 = simd::dot(dx, dy, dz, dx, dy, dz);
+          const V d2 = squared_moves(p, x_ref, k);
           beyond = beyond || _mm512_cmp_pd_mask(d2, splat(limit2), _CMP_GT_OQ) != 0;
           const V up = add(mul(simd::sqrt(d2), splat(1.0 + kMoveMargin)), splat(kMoveMargin));
           _mm256_storeu_ps(&moved[k], _mm512_maskz_cvtpd_ps(0xFF, up));  // masked: GCC 12 warns on the plain form

@@ -4,6 +4,8 @@
 #include "core/thread_team.hpp"
 
 #include <gtest/gtest.h>
+#include <tbb/task.h>
+#include <tbb/task_arena.h>
 
 #include <atomic>
 #include <chrono>
@@ -126,14 +128,17 @@ TEST(ThreadTeam, TheTeamAndTbbGiveTheSameReduction) {
 }
 
 // In an arena of one thread and without a team a loop is one call of its body, over the
-// whole range, on the calling thread (no task of TBB's for each loop).
-TEST(ThreadTeam, OnOneThreadALoopIsOneCallOverTheWholeRange) {
+// whole range, on the calling thread, and outside any task of TBB's (the body sees the
+// caller's task context: through parallel_for or parallel_reduce it would run in theirs).
+TEST(ThreadTeam, OnOneThreadALoopIsOneCallOverTheWholeRangeWithoutATask) {
   tbb::task_arena one(1);
   one.execute([] {
     const auto me = std::this_thread::get_id();
+    const auto* caller_context = tbb::task::current_context();
     std::vector<std::pair<size_t, size_t>> calls;
     parallel_parts(tbb::blocked_range<size_t>(3, 50000, 16), [&](const tbb::blocked_range<size_t>& r) {
       EXPECT_EQ(std::this_thread::get_id(), me);
+      EXPECT_EQ(tbb::task::current_context(), caller_context);
       calls.emplace_back(r.begin(), r.end());
     });
     ASSERT_EQ(calls.size(), 1u);
@@ -143,6 +148,7 @@ TEST(ThreadTeam, OnOneThreadALoopIsOneCallOverTheWholeRange) {
         tbb::blocked_range<size_t>(0, 40000, 16), size_t{0},
         [&](const tbb::blocked_range<size_t>& r, size_t acc) {
           ++bodies;
+          EXPECT_EQ(tbb::task::current_context(), caller_context);
           return acc + r.size();
         },
         [](size_t a, size_t b) { return a + b; });

@@ -16,6 +16,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <map>
 #include <thread>
 
 #include "analysis/analyze.hpp"
@@ -76,9 +77,9 @@ CampaignConfig campaign_with_overrides(const std::string& file, const std::vecto
 }
 
 int cmd_run(const std::string& file, std::string out, int threads, int64_t threads_from, bool resume,
-            const std::vector<std::string>& sets, double progress_seconds) {
+            const std::vector<std::string>& sets, double progress_seconds, StepExchange exchange) {
   const CampaignConfig c = campaign_with_overrides(file, sets);
-  Domain domain(MPI_COMM_WORLD);
+  Domain domain(MPI_COMM_WORLD, exchange);
   RunOptions o;
   o.out_dir = out.empty() ? c.output_dir : out;
   o.resume = resume;
@@ -273,6 +274,12 @@ int run_main(int argc, char** argv) {
   run->add_option("--progress-every", progress_seconds,
                   "seconds between plain progress lines when stderr is not a terminal (0: none; default 60)")
       ->check(CLI::Range(0.0, 1e6));
+  StepExchange exchange = StepExchange::kSharedWhereOneMachine;
+  run->add_option("--mpi-exchange", exchange,
+                  "how ranks exchange ghosts and step totals: shared (memory, where all ranks share one machine; "
+                  "default) or messages")
+      ->transform(CLI::CheckedTransformer(std::map<std::string, StepExchange>{
+          {"shared", StepExchange::kSharedWhereOneMachine}, {"messages", StepExchange::kMessages}}));
   std::vector<std::string> sets;
   run->add_option("--set", sets, "override one campaign key: KEY=VALUE, KEY a dotted path (contact.mu_wall=2.0)")
       ->take_all();
@@ -315,7 +322,7 @@ int run_main(int argc, char** argv) {
     return rc == 0 ? 0 : 2;
   }
   try {
-    if (*run) return cmd_run(campaign, out, threads, threads_from, resume, sets, progress_seconds);
+    if (*run) return cmd_run(campaign, out, threads, threads_from, resume, sets, progress_seconds, exchange);
     if (*validate) return cmd_validate(campaign);
     if (*batch) return cmd_batch(sweep, out, jobs, threads, only, summary_only, reanalyze, slurm);
     if (*analyze) return cmd_analyze(snapshots, out);

@@ -1,5 +1,5 @@
 add_library(granpack_core
-  particles.cpp neighbor.cpp step_graph.cpp simulation.cpp lammps_data.cpp thread_team.cpp observables.cpp scene_kernels.cpp state_gather.cpp run_share.cpp
+  node_mailbox.cpp particles.cpp neighbor.cpp step_graph.cpp simulation.cpp lammps_data.cpp thread_team.cpp observables.cpp scene_kernels.cpp state_gather.cpp run_share.cpp
   h5io.cpp snapshot.cpp fsync.cpp checkpoint.cpp domain.cpp)
 add_library(granpack::core ALIAS granpack_core)
 set_target_properties(granpack_core PROPERTIES EXPORT_NAME core)

@@ -1,10 +1,13 @@
 #include "core/domain.hpp"
 
+#include <sched.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <numeric>
 #include <stdexcept>
+#include <thread>
 
 #include "core/errors.hpp"
 
@@ -33,6 +36,14 @@ void check_whole_records(size_t bytes, size_t record, const char* what) {
 void append_records(ParticleStore& p, const std::vector<std::byte>& in, FieldMask roles, const char* what) {
   check_whole_records(in.size(), p.record_bytes(roles), what);
   for (const std::byte* c = in.data(); c < in.data() + in.size();) p.append_record(c, roles);
+}
+
+// The cores this process may run on.
+int usable_cores() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof set, &set) != 0) return static_cast<int>(std::thread::hardware_concurrency());
+  return CPU_COUNT(&set);
 }
 
 }  // namespace
@@ -90,7 +101,7 @@ void combine_agreements(void* in, void* inout, int* len, MPI_Datatype*) {
 }
 }  // namespace
 
-Domain::Domain(MPI_Comm comm) : comm_(comm) {
+Domain::Domain(MPI_Comm comm, StepExchange exchange) : comm_(comm) {
   int init = 0;
   MPI_Initialized(&init);
   if (!init) return;  // not under MPI: one rank
@@ -103,18 +114,32 @@ Domain::Domain(MPI_Comm comm) : comm_(comm) {
   MPI_Type_contiguous(static_cast<int>(sizeof(StepAgreement)), MPI_BYTE, &agreement_type_);
   MPI_Type_commit(&agreement_type_);
   MPI_Op_create(combine_agreements, /*commute=*/1, &agreement_op_);
+  if (size_ > 1 && ranks_on_node_ == size_ && exchange == StepExchange::kSharedWhereOneMachine)
+    mailbox_ = std::make_unique<NodeMailbox>(comm_, sizeof(StepAgreement), ranks_on_node_ <= usable_cores());
 }
 
 Domain::~Domain() {
   int finalized = 0;
   MPI_Finalized(&finalized);
   if (finalized) return;
+  mailbox_.reset();
   if (agreement_op_ != MPI_OP_NULL) MPI_Op_free(&agreement_op_);
   if (agreement_type_ != MPI_DATATYPE_NULL) MPI_Type_free(&agreement_type_);
 }
 
 void Domain::agree(StepAgreement& a) const {
-  if (parallel()) MPI_Allreduce(MPI_IN_PLACE, &a, 1, agreement_type_, agreement_op_, comm_);
+  if (!parallel()) return;
+  if (!mailbox_) {
+    MPI_Allreduce(MPI_IN_PLACE, &a, 1, agreement_type_, agreement_op_, comm_);
+    return;
+  }
+  agreements_.resize(static_cast<size_t>(size_));
+  mailbox_->all_gather(&a, agreements_.data());
+  // In rank order on every rank, from rank 0's: the same bits everywhere (and the same as
+  // the reduction's: maxima and exact sums do not depend on the order).
+  int one = 1;
+  a = agreements_[0];
+  for (size_t r = 1; r < agreements_.size(); ++r) combine_agreements(&agreements_[r], &a, &one, nullptr);
 }
 
 bool Domain::any(bool local) const {
@@ -315,10 +340,31 @@ void Domain::build_ghosts(ParticleStore& p, double cut) {
     append_records(p, in[q], kGhostFields, "ghosts");
     ghost_recv_[q] = record ? in[q].size() / record : 0;
   }
+  if (mailbox_) {
+    size_t largest = 0;
+    for (const auto& ks : ghost_send_) largest = std::max(largest, ks.size());
+    mailbox_->reserve_areas(largest * p.record_bytes(kMotion));
+  }
 }
 
 void Domain::begin_ghost_update(const ParticleStore& p) {
   if (!parallel()) return;
+  if (mailbox_) {
+    // Posted to every partner, with nothing to send too (the mailbox's rule of rounds).
+    // Packed here, then copied whole: the area's lines were last read by the partner's
+    // core, and storing into them field by field waits on those lines one store at a
+    // time (13 % of a pour's samples on 2 ranks against 3 % for the copy).
+    mailbox_->begin_round();
+    update_out_.resize(1);
+    for (size_t q = 0; q < partners_.size(); ++q) {
+      update_out_[0].clear();
+      p.pack_fields(ghost_send_[q], kMotion, update_out_[0]);
+      if (!update_out_[0].empty())
+        std::memcpy(mailbox_->area_to(partners_[q]), update_out_[0].data(), update_out_[0].size());
+      mailbox_->post(partners_[q]);
+    }
+    return;
+  }
   const size_t record = p.record_bytes(kMotion);
   size_t incoming = 0;
   for (size_t n : ghost_recv_) incoming += n;
@@ -352,14 +398,23 @@ void Domain::progress_ghost_update() {
 
 void Domain::finish_ghost_update(ParticleStore& p, size_t n_owned) {
   if (!parallel()) return;
-  MPI_Waitall(static_cast<int>(update_requests_.size()), update_requests_.data(), MPI_STATUSES_IGNORE);
-  update_requests_.clear();
-  // The partners' messages in partner order, as the ghosts are stored.
-  const std::byte* c = update_in_.data();
   size_t k = n_owned;
-  for (size_t n : ghost_recv_) {
-    p.read_fields(k, n, c, kMotion);
-    k += n;
+  if (mailbox_) {
+    // Read in place from the partners' areas, in partner order, as the ghosts are stored.
+    for (size_t q = 0; q < partners_.size(); ++q) {
+      const std::byte* c = mailbox_->wait_from(partners_[q]);
+      p.read_fields(k, ghost_recv_[q], c, kMotion);
+      k += ghost_recv_[q];
+    }
+  } else {
+    MPI_Waitall(static_cast<int>(update_requests_.size()), update_requests_.data(), MPI_STATUSES_IGNORE);
+    update_requests_.clear();
+    // The partners' messages in partner order, as the ghosts are stored.
+    const std::byte* c = update_in_.data();
+    for (size_t n : ghost_recv_) {
+      p.read_fields(k, n, c, kMotion);
+      k += n;
+    }
   }
   if (k != p.size()) throw std::logic_error("ghost update: the ghosts do not match the messages");
 }

@@ -12,12 +12,14 @@
 #include <cstdint>
 #include <cstring>
 #include <functional>
+#include <memory>
 #include <string>
 #include <type_traits>
 #include <vector>
 
 #include "core/contact_history.hpp"
 #include "core/exact_sum.hpp"
+#include "core/node_mailbox.hpp"
 #include "core/particles.hpp"
 
 namespace granpack {
@@ -56,13 +58,20 @@ struct StepAgreement {
   int64_t mobile = 0;
 };
 
+// How the step's exchanges travel (the ghost update, the agreement): through memory the
+// ranks share where they all run on one machine (NodeMailbox), else as MPI messages; or
+// as messages always. The results are the same to the bit.
+enum class StepExchange { kSharedWhereOneMachine, kMessages };
+
 class Domain {
  public:
-  explicit Domain(MPI_Comm comm = MPI_COMM_WORLD);
+  explicit Domain(MPI_Comm comm = MPI_COMM_WORLD, StepExchange exchange = StepExchange::kSharedWhereOneMachine);
   ~Domain();
   Domain(const Domain&) = delete;
   Domain& operator=(const Domain&) = delete;
-  void agree(StepAgreement& a) const;  // in place, one MPI_Allreduce
+  void agree(StepAgreement& a) const;  // in place: one MPI_Allreduce, or one shared gather
+  // Whether the step's exchanges go through shared memory.
+  bool shares_memory() const { return mailbox_ != nullptr; }
   int rank() const { return rank_; }
   int size() const { return size_; }
   bool parallel() const { return size_ > 1; }
@@ -155,6 +164,8 @@ class Domain {
   std::vector<Bytes> update_out_;
   Bytes update_in_;
   std::vector<MPI_Request> update_requests_;
+  std::unique_ptr<NodeMailbox> mailbox_;           // null: the exchanges are messages
+  mutable std::vector<StepAgreement> agreements_;  // every rank's, from the mailbox
 };
 
 }  // namespace granpack

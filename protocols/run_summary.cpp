@@ -35,6 +35,7 @@ std::string summary_text(const RunFigures& f) {
               {"threads", f.threads}}},
             {"notes", f.notes}};
   if (!f.stage_seconds_over_ranks.is_null()) s["totals"]["stage_seconds_over_ranks"] = f.stage_seconds_over_ranks;
+  if (!f.mpi_exchange.empty()) s["totals"]["mpi_exchange"] = f.mpi_exchange;
   return s.dump(2) + "\n";
 }
 

@@ -30,6 +30,7 @@ struct RunFigures {
   std::vector<std::string> stages;
   std::vector<std::pair<std::string, double>> stage_seconds;
   json stage_seconds_over_ranks;  // null on one rank
+  std::string mpi_exchange;       // how the ranks' step exchanges travel; empty on one rank
 };
 
 // The summary's text (JSON, 2-space indented, a final newline): the figures, plus the

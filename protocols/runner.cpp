@@ -393,6 +393,7 @@ class Runner {
     f.particle_steps = particle_steps_before_;
     f.particles = particles_now_;
     f.ranks = o_.domain ? o_.domain->size() : 1;
+    if (f.ranks > 1) f.mpi_exchange = o_.domain->shares_memory() ? "shared" : "messages";
     f.threads = o_.threads;
     f.state_bytes = sim_.state_bytes();
     f.neighbor_rebuilds = sim_.neighbor_rebuilds();

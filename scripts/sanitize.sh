@@ -9,10 +9,12 @@ cd "$(dirname "$0")/.."
 flags="-O1 -g -fsanitize=address,undefined -fno-sanitize=vptr -fno-omit-frame-pointer -fno-sanitize-recover=undefined"
 cmake -S . -B build-sanitize -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="$flags" \
   -DCMAKE_C_FLAGS_DEBUG="$flags" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" >/dev/null
-cmake --build build-sanitize -j"$(nproc)" --target core_tests analysis_tests >/dev/null
+cmake --build build-sanitize -j"$(nproc)" --target core_tests analysis_tests node_mailbox_test >/dev/null
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 export ASAN_OPTIONS="detect_leaks=0:abort_on_error=1"
 # The long determinism and stiffness scenes are 20x slower here; they run in the plain suite.
 build-sanitize/tests/core_tests --gtest_filter='-Determinism.*:Stiff*' --gtest_brief=1
 build-sanitize/tests/analysis_tests --gtest_brief=1
-echo "sanitizers: core and analysis suites clean"
+OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 \
+  mpirun --oversubscribe --allow-run-as-root -np 3 build-sanitize/tests/node_mailbox_test --gtest_brief=1
+echo "sanitizers: core and analysis suites and the mailbox on 3 ranks clean"

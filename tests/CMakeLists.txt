@@ -38,6 +38,15 @@ granpack_test(apps_tests
   SOURCES apps/cli_test.cpp apps/resume_test.cpp apps/mpi_test.cpp apps/batch_test.cpp apps/trajectory_test.cpp
   LIBS granpack::protocols)
 
+# The shared-memory mailbox of the ranks' step exchanges, on 3 ranks (its own main: MPI
+# first, one report).
+add_executable(node_mailbox_test core/node_mailbox_test.cpp)
+target_link_libraries(node_mailbox_test PRIVATE granpack::core GTest::gtest)
+add_test(NAME NodeMailbox.ThreeRanksUnderMpirun
+         COMMAND mpirun --oversubscribe --allow-run-as-root -np 3 $<TARGET_FILE:node_mailbox_test>)
+set_tests_properties(NodeMailbox.ThreeRanksUnderMpirun PROPERTIES TIMEOUT 120
+                     ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
+
 # The installed package, used from another project through find_package(granpack).
 add_test(NAME Package.FindPackageFromAnotherProject
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package/consumer_test.sh ${PROJECT_BINARY_DIR})

@@ -57,6 +57,28 @@ TEST(Mpi, SameBitsOnOneToFourRanksWithOneOrTwoThreads) {
     }
 }
 
+// The step's exchanges through shared memory (the default where every rank runs on one
+// machine) and as messages: the same bits as one process, and the summary says which.
+TEST(Mpi, SharedMemoryAndMessagesCarryTheStepExchangesToTheSameBits) {
+  const std::string campaign = temp("mx.json");
+  std::ofstream(campaign) << kCampaign;
+  const auto ref = test::run_granpack({"run", campaign, "--out", temp("mx-serial"), "--threads", "1"});
+  ASSERT_EQ(ref.status, 0) << ref.output;
+  const Snapshot expect = read_snapshot(temp("mx-serial") + "/snapshots/final.h5");
+  for (const char* exchange : {"shared", "messages"}) {
+    const std::string out = temp(std::string("mx-") + exchange);
+    const auto r = mpirun(2, {"run", campaign, "--out", out, "--threads", "1", "--mpi-exchange", exchange});
+    ASSERT_EQ(r.status, 0) << exchange << ": " << r.output;
+    EXPECT_TRUE(identical(expect, read_snapshot(out + "/snapshots/final.h5"))) << exchange;
+    std::ifstream summary_file(out + "/summary.json");
+    const std::string summary((std::istreambuf_iterator<char>(summary_file)), std::istreambuf_iterator<char>());
+    EXPECT_NE(summary.find(std::string("\"mpi_exchange\": \"") + exchange + "\""), std::string::npos) << summary;
+  }
+  const auto bad = mpirun(2, {"run", campaign, "--out", temp("mx-bad"), "--mpi-exchange", "pigeons"});
+  EXPECT_NE(bad.status, 0);
+  EXPECT_NE(bad.output.find("--mpi-exchange"), std::string::npos) << bad.output;
+}
+
 // A hopper with rolling resistance and a discharge: the cone's contacts, the rolling
 // history of pairs and walls migrating with their particles, and particles removed on
 // every rank while they leave through the outlet.

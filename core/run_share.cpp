@@ -309,8 +309,9 @@ void SlabShare::add_contact_stages(StepGraph& g, const SceneKernels& k, bool has
   // sum: each particle's pairs as i stay together, in the same order.
   g.add({"pair_forces(interior)", {"pair_list"}, {}, {"interior_contacts"}, [this, &o, d, pairs = k.pairs] {
            // In slices, with a poke at MPI between them: a transport moves a large message
-           // only inside an MPI call, so the ghost update travels during the slices.
-           constexpr size_t kSlices = 4;
+           // only inside an MPI call, so the ghost update travels during the slices. In
+           // shared memory it is there once posted: one pass (a call's fixed costs once).
+           const size_t kSlices = domain_.shares_memory() ? 1 : 4;
            const size_t n = interior_rows_.size();
            o.interior_pairs = 0.0;
            for (size_t s = 0; s < kSlices; ++s) {

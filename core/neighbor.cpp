@@ -72,18 +72,6 @@ void PairList::set_history(size_t k, const ContactHistory& h) {
 
 namespace {
 
-// Whether some particle lies further than sqrt(limit2) from x_ref (as many positions). On
-// the step's thread team, as the kernels' loops.
-bool some_moved_beyond(const ParticleStore& p, const std::vector<Vec3>& x_ref, double limit2) {
-  return reduce_parts(
-      tbb::blocked_range<size_t>(0, p.size(), 4096), false,
-      [&](const tbb::blocked_range<size_t>& r, bool moved) {
-        for (size_t k = r.begin(); k < r.end() && !moved; ++k) moved = norm2(p.position[k] - x_ref[k]) > limit2;
-        return moved;
-      },
-      [](bool a, bool b) { return a || b; });
-}
-
 #ifdef GRANPACK_SIMD_PAIRS
 // The squared moves |x - x_ref|^2 of the eight particles from k, each lane norm2's
 // operations in its order.
@@ -94,6 +82,24 @@ bool some_moved_beyond(const ParticleStore& p, const std::vector<Vec3>& x_ref, d
   return simd::dot(dx, dy, dz, dx, dy, dz);
 }
 #endif
+
+// Whether some particle lies further than sqrt(limit2) from x_ref (as many positions). On
+// the step's thread team, as the kernels' loops; eight at a time, each lane the scalar
+// loop's operations (a dense pack asks at every step, and reads no moves).
+bool some_moved_beyond(const ParticleStore& p, const std::vector<Vec3>& x_ref, double limit2) {
+  return reduce_parts(
+      tbb::blocked_range<size_t>(0, p.size(), 4096), false,
+      [&](const tbb::blocked_range<size_t>& r, bool moved) {
+        size_t k = r.begin();
+#ifdef GRANPACK_SIMD_PAIRS
+        for (; k + 8 <= r.end() && !moved; k += 8)
+          moved = _mm512_cmp_pd_mask(squared_moves(p, x_ref, k), simd::splat(limit2), _CMP_GT_OQ) != 0;
+#endif
+        for (; k < r.end() && !moved; ++k) moved = norm2(p.position[k] - x_ref[k]) > limit2;
+        return moved;
+      },
+      [](bool a, bool b) { return a || b; });
+}
 
 // Whether one of the first n particles lies further than sqrt(limit2[k]) from x_ref[k]; a
 // position that is not a number counts as moved.

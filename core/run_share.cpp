@@ -74,6 +74,11 @@ void drop_flagged(ParticleStore& p, const std::vector<uint8_t>& leaving, size_t 
   p.filter(keep);
 }
 
+// Whether the step's pair evaluation may read the particles' moves since the rebuild:
+// only over a sparse list (a dense pack's evaluation tests every pair, and measuring the
+// moves, a square root and a store per particle, was 1.9 % of its step).
+bool reads_moves(const PairList& pl) { return pl.touching_share < kSparseTouchingShare; }
+
 // The whole run in one process: every particle owned, no ghosts, nothing to agree on.
 class WholeRun final : public RunShare {
  public:
@@ -83,10 +88,12 @@ class WholeRun final : public RunShare {
   const std::vector<Vec3>* rebuild_prediction(const NeighborFinder&) const override { return nullptr; }
 
   bool refresh_neighbors(RankData d) override {
-    // The moves since the rebuild come with the check (the vector pair kernel's filter).
-    const bool rebuild = d.neighbors.needs_rebuild(d.particles, &d.pairs.moved);
+    // The moves since the rebuild come with the check where a sparse list will read them
+    // (the vector pair kernel's filter); a rebuild zeroes them.
+    const bool measure = reads_moves(d.pairs);
+    const bool rebuild = d.neighbors.needs_rebuild(d.particles, measure ? &d.pairs.moved : nullptr);
     if (rebuild) d.neighbors.rebuild(d.particles, d.pairs);
-    d.pairs.moves_valid = true;
+    d.pairs.moves_valid = measure || rebuild;
     return rebuild;
   }
   void remove(RankData d, const std::vector<uint8_t>& leaving) override {
@@ -153,8 +160,10 @@ class SlabShare final : public RunShare {
     // The moves since the rebuild come with the check; those of the owned particles are
     // for the present positions (the ghosts' are a step old), so only the interior rows,
     // among owned particles alone, use them.
-    if (agree_on_rebuild(d.neighbors.needs_rebuild(d.particles, &d.pairs.moved))) {
+    moves_measured_ = reads_moves(d.pairs);
+    if (agree_on_rebuild(d.neighbors.needs_rebuild(d.particles, moves_measured_ ? &d.pairs.moved : nullptr))) {
       refresh(d, nullptr);
+      moves_measured_ = true;  // zero at the rebuild's positions
       return true;
     }
     domain_.begin_ghost_update(d.particles);  // finished by the ghost_exchange stage
@@ -237,6 +246,7 @@ class SlabShare final : public RunShare {
   std::vector<uint32_t> interior_rows_, boundary_rows_;
   size_t far_rows_ = 0;  // the owned particles far from the shared faces come first
   bool ghost_update_pending_ = false;
+  bool moves_measured_ = false;  // at this step's neighbour stage
 };
 
 // Migration, balancing and new ghosts at a rebuild: the history of every touching pair
@@ -316,7 +326,7 @@ void SlabShare::add_contact_stages(StepGraph& g, const SceneKernels& k, bool has
            o.interior_pairs = 0.0;
            for (size_t s = 0; s < kSlices; ++s) {
              const size_t lo = n * s / kSlices, hi = n * (s + 1) / kSlices;
-             d.pairs.moves_valid = true;  // measured or zeroed at this step's neighbour stage
+             d.pairs.moves_valid = moves_measured_;  // measured or zeroed at this step's neighbour stage
              const PairPass pass{Rows(interior_rows_).subspan(lo, hi - lo), s > 0};
              o.interior_pairs = std::max(o.interior_pairs, pairs(pass));
              if (ghost_update_pending_) domain_.progress_ghost_update();

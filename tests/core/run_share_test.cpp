@@ -57,6 +57,24 @@ TEST(WholeRun, RebuildsTheListOnlyWhenAParticleMovedPastHalfTheSkin) {
   EXPECT_EQ(share->rebuild_prediction(r.neighbors), nullptr);  // decided at the step itself
 }
 
+// The moves since the rebuild are measured only where a sparse list's evaluation reads
+// them; a dense one's are left unmeasured (the kernel then tests every pair).
+TEST(WholeRun, MeasuresTheMovesForASparseListOnly) {
+  auto share = make_run_share(nullptr, 0.2);
+  Rank r(row_of_spheres());
+  ASSERT_TRUE(share->refresh_neighbors(r.data()));
+  EXPECT_TRUE(r.pairs.moves_valid);  // zero at the rebuild
+  for (size_t k = 0; k < r.particles.size(); ++k) r.particles.position[k].z += 0.03;
+  r.pairs.touching_share = 0.1;
+  ASSERT_FALSE(share->refresh_neighbors(r.data()));
+  EXPECT_TRUE(r.pairs.moves_valid);
+  ASSERT_EQ(r.pairs.moved.size(), r.particles.size());
+  for (float m : r.pairs.moved) EXPECT_GE(m, 0.03f);  // an upper bound of each move
+  r.pairs.touching_share = 0.9;
+  ASSERT_FALSE(share->refresh_neighbors(r.data()));
+  EXPECT_FALSE(r.pairs.moves_valid);
+}
+
 TEST(WholeRun, RemovingParticlesKeepsTheHistoryOfTheContactsThatRemain) {
   auto share = make_run_share(nullptr, 0.2);
   ParticleStore p = row_of_spheres();

@@ -321,11 +321,11 @@ void SlabShare::add_contact_stages(StepGraph& g, const SceneKernels& k, bool has
            // In slices, with a poke at MPI between them: a transport moves a large message
            // only inside an MPI call, so the ghost update travels during the slices. In
            // shared memory it is there once posted: one pass (a call's fixed costs once).
-           const size_t kSlices = domain_.shares_memory() ? 1 : 4;
+           const size_t slices = domain_.shares_memory() ? 1 : 4;
            const size_t n = interior_rows_.size();
            o.interior_pairs = 0.0;
-           for (size_t s = 0; s < kSlices; ++s) {
-             const size_t lo = n * s / kSlices, hi = n * (s + 1) / kSlices;
+           for (size_t s = 0; s < slices; ++s) {
+             const size_t lo = n * s / slices, hi = n * (s + 1) / slices;
              d.pairs.moves_valid = moves_measured_;  // measured or zeroed at this step's neighbour stage
              const PairPass pass{Rows(interior_rows_).subspan(lo, hi - lo), s > 0};
              o.interior_pairs = std::max(o.interior_pairs, pairs(pass));

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cstring>
 #include <iterator>
+#include <utility>
 #include <filesystem>
 #include <fstream>
 
@@ -40,12 +41,18 @@ const char* kCampaign = R"({"name":"mp","seed":4,"container":{"radius":3.0,"base
   {"type":"measure","name":"final","plots":"none"}],
   "checkpoint":{"every_steps":0},"output":{"log_every_steps":5000}})";
 
-TEST(Mpi, SameBitsOnOneToFourRanksWithOneOrTwoThreads) {
-  const std::string campaign = temp("mp.json");
+// kCampaign written as NAME.json and run in one process: the file, and the final
+// snapshot every run of it on ranks must equal.
+std::pair<std::string, Snapshot> campaign_and_its_serial_result(const std::string& name) {
+  const std::string campaign = temp(name + ".json"), out = temp(name + "-serial");
   std::ofstream(campaign) << kCampaign;
-  const auto ref = test::run_granpack({"run", campaign, "--out", temp("serial"), "--threads", "1"});
-  ASSERT_EQ(ref.status, 0) << ref.output;
-  const Snapshot expect = read_snapshot(temp("serial") + "/snapshots/final.h5");
+  const auto ref = test::run_granpack({"run", campaign, "--out", out, "--threads", "1"});
+  EXPECT_EQ(ref.status, 0) << ref.output;
+  return {campaign, read_snapshot(out + "/snapshots/final.h5")};
+}
+
+TEST(Mpi, SameBitsOnOneToFourRanksWithOneOrTwoThreads) {
+  const auto [campaign, expect] = campaign_and_its_serial_result("mp");
   for (int ranks : {1, 2, 3, 4})
     for (const char* threads : {"1", "2"}) {
       const std::string out = temp("r" + std::to_string(ranks) + "t" + threads);
@@ -60,11 +67,7 @@ TEST(Mpi, SameBitsOnOneToFourRanksWithOneOrTwoThreads) {
 // The step's exchanges through shared memory (the default where every rank runs on one
 // machine) and as messages: the same bits as one process, and the summary says which.
 TEST(Mpi, SharedMemoryAndMessagesCarryTheStepExchangesToTheSameBits) {
-  const std::string campaign = temp("mx.json");
-  std::ofstream(campaign) << kCampaign;
-  const auto ref = test::run_granpack({"run", campaign, "--out", temp("mx-serial"), "--threads", "1"});
-  ASSERT_EQ(ref.status, 0) << ref.output;
-  const Snapshot expect = read_snapshot(temp("mx-serial") + "/snapshots/final.h5");
+  const auto [campaign, expect] = campaign_and_its_serial_result("mx");
   for (const char* exchange : {"shared", "messages"}) {
     const std::string out = temp(std::string("mx-") + exchange);
     const auto r = mpirun(2, {"run", campaign, "--out", out, "--threads", "1", "--mpi-exchange", exchange});

@@ -85,7 +85,6 @@ NodeMailbox::NodeMailbox(MPI_Comm comm, size_t record_bytes, bool cores_to_spare
   const size_t slot = kLine + round_up(record_bytes_);
   gather_win_ = allocate_shared(comm_, size_, 2 * slot, gather_of_);
   start_window(gather_win_, comm_, gather_of_[static_cast<size_t>(rank_)], 2, slot);
-  reserve_areas(0);
 }
 
 NodeMailbox::~NodeMailbox() {

@@ -40,8 +40,9 @@ class NodeMailbox {
   // large enough, else starts anew from round 0. No round may be in flight.
   void reserve_areas(size_t bytes);
   size_t area_bytes() const { return area_bytes_; }
-  // A round of posts: begin_round, then for each partner the area to write and its post,
-  // then for each partner wait_from (the partner's area for this rank in this round).
+  // A round of posts, once areas are reserved: begin_round, then for each partner the
+  // area to write and its post, then for each partner wait_from (the partner's area for
+  // this rank in this round).
   void begin_round() { ++round_; }
   std::byte* area_to(int rank) { return area(rank_, rank); }
   void post(int rank);

@@ -135,15 +135,12 @@ void ParticleStore::append_record(const std::byte*& in, FieldMask roles) {
 }
 
 void ParticleStore::pack_fields(const std::vector<uint32_t>& ks, FieldMask roles, std::vector<std::byte>& out) const {
-  const size_t at = out.size();
-  out.resize(at + ks.size() * record_bytes(roles));
-  pack_fields(ks, roles, out.data() + at);
-}
-
-void ParticleStore::pack_fields(const std::vector<uint32_t>& ks, FieldMask roles, std::byte* to) const {
   for_each_field([&](const char*, unsigned role, const auto& field) {
     if (!(role & roles)) return;
     using T = std::decay_t<decltype(field[0])>;
+    const size_t at = out.size();
+    out.resize(at + ks.size() * sizeof(T));
+    std::byte* to = out.data() + at;
     for (uint32_t k : ks) {
       std::memcpy(to, &field[k], sizeof(T));
       to += sizeof(T);

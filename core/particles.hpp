@@ -103,8 +103,6 @@ struct ParticleStore {
   // The fields of `roles` of particles `ks`, field by field (one field of all of them, then
   // the next): the layout of the ghost updates, one visit per field instead of per particle.
   void pack_fields(const std::vector<uint32_t>& ks, FieldMask roles, std::vector<std::byte>& out) const;
-  // The same into memory of record_bytes(roles) * ks.size() bytes at `to`.
-  void pack_fields(const std::vector<uint32_t>& ks, FieldMask roles, std::byte* to) const;
   // Overwrites the fields of `roles` of particles [first, first + count) from pack_fields'
   // layout; advances `in`.
   void read_fields(size_t first, size_t count, const std::byte*& in, FieldMask roles);

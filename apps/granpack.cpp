@@ -77,9 +77,10 @@ CampaignConfig campaign_with_overrides(const std::string& file, const std::vecto
 }
 
 int cmd_run(const std::string& file, std::string out, int threads, int64_t threads_from, bool resume,
-            const std::vector<std::string>& sets, double progress_seconds, StepExchange exchange) {
+            const std::vector<std::string>& sets, double progress_seconds, StepExchange exchange,
+            BalanceCheck balance) {
   const CampaignConfig c = campaign_with_overrides(file, sets);
-  Domain domain(MPI_COMM_WORLD, exchange);
+  Domain domain(MPI_COMM_WORLD, exchange, balance);
   RunOptions o;
   o.out_dir = out.empty() ? c.output_dir : out;
   o.resume = resume;
@@ -280,6 +281,14 @@ int run_main(int argc, char** argv) {
                   "default) or messages")
       ->transform(CLI::CheckedTransformer(std::map<std::string, StepExchange>{
           {"shared", StepExchange::kSharedWhereOneMachine}, {"messages", StepExchange::kMessages}}));
+  BalanceCheck balance;
+  run->add_option("--balance-every", balance.every_steps,
+                  "steps between the ranks' comparisons of their work, which rebalance where one exceeds the "
+                  "threshold (default 1000; 0: rebalance at rebuilds only)")
+      ->check(CLI::Range(0L, 1000000000L));
+  run->add_option("--balance-threshold", balance.threshold,
+                  "the slowest rank's work over the mean that rebalances (default 1.05)")
+      ->check(CLI::Range(1.0, 1e6));
   std::vector<std::string> sets;
   run->add_option("--set", sets, "override one campaign key: KEY=VALUE, KEY a dotted path (contact.mu_wall=2.0)")
       ->take_all();
@@ -322,7 +331,7 @@ int run_main(int argc, char** argv) {
     return rc == 0 ? 0 : 2;
   }
   try {
-    if (*run) return cmd_run(campaign, out, threads, threads_from, resume, sets, progress_seconds, exchange);
+    if (*run) return cmd_run(campaign, out, threads, threads_from, resume, sets, progress_seconds, exchange, balance);
     if (*validate) return cmd_validate(campaign);
     if (*batch) return cmd_batch(sweep, out, jobs, threads, only, summary_only, reanalyze, slurm);
     if (*analyze) return cmd_analyze(snapshots, out);

@@ -101,7 +101,8 @@ void combine_agreements(void* in, void* inout, int* len, MPI_Datatype*) {
 }
 }  // namespace
 
-Domain::Domain(MPI_Comm comm, StepExchange exchange) : comm_(comm) {
+Domain::Domain(MPI_Comm comm, StepExchange exchange, BalanceCheck balance_check)
+    : comm_(comm), balance_check_(balance_check) {
   int init = 0;
   MPI_Initialized(&init);
   if (!init) return;  // not under MPI: one rank

@@ -63,9 +63,23 @@ struct StepAgreement {
 // as messages always. The results are the same to the bit.
 enum class StepExchange { kSharedWhereOneMachine, kMessages };
 
+// When the ranks rebalance between rebuilds (a rebuild always does): every `every_steps`
+// steps without one they compare their work over those steps, and where the slowest
+// rank's exceeds `threshold` times the mean, the next step rebuilds and the slabs move
+// to the measured cost (0 steps: at rebuilds only). A dense pack rebuilds rarely (the
+// shared settled pack once in 20,000 steps), while the cores under the ranks of a shared
+// machine change speed: there the slabs made at its one rebuild left one rank 1.3x the
+// other's work (docs/BENCHMARKS.md). A rebuild of that pack costs some 40 steps on 2
+// ranks, hence a check every 1,000. As LAMMPS' `fix balance` with its Nfreq and thresh.
+struct BalanceCheck {
+  long every_steps = 1000;
+  double threshold = 1.05;
+};
+
 class Domain {
  public:
-  explicit Domain(MPI_Comm comm = MPI_COMM_WORLD, StepExchange exchange = StepExchange::kSharedWhereOneMachine);
+  explicit Domain(MPI_Comm comm = MPI_COMM_WORLD, StepExchange exchange = StepExchange::kSharedWhereOneMachine,
+                  BalanceCheck balance_check = {});
   ~Domain();
   Domain(const Domain&) = delete;
   Domain& operator=(const Domain&) = delete;
@@ -77,6 +91,7 @@ class Domain {
   bool parallel() const { return size_ > 1; }
   // Ranks sharing this rank's machine (their threads share its cores).
   int ranks_on_node() const { return ranks_on_node_; }
+  const BalanceCheck& balance_check() const { return balance_check_; }
   MPI_Comm comm() const { return comm_; }
 
   // Collectives.
@@ -150,6 +165,7 @@ class Domain {
   double slab_hi(int r) const;
 
   MPI_Comm comm_;
+  BalanceCheck balance_check_;
   int rank_ = 0, size_ = 1;
   MPI_Datatype agreement_type_ = MPI_DATATYPE_NULL;
   MPI_Op agreement_op_ = MPI_OP_NULL;

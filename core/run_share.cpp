@@ -46,20 +46,25 @@ std::vector<int64_t> particle_costs(const ParticleStore& p, const PairList& pair
   return cost;
 }
 
-std::vector<int64_t> MeasuredCost::weigh(const std::vector<int64_t>& cost) {
+void MeasuredCost::end_interval(const std::vector<int64_t>& cost) {
   int64_t total = 0;
   for (int64_t c : cost) total += c;
   if (total == 0) {
     factor_ = 0.0;  // what the rank measures next is of particles it gets now
   } else if (steps_ >= kMinSteps && seconds_ > 0.0) {
     const double per_cost = seconds_ / (static_cast<double>(steps_) * static_cast<double>(total));
-    const double measured = std::clamp(per_cost / kNominalSeconds, 0.2, 5.0);
+    // Only a glitch of the clock could leave these bounds.
+    const double measured = std::clamp(per_cost / kNominalSeconds, 1e-4, 1e4);
     factor_ = factor_ > 0.0 ? 0.5 * (factor_ + measured) : measured;
   }
   seconds_ = 0.0;
   steps_ = 0;
+}
+
+std::vector<int64_t> MeasuredCost::weights(const std::vector<int64_t>& cost, double mean) const {
+  const double relative = measured() && mean > 0.0 ? std::clamp(factor_ / mean, 0.2, 5.0) : 1.0;
   // In 1/64 of a unit: a factor's resolution well below the cost of a particle.
-  const double scale = 64.0 * factor();
+  const double scale = 64.0 * relative;
   std::vector<int64_t> w(cost.size());
   for (size_t k = 0; k < cost.size(); ++k) w[k] = std::llround(static_cast<double>(cost[k]) * scale);
   return w;
@@ -103,6 +108,7 @@ class WholeRun final : public RunShare {
     d.neighbors.rebuild(d.particles, d.pairs, SIZE_MAX, &history);
   }
   void particles_replaced(RankData, bool) const override {}
+  long balance_rebuilds() const override { return 0; }
 
   void add_contact_stages(StepGraph& g, const SceneKernels& k, bool has_walls, ContactOverlaps& o, RankData) override {
     g.add(
@@ -139,7 +145,7 @@ class WholeRun final : public RunShare {
 // One slab of the run among MPI ranks (core/domain.hpp).
 class SlabShare final : public RunShare {
  public:
-  SlabShare(Domain& domain, double skin) : domain_(domain), skin_(skin) {}
+  SlabShare(Domain& domain, double skin) : domain_(domain), skin_(skin), watch_(domain.balance_check()) {}
 
   bool parallel() const override { return true; }
   void keep_initial_share(ParticleStore& p) const override {
@@ -180,21 +186,25 @@ class SlabShare final : public RunShare {
   void agree_step(StepTotals& t, double& max_overlap) override {
     // Every rank stops together, with the same message source: the overlap and the
     // soundness are agreed first, and the next step's rebuild with them (one reduction).
+    double work = 0.0;
     if (timing_step_) {
       const uint64_t worked = TickClock::now() - work_from_;
-      measured_.add_step(TickClock::seconds(worked > ghost_wait_ ? worked - ghost_wait_ : 0));
+      work = TickClock::seconds(worked > ghost_wait_ ? worked - ghost_wait_ : 0);
+      measured_.add_step(work);
     }
+    watch_.add_step(work);
     timing_step_ = false;
     ghost_wait_ = 0;
     StepAgreement a{max_overlap, t.ok ? 0.0 : 1.0, t.will_move_past_skin ? 1.0 : 0.0, t.kinetic, t.mobile};
     domain_.agree(a);
     max_overlap = a.max_overlap;
     t.ok = a.unsound == 0.0;
-    agreed_rebuild_ = a.rebuild != 0.0;
+    agreed_rebuild_ = a.rebuild != 0.0 || (t.ok && balance_due());
     t.kinetic = a.kinetic;
     t.mobile = a.mobile;
   }
   void forget_agreement() override { agreed_rebuild_.reset(); }
+  long balance_rebuilds() const override { return balance_rebuilds_; }
 
   ParticleStore particles_between(const ParticleStore& p, size_t n_owned, double zlo, double zhi) const override {
     return domain_.gather_near(p, n_owned, zlo, zhi);
@@ -227,6 +237,16 @@ class SlabShare final : public RunShare {
       throw std::logic_error("a particle moved past half the skin although the step's prediction said none would");
     return *agreed;
   }
+  // At the end of a step without a rebuild to come: whether the window of the balance
+  // check is full and calls for one (two integer reductions, every rank at the same step).
+  bool balance_due() {
+    if (!watch_.due()) return false;
+    const int64_t mine = watch_.work_ns();
+    const bool due = watch_.calls_for_balance(domain_.max_int(mine), domain_.sum(mine), domain_.size());
+    watch_.restart();
+    if (due) ++balance_rebuilds_;
+    return due;
+  }
   void refresh(RankData d, const std::vector<uint8_t>* leaving);
   void split_rows_at_ghosts(const RankData& d);
   size_t put_near_faces_last(ParticleStore& p, double cut) const;
@@ -237,6 +257,8 @@ class SlabShare final : public RunShare {
   // rebuild (whose collectives wait for the others) and the wait for the ghosts; the
   // first half kick before it is per particle, as the second half kick counted is.
   MeasuredCost measured_;
+  BalanceWatch watch_;
+  long balance_rebuilds_ = 0;
   uint64_t work_from_ = 0;  // TickClock ticks
   bool timing_step_ = false;
   uint64_t ghost_wait_ = 0;
@@ -263,7 +285,11 @@ void SlabShare::refresh(RankData d, const std::vector<uint8_t>* leaving) {
       if (!(*leaving)[k]) cost[w++] = cost[k];
     cost.resize(w);
   }
-  domain_.balance(d.particles, measured_.weigh(cost));
+  measured_.end_interval(cost);
+  double factors[2] = {measured_.measured() ? measured_.factor() : 0.0, measured_.measured() ? 1.0 : 0.0};
+  domain_.sum(factors, 2);  // each rank scales its own weights by it: no rank need agree on its bits
+  domain_.balance(d.particles, measured_.weights(cost, factors[1] > 0.0 ? factors[0] / factors[1] : 1.0));
+  watch_.restart();
   // A removal runs between steps: the next half kick reads the migrants' forces.
   domain_.migrate(d.particles, history, leaving ? kAllFields : kMigrantFields);
   double dmax = 0.0;

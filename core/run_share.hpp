@@ -65,17 +65,57 @@ class MeasuredCost {
     seconds_ += seconds;
     ++steps_;
   }
-  // The weights for the balance: the model's costs of the rank's particles scaled by the
-  // measured seconds per cost unit over the nominal (clamped to 1/5-5, averaged with the
-  // last interval's), the model's own costs before anything was measured. Starts the
-  // next interval.
-  std::vector<int64_t> weigh(const std::vector<int64_t>& cost);
-  double factor() const { return factor_ > 0.0 ? factor_ : 1.0; }
+  // Ends the interval: the rank's measured seconds per cost unit over the nominal, the
+  // model's cost of its particles then being `cost` (averaged with the last interval's;
+  // kept where too few steps were measured; forgotten where the rank holds no
+  // particles). Starts the next interval.
+  void end_interval(const std::vector<int64_t>& cost);
+  bool measured() const { return factor_ > 0.0; }
+  double factor() const { return measured() ? factor_ : 1.0; }
+  // The weights for the balance, in 1/64 of a unit: the model's costs scaled by this
+  // rank's factor over `mean`, the mean factor of the ranks that measured one (clamped to
+  // 1/5-5). Only the ranks' ratios move the cut; the nominal unit is that of one machine
+  // and one kernel (since made faster: the factors of the settled pack were 0.15 of it,
+  // so that an absolute clamp held every rank at 1/5 and no core's speed counted).
+  std::vector<int64_t> weights(const std::vector<int64_t>& cost, double mean) const;
 
  private:
   double seconds_ = 0.0;
   long steps_ = 0;
   double factor_ = 0.0;  // 0: not measured (or the rank held no particles)
+};
+
+// The check of BalanceCheck over the steps since the last rebuild or check: each rank's
+// work (its seconds from the neighbour stage to the agreement, less the waits) summed
+// over a window, and the rule on the ranks' totals. Pure, so that the rule is tested
+// without MPI; the counting is the same on every rank (one add per agreed step, a
+// restart at every rebuild), so all take the check at the same step.
+class BalanceWatch {
+ public:
+  explicit BalanceWatch(BalanceCheck check) : check_(check) {}
+  void add_step(double work_seconds) {
+    work_seconds_ += work_seconds;
+    ++steps_;
+  }
+  bool due() const { return check_.every_steps > 0 && steps_ >= check_.every_steps; }
+  // The window's work in whole nanoseconds: integers, so that their sum and maximum over
+  // the ranks are exact and every rank takes the same decision from them.
+  int64_t work_ns() const { return static_cast<int64_t>(work_seconds_ * 1e9); }
+  // Whether the slowest rank's work (max_ns) exceeds the threshold times the mean of the
+  // `ranks` ranks' (sum_ns in all).
+  bool calls_for_balance(int64_t max_ns, int64_t sum_ns, int ranks) const {
+    return ranks > 1 && sum_ns > 0 &&
+           static_cast<double>(max_ns) * ranks > check_.threshold * static_cast<double>(sum_ns);
+  }
+  void restart() {
+    work_seconds_ = 0.0;
+    steps_ = 0;
+  }
+
+ private:
+  BalanceCheck check_;
+  double work_seconds_ = 0.0;
+  long steps_ = 0;
 };
 
 class RunShare {
@@ -113,6 +153,8 @@ class RunShare {
   virtual void agree_step(StepTotals& totals, double& max_overlap) = 0;
   // What the last step agreed for the next no longer holds: the particles changed.
   virtual void forget_agreement() = 0;
+  // Rebuilds made to rebalance the ranks between those the moves called for (BalanceCheck).
+  virtual long balance_rebuilds() const = 0;
 
   // Every rank's owned particles with zlo <= z < zhi, on every rank (for insertion).
   virtual ParticleStore particles_between(const ParticleStore& p, size_t n_owned, double zlo, double zhi) const = 0;

@@ -101,6 +101,8 @@ class Simulation {
   // Opens or closes the container's outlet (a discharge): the walls' kernel changes.
   void set_outlet_open(bool open);
   long neighbor_rebuilds() const { return neighbors_.rebuild_count(); }
+  // Of those, the rebuilds made to rebalance the ranks (BalanceCheck); 0 in one process.
+  long balance_rebuilds() const { return share_->balance_rebuilds(); }
 
   // Removes the mobile particles whose centre is below z_cut (those that left through an
   // outlet), between steps; the energy ledger keeps what they take. Collective under

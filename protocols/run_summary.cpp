@@ -36,6 +36,7 @@ std::string summary_text(const RunFigures& f) {
             {"notes", f.notes}};
   if (!f.stage_seconds_over_ranks.is_null()) s["totals"]["stage_seconds_over_ranks"] = f.stage_seconds_over_ranks;
   if (!f.mpi_exchange.empty()) s["totals"]["mpi_exchange"] = f.mpi_exchange;
+  if (f.ranks > 1) s["totals"]["balance_rebuilds"] = f.balance_rebuilds;
   return s.dump(2) + "\n";
 }
 

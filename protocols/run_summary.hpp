@@ -26,6 +26,7 @@ struct RunFigures {
   int ranks = 1, threads = 1;
   size_t state_bytes = 0;
   long neighbor_rebuilds = 0;
+  long balance_rebuilds = 0;  // of those, made to rebalance the ranks
   int64_t peak_rss_bytes = 0;
   std::vector<std::string> stages;
   std::vector<std::pair<std::string, double>> stage_seconds;

@@ -333,6 +333,7 @@ class Runner {
     if (sim_.parallel()) {
       line["imbalance"] = sim_.domain()->imbalance();
       line["imbalance_particles"] = sim_.domain()->particle_imbalance();
+      line["balance_rebuilds"] = sim_.balance_rebuilds();
     }
     log_.write(line);
   }
@@ -397,6 +398,7 @@ class Runner {
     f.threads = o_.threads;
     f.state_bytes = sim_.state_bytes();
     f.neighbor_rebuilds = sim_.neighbor_rebuilds();
+    f.balance_rebuilds = sim_.balance_rebuilds();
     f.peak_rss_bytes = peak_rss_bytes();
     f.stages = sim_.stage_names();
     f.stage_seconds = sim_.stage_seconds();

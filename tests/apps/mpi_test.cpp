@@ -51,6 +51,12 @@ std::pair<std::string, Snapshot> campaign_and_its_serial_result(const std::strin
   return {campaign, read_snapshot(out + "/snapshots/final.h5")};
 }
 
+// A whole-number total of a summary's text ("key": N), -1 where it is missing.
+long total_in_summary(const std::string& summary, const std::string& key) {
+  const size_t at = summary.find("\"" + key + "\": ");
+  return at == std::string::npos ? -1 : std::stol(summary.substr(at + key.size() + 4));
+}
+
 TEST(Mpi, SameBitsOnOneToFourRanksWithOneOrTwoThreads) {
   const auto [campaign, expect] = campaign_and_its_serial_result("mp");
   for (int ranks : {1, 2, 3, 4})
@@ -80,6 +86,27 @@ TEST(Mpi, SharedMemoryAndMessagesCarryTheStepExchangesToTheSameBits) {
   const auto bad = mpirun(2, {"run", campaign, "--out", temp("mx-bad"), "--mpi-exchange", "pigeons"});
   EXPECT_NE(bad.status, 0);
   EXPECT_NE(bad.output.find("--mpi-exchange"), std::string::npos) << bad.output;
+}
+
+// Rebalancing between the rebuilds the moves call for, at every check (threshold 1: any
+// excess over the mean): the same bits, and the summary counts the rebuilds it made.
+TEST(Mpi, RebalancingBetweenRebuildsKeepsTheBits) {
+  const auto [campaign, expect] = campaign_and_its_serial_result("mb");
+  for (int ranks : {2, 3}) {
+    const std::string out = temp("mb-r" + std::to_string(ranks));
+    const auto r = mpirun(ranks, {"run", campaign, "--out", out, "--threads", "1", "--balance-every", "40",
+                                  "--balance-threshold", "1.0"});
+    ASSERT_EQ(r.status, 0) << ranks << " ranks: " << r.output;
+    EXPECT_TRUE(identical(expect, read_snapshot(out + "/snapshots/final.h5"))) << ranks << " ranks";
+    std::ifstream summary_file(out + "/summary.json");
+    const std::string summary((std::istreambuf_iterator<char>(summary_file)), std::istreambuf_iterator<char>());
+    const long balance = total_in_summary(summary, "balance_rebuilds");
+    EXPECT_GT(balance, 20) << summary;
+    EXPECT_GE(total_in_summary(summary, "neighbor_rebuilds"), balance) << summary;
+  }
+  const auto bad = mpirun(2, {"run", campaign, "--out", temp("mb-bad"), "--balance-threshold", "0.5"});
+  EXPECT_NE(bad.status, 0);
+  EXPECT_NE(bad.output.find("--balance-threshold"), std::string::npos) << bad.output;
 }
 
 // A hopper with rolling resistance and a discharge: the cone's contacts, the rolling

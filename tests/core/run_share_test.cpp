@@ -181,33 +181,61 @@ void measure(MeasuredCost& m, const std::vector<int64_t>& cost, double factor, l
   for (long s = 0; s < steps; ++s) m.add_step(factor * MeasuredCost::kNominalSeconds * static_cast<double>(total));
 }
 
-TEST(MeasuredCost, WeighsTheModelsCostsByTheMeasuredSecondsPerUnit) {
+TEST(MeasuredCost, WeighsTheModelsCostsByTheMeasuredFactorOverTheRanksMean) {
   MeasuredCost m;
   const std::vector<int64_t> cost{10, 24, 17};
-  EXPECT_EQ(m.weigh(cost), (std::vector<int64_t>{640, 1536, 1088}));  // nothing measured: the model's, in 1/64
-  measure(m, cost, 2.0, 100);
-  EXPECT_EQ(m.weigh(cost), (std::vector<int64_t>{1280, 3072, 2176}));  // the first measurement as it is
-  measure(m, cost, 4.0, 100);
-  EXPECT_EQ(m.weigh(cost)[0], 10 * 64 * 3);  // averaged with the last: (2 + 4) / 2
+  m.end_interval(cost);
+  EXPECT_FALSE(m.measured());
+  EXPECT_EQ(m.weights(cost, 0.3), (std::vector<int64_t>{640, 1536, 1088}));  // nothing measured: the model's, in 1/64
+  measure(m, cost, 0.2, 100);
+  m.end_interval(cost);
+  EXPECT_NEAR(m.factor(), 0.2, 1e-12);  // the first measurement as it is
+  EXPECT_EQ(m.weights(cost, 0.2), (std::vector<int64_t>{640, 1536, 1088}));  // the mean rank's: the model's
+  EXPECT_EQ(m.weights(cost, 0.1), (std::vector<int64_t>{1280, 3072, 2176}));  // twice the mean
+  measure(m, cost, 0.4, 100);
+  m.end_interval(cost);
+  EXPECT_NEAR(m.factor(), 0.3, 1e-12);  // averaged with the last: (0.2 + 0.4) / 2
   measure(m, cost, 9.0, MeasuredCost::kMinSteps - 1);
-  EXPECT_EQ(m.weigh(cost)[0], 10 * 64 * 3);  // too few steps: kept
-  measure(m, cost, 1000.0, 100);
-  m.weigh(cost);
-  EXPECT_NEAR(m.factor(), 0.5 * (3.0 + 5.0), 1e-12);  // clamped to 5
+  m.end_interval(cost);
+  EXPECT_NEAR(m.factor(), 0.3, 1e-12);  // too few steps: kept
+  EXPECT_EQ(m.weights(cost, 0.01)[0], 10 * 64 * 5);  // 30 times the mean: clamped to 5
+  EXPECT_EQ(m.weights(cost, 3.0)[0], 10 * 64 / 5);   // a tenth: clamped to 1/5
 }
 
 TEST(MeasuredCost, ARankThatHeldNoParticlesStartsAfresh) {
   MeasuredCost m;
   const std::vector<int64_t> cost{10, 10};
   measure(m, cost, 5.0, 100);
-  m.weigh(cost);
+  m.end_interval(cost);
   EXPECT_NEAR(m.factor(), 5.0, 1e-12);
   m.add_step(1.0);  // a rank without particles still steps
-  EXPECT_TRUE(m.weigh({}).empty());
-  EXPECT_DOUBLE_EQ(m.factor(), 1.0);  // the stale factor of particles long gone is forgotten
+  m.end_interval({});
+  EXPECT_FALSE(m.measured());  // the stale factor of particles long gone is forgotten
+  EXPECT_TRUE(m.weights({}, 1.0).empty());
   measure(m, cost, 0.5, 100);
-  m.weigh(cost);
+  m.end_interval(cost);
   EXPECT_NEAR(m.factor(), 0.5, 1e-12);
+}
+
+// The check between rebuilds: due after its steps (never at 0), and the slowest rank
+// against the threshold times the mean.
+TEST(BalanceWatch, ComparesTheSlowestRanksWorkWithTheMeanAfterItsSteps) {
+  BalanceWatch w(BalanceCheck{3, 1.05});
+  for (int s = 0; s < 2; ++s) w.add_step(1e-3);
+  EXPECT_FALSE(w.due());
+  w.add_step(2e-3);
+  EXPECT_TRUE(w.due());
+  EXPECT_EQ(w.work_ns(), 4000000);
+  EXPECT_TRUE(w.calls_for_balance(4'300'000, 8'000'000, 2));   // 1.075 of the mean
+  EXPECT_FALSE(w.calls_for_balance(4'100'000, 8'000'000, 2));  // 1.025
+  EXPECT_FALSE(w.calls_for_balance(4'000'000, 4'000'000, 1));  // one rank: nothing to balance
+  EXPECT_FALSE(w.calls_for_balance(0, 0, 2));                  // nothing measured
+  w.restart();
+  EXPECT_FALSE(w.due());
+  EXPECT_EQ(w.work_ns(), 0);
+  BalanceWatch never(BalanceCheck{0, 1.05});
+  for (int s = 0; s < 1000; ++s) never.add_step(1e-3);
+  EXPECT_FALSE(never.due());
 }
 
 }  // namespace

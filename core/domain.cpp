@@ -244,7 +244,9 @@ void Domain::balance(const ParticleStore& owned, const std::vector<int64_t>& cos
   if (!parallel()) return;
   // The global z range, then a histogram of cost over it, summed over the ranks (exact
   // integers: every rank computes the same boundaries). Its size grows with the rank count
-  // so that a slab still spans many bins.
+  // so that a slab still spans many bins; 1,024 at least (a 1,000-sphere pour on 2 ranks
+  // rebuilds every 128 steps, and its 4,096 bins of cost and count made the balance 29 us
+  // of a rebuild's some 150).
   double range[2] = {-INFINITY, -INFINITY};  // -zmin, zmax
   for (const Vec3& x : owned.position) range[0] = std::max(range[0], -x.z), range[1] = std::max(range[1], x.z);
   max(range, 2);
@@ -254,7 +256,7 @@ void Domain::balance(const ParticleStore& owned, const std::vector<int64_t>& cos
     imbalance_ = particle_imbalance_ = 1.0;
     return;
   }
-  const size_t bins = std::max<size_t>(4096, 16 * static_cast<size_t>(size_));
+  const size_t bins = std::max<size_t>(1024, 16 * static_cast<size_t>(size_));
   const double width = zhi > zlo ? (zhi - zlo) / static_cast<double>(bins) : 1.0;
   std::vector<int64_t> hist(2 * bins, 0);  // cost per bin, then particles per bin
   for (size_t k = 0; k < owned.size(); ++k) {

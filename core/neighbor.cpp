@@ -173,6 +173,19 @@ struct CellGrid {
   }
 };
 
+// body(c) for every c in [0, chunks), the rebuild's fixed chunks of particles: in the
+// calling thread where its arena has one (TBB's loop costs a task even there: a pour on
+// 2 ranks rebuilds every 128 steps), else on TBB's threads (the team's loops would take
+// a rebuild's dozen chunks of 512 as one).
+template <class Body>
+void for_each_chunk(size_t chunks, const Body& body) {
+  if (tbb::this_task_arena::max_concurrency() == 1) {
+    for (size_t c = 0; c < chunks; ++c) body(c);
+    return;
+  }
+  tbb::parallel_for(size_t{0}, chunks, body);
+}
+
 CellGrid make_grid(const ParticleStore& p, double cell) {
   CellGrid g;
   using Box = std::pair<Vec3, Vec3>;
@@ -183,7 +196,7 @@ CellGrid make_grid(const ParticleStore& p, double cell) {
         Vec3{std::max(a.second.x, b.second.x), std::max(a.second.y, b.second.y), std::max(a.second.z, b.second.z)}};
   };
   // Minima and maxima are exact: the box does not depend on how the range is split.
-  const auto [lo, hi] = tbb::parallel_reduce(
+  const auto [lo, hi] = reduce_parts(
       tbb::blocked_range<size_t>(0, p.size(), 4096), none,
       [&](const tbb::blocked_range<size_t>& r, Box b) {
         for (size_t k = r.begin(); k < r.end(); ++k) b = join(b, Box{p.position[k], p.position[k]});
@@ -267,7 +280,7 @@ class CellOrderFields {
       : x_(p.size()), y_(p.size()), z_(p.size()), diameter_(p.size()), id_(p.size()), index_(p.size()) {
     const bool frozen = p.has_frozen();
     if (frozen) frozen_.resize(p.size());
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, p.size(), 4096), [&](const tbb::blocked_range<size_t>& r) {
+    parallel_parts(tbb::blocked_range<size_t>(0, p.size(), 4096), [&](const tbb::blocked_range<size_t>& r) {
       for (size_t s = r.begin(); s < r.end(); ++s) {
         const uint32_t k = in_place ? order[s] : static_cast<uint32_t>(s);
         x_[s] = p.position[k].x, y_[s] = p.position[k].y, z_[s] = p.position[k].z;
@@ -414,7 +427,7 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned, 
 
   // Counting sort by cell; stable, so the order depends only on positions.
   std::vector<uint32_t> cell_of(n);
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 4096), [&](const tbb::blocked_range<size_t>& r) {
+  parallel_parts(tbb::blocked_range<size_t>(0, n, 4096), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t k = r.begin(); k < r.end(); ++k) cell_of[k] = static_cast<uint32_t>(grid.index(p.position[k]));
   });
   grid.start.assign(ncells + 1, 0);
@@ -435,7 +448,7 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned, 
   const size_t nchunks = (n + kChunk - 1) / kChunk;
   std::vector<std::vector<std::pair<uint32_t, uint32_t>>> found(nchunks);
   const CellOrderFields fields(p, order, in_place);
-  tbb::parallel_for(size_t{0}, nchunks, [&](size_t c) {
+  for_each_chunk(nchunks, [&](size_t c) {
     auto& out = found[c];
     for (size_t a = c * kChunk; a < std::min(n, (c + 1) * kChunk); ++a) {
       const size_t first = out.size();
@@ -451,7 +464,7 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned, 
   const size_t total = start[nchunks];
   pairs.i.resize(total);
   pairs.j.resize(total);
-  tbb::parallel_for(size_t{0}, nchunks, [&](size_t c) {
+  for_each_chunk(nchunks, [&](size_t c) {
     for (size_t w = start[c]; const auto& [a, b] : found[c]) {
       pairs.i[w] = a;
       pairs.j[w] = b;
@@ -470,7 +483,7 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned, 
   if (with_history) {
     // The index before the rebuild of the particle now at storage index s.
     auto before = [&](uint32_t s) { return in_place ? s : order[s]; };
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, total, 4096), [&](const tbb::blocked_range<size_t>& r) {
+    parallel_parts(tbb::blocked_range<size_t>(0, total, 4096), [&](const tbb::blocked_range<size_t>& r) {
       for (size_t k = r.begin(); k < r.end(); ++k) {
         const uint32_t a = pairs.i[k], b = pairs.j[k];
         const Carried h = carried ? by_ids.find(p.id[a], p.id[b]) : old.find(before(a), before(b));
@@ -484,7 +497,7 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned, 
   build_pair_entries(p, pairs);
   x_at_build_ = p.position;
   pairs.gap_at_build.resize(total);
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, total, 4096), [&](const tbb::blocked_range<size_t>& r) {
+  parallel_parts(tbb::blocked_range<size_t>(0, total, 4096), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t k = r.begin(); k < r.end(); ++k) {
       const uint32_t a = pairs.i[k], b = pairs.j[k];
       const double gap = std::sqrt(norm2(p.position[a] - p.position[b])) - 0.5 * (p.diameter[a] + p.diameter[b]);
@@ -506,7 +519,7 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs) {
   }
   // The pairs are sorted by i: a's row starts at the first pair whose i is at least a.
   pairs.i_offsets.resize(n + 1);
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, total + 1, 8192), [&](const tbb::blocked_range<size_t>& r) {
+  parallel_parts(tbb::blocked_range<size_t>(0, total + 1, 8192), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t k = r.begin(); k < r.end(); ++k) {
       const size_t from = k == 0 ? 0 : pairs.i[k - 1] + 1, to = k == total ? n : pairs.i[k];
       for (size_t a = from; a <= to; ++a) pairs.i_offsets[a] = static_cast<uint32_t>(k);
@@ -520,18 +533,18 @@ void build_pair_entries(const ParticleStore& p, PairList& pairs) {
   auto bump = [one_thread](uint32_t& c) {
     return one_thread ? c++ : std::atomic_ref<uint32_t>(c).fetch_add(1, std::memory_order_relaxed);
   };
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, total, 8192), [&](const tbb::blocked_range<size_t>& r) {
+  parallel_parts(tbb::blocked_range<size_t>(0, total, 8192), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t k = r.begin(); k < r.end(); ++k) bump(pairs.j_offsets[pairs.j[k] + 1]);
   });
   std::partial_sum(pairs.j_offsets.begin(), pairs.j_offsets.end(), pairs.j_offsets.begin());
   pairs.j_entries.resize(total);
   {
     std::vector<uint32_t> fill(pairs.j_offsets.begin(), pairs.j_offsets.end() - 1);
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, total, 8192), [&](const tbb::blocked_range<size_t>& r) {
+    parallel_parts(tbb::blocked_range<size_t>(0, total, 8192), [&](const tbb::blocked_range<size_t>& r) {
       for (size_t k = r.begin(); k < r.end(); ++k) pairs.j_entries[bump(fill[pairs.j[k]])] = static_cast<uint32_t>(k);
     });
   }
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 1024), [&](const tbb::blocked_range<size_t>& r) {
+  parallel_parts(tbb::blocked_range<size_t>(0, n, 1024), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t a = r.begin(); a < r.end(); ++a)
       std::sort(pairs.j_entries.begin() + pairs.j_offsets[a], pairs.j_entries.begin() + pairs.j_offsets[a + 1],
                 [&](uint32_t x, uint32_t y) { return p.id[pairs.i[x]] < p.id[pairs.i[y]]; });

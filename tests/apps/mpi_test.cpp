@@ -6,7 +6,6 @@
 
 #include <algorithm>
 #include <cstring>
-#include <iterator>
 #include <utility>
 #include <filesystem>
 #include <fstream>
@@ -79,8 +78,7 @@ TEST(Mpi, SharedMemoryAndMessagesCarryTheStepExchangesToTheSameBits) {
     const auto r = mpirun(2, {"run", campaign, "--out", out, "--threads", "1", "--mpi-exchange", exchange});
     ASSERT_EQ(r.status, 0) << exchange << ": " << r.output;
     EXPECT_TRUE(identical(expect, read_snapshot(out + "/snapshots/final.h5"))) << exchange;
-    std::ifstream summary_file(out + "/summary.json");
-    const std::string summary((std::istreambuf_iterator<char>(summary_file)), std::istreambuf_iterator<char>());
+    const std::string summary = test::read_text(out + "/summary.json");
     EXPECT_NE(summary.find(std::string("\"mpi_exchange\": \"") + exchange + "\""), std::string::npos) << summary;
   }
   const auto bad = mpirun(2, {"run", campaign, "--out", temp("mx-bad"), "--mpi-exchange", "pigeons"});
@@ -98,8 +96,7 @@ TEST(Mpi, RebalancingBetweenRebuildsKeepsTheBits) {
                                   "--balance-threshold", "1.0"});
     ASSERT_EQ(r.status, 0) << ranks << " ranks: " << r.output;
     EXPECT_TRUE(identical(expect, read_snapshot(out + "/snapshots/final.h5"))) << ranks << " ranks";
-    std::ifstream summary_file(out + "/summary.json");
-    const std::string summary((std::istreambuf_iterator<char>(summary_file)), std::istreambuf_iterator<char>());
+    const std::string summary = test::read_text(out + "/summary.json");
     const long balance = total_in_summary(summary, "balance_rebuilds");
     EXPECT_GT(balance, 20) << summary;
     EXPECT_GE(total_in_summary(summary, "neighbor_rebuilds"), balance) << summary;
@@ -128,16 +125,14 @@ TEST(Mpi, HopperWithRollingAndDischargeHasTheSameBitsOnOneToThreeRanks) {
       test::run_granpack({"run", campaign, "--out", temp("mh-serial"), "--threads", "2", "--threads-from", "0"});
   ASSERT_EQ(ref.status, 0) << ref.output;
   const Snapshot expect = read_snapshot(temp("mh-serial") + "/snapshots/final.h5");
-  std::ifstream csv(temp("mh-serial") + "/discharge.csv");
-  const std::string expect_csv((std::istreambuf_iterator<char>(csv)), std::istreambuf_iterator<char>());
+  const std::string expect_csv = test::read_text(temp("mh-serial") + "/discharge.csv");
   EXPECT_GT(std::count(expect_csv.begin(), expect_csv.end(), '\n'), 5);
   for (int ranks : {2, 3}) {
     const std::string out = temp("mh-r" + std::to_string(ranks));
     const auto r = mpirun(ranks, {"run", campaign, "--out", out, "--threads", "1"});
     ASSERT_EQ(r.status, 0) << ranks << " ranks: " << r.output;
     EXPECT_TRUE(identical(expect, read_snapshot(out + "/snapshots/final.h5"))) << ranks << " ranks";
-    std::ifstream got(out + "/discharge.csv");
-    EXPECT_EQ(std::string((std::istreambuf_iterator<char>(got)), std::istreambuf_iterator<char>()), expect_csv);
+    EXPECT_EQ(test::read_text(out + "/discharge.csv"), expect_csv);
   }
 }
 
@@ -159,8 +154,7 @@ TEST(Mpi, SettledPackOnFourRanksReportsItsImbalance) {
   EXPECT_NE(last.find("\"imbalance\""), std::string::npos) << last;
   EXPECT_NE(last.find("\"particles\":8000"), std::string::npos) << last;
   // The ghost update travels while the interior pairs and the walls are evaluated.
-  std::ifstream summary_file(temp("st4") + "/summary.json");
-  const std::string summary((std::istreambuf_iterator<char>(summary_file)), std::istreambuf_iterator<char>());
+  const std::string summary = test::read_text(temp("st4") + "/summary.json");
   std::vector<size_t> at;
   for (const char* stage : {"\"neighbors\"", "\"pair_forces(interior)\"", "\"wall_forces\"", "\"ghost_exchange\"",
                             "\"pair_forces(boundary)\"", "\"gather\""}) {
@@ -190,8 +184,7 @@ TEST(Mpi, AWriteFailureOnRankZeroEndsEveryRankWithOneMessage) {
   EXPECT_NE(r.output.find("granpack: error:"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("snapshots"), std::string::npos) << r.output;
   EXPECT_EQ(r.output.find("MPI_ABORT"), std::string::npos) << "agreed, not aborted: " << r.output;
-  std::ifstream summary(out + "/summary.json");
-  const std::string text((std::istreambuf_iterator<char>(summary)), std::istreambuf_iterator<char>());
+  const std::string text = test::read_text(out + "/summary.json");
   EXPECT_NE(text.find("\"status\": \"failed\""), std::string::npos) << text;
 }
 

@@ -173,19 +173,6 @@ struct CellGrid {
   }
 };
 
-// body(c) for every c in [0, chunks), the rebuild's fixed chunks of particles: in the
-// calling thread where its arena has one (TBB's loop costs a task even there: a pour on
-// 2 ranks rebuilds every 128 steps), else on TBB's threads (the team's loops would take
-// a rebuild's dozen chunks of 512 as one).
-template <class Body>
-void for_each_chunk(size_t chunks, const Body& body) {
-  if (tbb::this_task_arena::max_concurrency() == 1) {
-    for (size_t c = 0; c < chunks; ++c) body(c);
-    return;
-  }
-  tbb::parallel_for(size_t{0}, chunks, body);
-}
-
 CellGrid make_grid(const ParticleStore& p, double cell) {
   CellGrid g;
   using Box = std::pair<Vec3, Vec3>;
@@ -448,15 +435,18 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned, 
   const size_t nchunks = (n + kChunk - 1) / kChunk;
   std::vector<std::vector<std::pair<uint32_t, uint32_t>>> found(nchunks);
   const CellOrderFields fields(p, order, in_place);
-  for_each_chunk(nchunks, [&](size_t c) {
-    auto& out = found[c];
-    for (size_t a = c * kChunk; a < std::min(n, (c + 1) * kChunk); ++a) {
-      const size_t first = out.size();
-      fields.find_partners(grid, p, static_cast<uint32_t>(a), a >= n_owned, n_owned, skin_, out);
-      // The particle's pairs by partner id (a handful: insertion sort).
-      for (size_t e = first + 1; e < out.size(); ++e)
-        for (size_t f = e; f > first && p.id[out[f].second] < p.id[out[f - 1].second]; --f)
-          std::swap(out[f], out[f - 1]);
+  // Over the chunks with grain 1: the team, or TBB, takes them one by one.
+  parallel_parts(tbb::blocked_range<size_t>(0, nchunks, 1), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t c = r.begin(); c < r.end(); ++c) {
+      auto& out = found[c];
+      for (size_t a = c * kChunk; a < std::min(n, (c + 1) * kChunk); ++a) {
+        const size_t first = out.size();
+        fields.find_partners(grid, p, static_cast<uint32_t>(a), a >= n_owned, n_owned, skin_, out);
+        // The particle's pairs by partner id (a handful: insertion sort).
+        for (size_t e = first + 1; e < out.size(); ++e)
+          for (size_t f = e; f > first && p.id[out[f].second] < p.id[out[f - 1].second]; --f)
+            std::swap(out[f], out[f - 1]);
+      }
     }
   });
   std::vector<size_t> start(nchunks + 1, 0);
@@ -464,12 +454,13 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned, 
   const size_t total = start[nchunks];
   pairs.i.resize(total);
   pairs.j.resize(total);
-  for_each_chunk(nchunks, [&](size_t c) {
-    for (size_t w = start[c]; const auto& [a, b] : found[c]) {
-      pairs.i[w] = a;
-      pairs.j[w] = b;
-      ++w;
-    }
+  parallel_parts(tbb::blocked_range<size_t>(0, nchunks, 1), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t c = r.begin(); c < r.end(); ++c)
+      for (size_t w = start[c]; const auto& [a, b] : found[c]) {
+        pairs.i[w] = a;
+        pairs.j[w] = b;
+        ++w;
+      }
   });
   pairs.result.assign(total, ContactForce{});
   pairs.results_in_copies = false;

@@ -103,12 +103,15 @@ class TeamScope {
 
 namespace team_detail {
 // Chunks of a loop of n iterations on a team of `size`: kChunksPerThread per thread, none
-// smaller than kMinChunk iterations. Depends on n and the size only, so every loop over
-// the particles cuts them at the same places.
+// smaller than kMinChunk iterations, or than the loop's grain where that is smaller (a
+// loop over a dozen coarse items, as the rebuild's chunks of 512 particles, with grain
+// 1). Depends on n, the grain and the size only, so every loop over the particles cuts
+// them at the same places.
 constexpr size_t kMinChunk = 64;
 constexpr unsigned kChunksPerThread = 8;
-inline unsigned chunks_for(size_t n, unsigned size) {
-  return static_cast<unsigned>(std::clamp<size_t>(n / kMinChunk, 1, size_t{kChunksPerThread} * size));
+inline unsigned chunks_for(size_t n, unsigned size, size_t grain = kMinChunk) {
+  const size_t least = std::clamp<size_t>(grain, 1, kMinChunk);
+  return static_cast<unsigned>(std::clamp<size_t>(n / least, 1, size_t{kChunksPerThread} * size));
 }
 inline size_t chunk_begin(size_t lo, size_t n, unsigned chunk, unsigned chunks) { return lo + n * chunk / chunks; }
 }  // namespace team_detail
@@ -129,7 +132,7 @@ void parallel_parts(const tbb::blocked_range<size_t>& range, const Body& body) {
     return;
   }
   const size_t lo = range.begin(), n = range.size();
-  const unsigned chunks = team_detail::chunks_for(n, team->size());
+  const unsigned chunks = team_detail::chunks_for(n, team->size(), range.grainsize());
   auto chunk = [&](unsigned c) {
     const size_t b = team_detail::chunk_begin(lo, n, c, chunks), e = team_detail::chunk_begin(lo, n, c + 1, chunks);
     if (b < e) body(tbb::blocked_range<size_t>(b, e));
@@ -147,7 +150,7 @@ T reduce_parts(const tbb::blocked_range<size_t>& range, const T& identity, const
     return tbb::parallel_reduce(range, identity, body, join, tbb::static_partitioner());
   }
   const size_t lo = range.begin(), n = range.size();
-  const unsigned chunks = team_detail::chunks_for(n, team->size());
+  const unsigned chunks = team_detail::chunks_for(n, team->size(), range.grainsize());
   std::vector<T> partial(chunks, identity);
   auto chunk = [&](unsigned c) {
     const size_t b = team_detail::chunk_begin(lo, n, c, chunks), e = team_detail::chunk_begin(lo, n, c + 1, chunks);

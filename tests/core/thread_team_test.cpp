@@ -46,6 +46,27 @@ TEST(ThreadTeam, ParallelPartsCoversTheRangeOnceInContiguousChunks) {
   }
 }
 
+// A loop over a few coarse items (grain below the minimum chunk) is cut into one chunk per
+// item, up to the team's limit: the rebuild's dozen chunks of 512 particles run on every
+// thread, not as one chunk. Loops with a grain of kMinChunk or more cut as before.
+TEST(ThreadTeam, AGrainBelowTheMinimumChunkCutsFinerThanTheMinimum) {
+  using team_detail::chunks_for;
+  EXPECT_EQ(chunks_for(12, 2), 1u);
+  EXPECT_EQ(chunks_for(12, 2, 1), 12u);
+  EXPECT_EQ(chunks_for(100, 2, 1), 16u);            // at most kChunksPerThread a thread
+  EXPECT_EQ(chunks_for(1000, 2, 4096), chunks_for(1000, 2));
+  ThreadTeam team(2);
+  TeamScope scope(&team);
+  std::vector<int> hits(12, 0);
+  std::atomic<int> calls{0};
+  parallel_parts(tbb::blocked_range<size_t>(0, 12, 1), [&](const tbb::blocked_range<size_t>& r) {
+    ++calls;
+    for (size_t k = r.begin(); k < r.end(); ++k) ++hits[k];
+  });
+  EXPECT_EQ(calls.load(), 12);
+  for (size_t k = 0; k < hits.size(); ++k) EXPECT_EQ(hits[k], 1) << k;
+}
+
 // A join that does not commute (concatenation): the team's result is the chunks' in
 // order, whoever ran them, and equals one pass over the whole range.
 TEST(ThreadTeam, ReductionsJoinInChunkOrder) {

@@ -19,6 +19,7 @@
 
 #include "core/contact_history.hpp"
 #include "core/exact_sum.hpp"
+#include "core/move_bounds.hpp"
 #include "core/node_mailbox.hpp"
 #include "core/particles.hpp"
 
@@ -51,9 +52,10 @@ SlabCut cut_slabs(const std::vector<int64_t>& cost_per_bin, double zlo, double z
 void prefer_eager_shared_memory();
 
 // What every rank needs after a step, agreed in one reduction: maxima (the largest
-// overlap; flags as 0 or 1) and exact sums.
+// overlap; flags as 0 or 1), the bounds of the next step's moves and exact sums.
 struct StepAgreement {
-  double max_overlap = 0.0, unsound = 0.0, rebuild = 0.0;
+  double max_overlap = 0.0, unsound = 0.0;
+  MoveBounds moves;  // the next step's, predicted: joined
   ExactSum kinetic;
   int64_t mobile = 0;
 };

@@ -41,6 +41,37 @@ inline V round_to_nearest(V x) {
   return _mm512_mask_roundscale_pd(x, 0xFF, x, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
 }
 
+// MoveBounds in lanes: each lane bounds the moves put into it (those of the lanes of
+// mask `m`), as MoveBounds::add would, the box only from the moves beyond kNearMove (a
+// settled pack's blocks skip it); add_into joins the lanes' bounds to `b`. The masked
+// maximum keeps its second operand, the bound, where a move is not a number (and the
+// comparison leaves such a lane out of the box).
+struct MoveLanes {
+  V lo_x = splat(-MoveBounds::kNearMove), lo_y = lo_x, lo_z = lo_x;
+  V hi_x = splat(MoveBounds::kNearMove), hi_y = hi_x, hi_z = hi_x;
+  V max_d2 = _mm512_setzero_pd();
+  void add(const Xyz& d, V d2, __mmask8 m = 0xFF) {
+    max_d2 = _mm512_mask_max_pd(max_d2, m, d2, max_d2);
+    const __mmask8 far = _mm512_mask_cmp_pd_mask(m, d2, splat(MoveBounds::kNearMove2), _CMP_GT_OQ);
+    if (!far) return;
+    lo_x = _mm512_mask_min_pd(lo_x, far, d.x, lo_x), hi_x = _mm512_mask_max_pd(hi_x, far, d.x, hi_x);
+    lo_y = _mm512_mask_min_pd(lo_y, far, d.y, lo_y), hi_y = _mm512_mask_max_pd(hi_y, far, d.y, hi_y);
+    lo_z = _mm512_mask_min_pd(lo_z, far, d.z, lo_z), hi_z = _mm512_mask_max_pd(hi_z, far, d.z, hi_z);
+  }
+  void add_into(MoveBounds& b) const {  // through memory: GCC 12 warns on the reduce intrinsics
+    alignas(64) double v[7][8];
+    const V all[7] = {lo_x, lo_y, lo_z, hi_x, hi_y, hi_z, max_d2};
+    for (int c = 0; c < 7; ++c) _mm512_store_pd(v[c], all[c]);
+    MoveBounds lanes;
+    for (int l = 0; l < 8; ++l) {
+      lanes.lo = {std::min(lanes.lo.x, v[0][l]), std::min(lanes.lo.y, v[1][l]), std::min(lanes.lo.z, v[2][l])};
+      lanes.hi = {std::max(lanes.hi.x, v[3][l]), std::max(lanes.hi.y, v[4][l]), std::max(lanes.hi.z, v[5][l])};
+      lanes.max_d2 = std::max(lanes.max_d2, v[6][l]);
+    }
+    b.join(lanes);
+  }
+};
+
 // Eight particles' kinetic energies (kinetic_energy_of, operation for operation) added to
 // `sum` as ExactSum::add adds each: the same clamp, rounding and integer, in lanes (the
 // scalar form cost the relax's half-kick some 2.6 ns a particle); a lane that does not
@@ -140,11 +171,12 @@ __mmask8 held_lanes(const WallSet<Walls...>& set, const ParticleStore& p, size_t
 // container's walls as a WallSet (null: no container), unrolled in the loop.
 template <class Walls>
 StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, const Walls* walls, double g, double b,
-                            size_t n_owned, const std::vector<Vec3>* x_at_build, double limit2, bool with_kinetic) {
+                            size_t n_owned, const std::vector<Vec3>* x_at_build, bool with_kinetic) {
   using namespace simd;
   const SecondHalf h(p, dt, x_at_build);
-  return totals_over_parts(n_owned, [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
+  return totals_over_parts(n_owned, h.start(), [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
     V power = _mm512_setzero_pd(), gravity = power, drag = power;
+    MoveLanes moves;
     size_t k = r.begin();
     for (; k + 8 <= r.end(); k += 8) {
       const V m = _mm512_loadu_pd(&p.mass[k]);
@@ -168,17 +200,14 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
       if (walls) t.ok = t.ok && held_lanes(*walls, p, k, x, rad) == 0xFF;
       if (with_kinetic) add_kinetic_energies(t.kinetic, m, rad, v, w);
       t.mobile += 8;
-      if (h.predict && !t.will_move_past_skin) {
-        if (!h.x_build) {
-          t.will_move_past_skin = true;
-        } else {
-          const Xyz xn = kick(x, splat(dt), kick(v, dtfm, f));
-          const Xyz xb = load_xyz(&h.x_build[k]);
-          const Xyz d{sub(xn.x, xb.x), sub(xn.y, xb.y), sub(xn.z, xb.z)};
-          t.will_move_past_skin = _mm512_cmp_pd_mask(dot(d, d), splat(limit2), _CMP_GT_OQ) != 0;
-        }
+      if (h.x_build) {
+        const Xyz xn = kick(x, splat(dt), kick(v, dtfm, f));
+        const Xyz xb = load_xyz(&h.x_build[k]);
+        const Xyz d{sub(xn.x, xb.x), sub(xn.y, xb.y), sub(xn.z, xb.z)};
+        moves.add(d, dot(d, d));
       }
     }
+    if (h.x_build) moves.add_into(t.predicted_moves);
     PowerLanes lanes;
     _mm512_storeu_pd(lanes.power, power);
     _mm512_storeu_pd(lanes.gravity, gravity);
@@ -187,8 +216,7 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
     KickFactors tail;
     tail.fill(p, k, r.end() - k, h.dtf, h.dtfrotate);
     for (size_t l = 0; k < r.end(); ++k, ++l) {
-      second_half_one(p, k, tail.linear[l], tail.angular[l], dt, box, g, b, h.predict, h.x_build, limit2, with_kinetic,
-                      t);
+      second_half_one(p, k, tail.linear[l], tail.angular[l], dt, box, g, b, h.x_build, with_kinetic, t);
       add_power(p, k, g, b, t);
     }
     return t;
@@ -197,12 +225,10 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
 
 inline StepTotals integrate_second_half_simd(ParticleStore& p, double dt, const Container* box, double g, double b,
                                              size_t n_owned, const std::vector<Vec3>* x_at_build = nullptr,
-                                             double limit2 = 0.0, bool with_kinetic = true) {
-  if (!box)
-    return second_half_simd<WallSet<>>(p, dt, nullptr, nullptr, g, b, n_owned, x_at_build, limit2, with_kinetic);
-  return box->visit_walls([&](const auto& walls) {
-    return second_half_simd(p, dt, box, &walls, g, b, n_owned, x_at_build, limit2, with_kinetic);
-  });
+                                             bool with_kinetic = true) {
+  if (!box) return second_half_simd<WallSet<>>(p, dt, nullptr, nullptr, g, b, n_owned, x_at_build, with_kinetic);
+  return box->visit_walls(
+      [&](const auto& walls) { return second_half_simd(p, dt, box, &walls, g, b, n_owned, x_at_build, with_kinetic); });
 }
 #endif
 

@@ -15,6 +15,7 @@
 #include "core/contact_law.hpp"
 #include "core/container.hpp"
 #include "core/exact_sum.hpp"
+#include "core/move_bounds.hpp"
 #include "core/neighbor.hpp"
 #include "core/particles.hpp"
 #include "core/thread_team.hpp"
@@ -28,8 +29,8 @@ struct WallContacts {
   std::array<std::vector<uint8_t>, kMaxWalls> touching;
   size_t count = 2;
   // Per wall, the particles that may touch it before the next rebuild, ascending: those
-  // within `candidate_reach` (half the skin: no particle moves farther before the next
-  // rebuild) and kMoveMargin of touching where they stood at the rebuild. Where valid, the
+  // within `candidate_reach` (the skin: no particle moves farther before the next
+  // rebuild, MoveBounds) and kMoveMargin of touching where they stood at the rebuild. Where valid, the
   // vector kernel tests those only; every other particle is apart, its flag clear. Chosen
   // by the vector kernel at its first evaluation after a rebuild (choose_candidates, set
   // by the neighbour stage: the positions are still the rebuild's); derived state, not
@@ -164,7 +165,7 @@ inline void open_wall_contact(ContactForce& result, uint8_t& touching, std::vect
 // WallContacts::candidates from the present positions (a rebuild's), for the frictional
 // vector kernel: for each wall, the particles of [0, n_owned) whose gap to it (less the
 // radius) is within the reach; the gaps only shrink by the particle's move, which stays
-// within half the skin until the next rebuild. A particle left out that still touched at
+// within the skin until the next rebuild (MoveBounds). A particle left out that still touched at
 // the last evaluation is apart now, and opened as the full test would open it. The gaps
 // on the team (a square root each for the cylinder), the lists then from a byte per
 // particle in ascending order.
@@ -451,17 +452,13 @@ void integrate_first_half(ParticleStore& p, double dt, size_t n_owned) {
 struct StepTotals {
   bool ok = true;
   double power = 0.0, gravity_power = 0.0, drag_power = 0.0;
-  bool will_move_past_skin = false;  // see integrate_second_half
-  ExactSum kinetic;                  // translational + rotational, as kinetic_energy_of
-  int64_t mobile = 0;                // particles integrated (not frozen)
+  MoveBounds predicted_moves;  // see integrate_second_half
+  ExactSum kinetic;            // translational + rotational, as kinetic_energy_of
+  int64_t mobile = 0;          // particles integrated (not frozen)
   StepTotals operator+(const StepTotals& o) const {
-    StepTotals t{ok && o.ok,
-                 power + o.power,
-                 gravity_power + o.gravity_power,
-                 drag_power + o.drag_power,
-                 will_move_past_skin || o.will_move_past_skin,
-                 kinetic,
-                 mobile + o.mobile};
+    StepTotals t{ok && o.ok,      power + o.power,        gravity_power + o.gravity_power, drag_power + o.drag_power,
+                 predicted_moves, kinetic,                mobile + o.mobile};
+    t.predicted_moves.join(o.predicted_moves);
     t.kinetic += o.kinetic;
     return t;
   }
@@ -531,9 +528,8 @@ struct PowerLanes {
 // there are none). The vector kernel's lanes do these operations in this order
 // (core/integrate_avx512.hpp); its tails call this.
 [[gnu::always_inline]] inline void second_half_one(ParticleStore& p, size_t k, double dtfm, double dtfrot, double dt,
-                                                   const Container* box, double g, double b, bool predict,
-                                                   const Vec3* x_build, double limit2, bool with_kinetic,
-                                                   StepTotals& t) {
+                                                   const Container* box, double g, double b,
+                                                   const Vec3* x_build, bool with_kinetic, StepTotals& t) {
   p.velocity[k] += dtfm * p.force[k];
   const double rad = 0.5 * p.diameter[k];
   p.angular_velocity[k] += dtfrot * p.torque[k];
@@ -544,18 +540,18 @@ struct PowerLanes {
   if (box) t.ok = t.ok && box->holds(x, rad);
   if (with_kinetic) t.kinetic.add(kinetic_energy_of(p, k));
   ++t.mobile;
-  if (predict) {
+  if (x_build) {
     Vec3 v_next = p.velocity[k];
     v_next += dtfm * p.force[k];
     Vec3 x_next = x;
     x_next += dt * v_next;
-    t.will_move_past_skin = t.will_move_past_skin || !x_build || norm2(x_next - x_build[k]) > limit2;
+    t.predicted_moves.add(x_next - x_build[k]);
   }
 }
 
 // What a second half kick needs besides the particles: its kick factors' numerators and
 // the rebuild prediction's positions (predict: asked for; x_build: null where they do not
-// fit the store).
+// fit the store, and then the prediction is a rebuild).
 struct SecondHalf {
   double dtf, dtfrotate;
   bool predict;
@@ -565,27 +561,32 @@ struct SecondHalf {
         dtfrotate(0.5 * dt / 0.4),
         predict(x_at_build != nullptr),
         x_build(x_at_build && x_at_build->size() == p.size() ? x_at_build->data() : nullptr) {}
+  // The totals a part starts from.
+  StepTotals start() const {
+    StepTotals t;
+    t.predicted_moves.unknown = predict && !x_build;
+    return t;
+  }
 };
 
 // The step's totals of a half kick over the owned particles, part by part.
 template <class Part>
-StepTotals totals_over_parts(size_t n_owned, Part&& part) {
-  return reduce_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), StepTotals{}, std::forward<Part>(part),
+StepTotals totals_over_parts(size_t n_owned, const StepTotals& start, Part&& part) {
+  return reduce_parts(tbb::blocked_range<size_t>(0, n_owned, kGrain), start, std::forward<Part>(part),
                       [](const StepTotals& x, const StepTotals& y) { return x + y; });
 }
 
 // Second half kick. ok is false when some particle is not finite (or, with a container,
 // has left it: centre further out than one radius beyond the side wall or base).
-// With x_at_build, also whether the next step's first half (the same operations as
-// integrate_first_half, so the same bits) will move some particle more than
-// sqrt(limit2) from where it was at the last rebuild: the next rebuild decision, known
-// one step early so that ranks can agree on it with the step's other totals.
+// With x_at_build, also the bounds of the moves from there that the next step's first
+// half (the same operations as integrate_first_half, so the same bits) will give the
+// integrated particles: the next rebuild decision, known one step early so that ranks
+// can agree on it with the step's other totals.
 template <bool kFrozen>
 StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* box, double g, double b, size_t n_owned,
-                                 const std::vector<Vec3>* x_at_build = nullptr, double limit2 = 0.0,
-                                 bool with_kinetic = true) {
+                                 const std::vector<Vec3>* x_at_build = nullptr, bool with_kinetic = true) {
   const SecondHalf h(p, dt, x_at_build);
-  return totals_over_parts(n_owned, [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
+  return totals_over_parts(n_owned, h.start(), [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
     KickFactors f;
     auto kick = [&](size_t k) {  // false for a frozen particle (nothing done)
       const size_t l = (k - r.begin()) % KickFactors::kBlock;
@@ -593,7 +594,7 @@ StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* b
       if constexpr (kFrozen) {
         if (p.frozen[k]) return false;
       }
-      second_half_one(p, k, f.linear[l], f.angular[l], dt, box, g, b, h.predict, h.x_build, limit2, with_kinetic, t);
+      second_half_one(p, k, f.linear[l], f.angular[l], dt, box, g, b, h.x_build, with_kinetic, t);
       return true;
     };
     // The whole blocks of eight into the lanes, the rest one by one (PowerLanes).

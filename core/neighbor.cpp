@@ -73,32 +73,41 @@ void PairList::set_history(size_t k, const ContactHistory& h) {
 namespace {
 
 #ifdef GRANPACK_SIMD_PAIRS
-// The squared moves |x - x_ref|^2 of the eight particles from k, each lane norm2's
-// operations in its order.
-[[gnu::always_inline]] inline simd::V squared_moves(const ParticleStore& p, const std::vector<Vec3>& x_ref, size_t k) {
+// The moves x - x_ref of the eight particles from k.
+[[gnu::always_inline]] inline simd::Xyz moves_of(const ParticleStore& p, const std::vector<Vec3>& x_ref, size_t k) {
   using namespace simd;
   const Xyz x = load_xyz(&p.position[k]), x0 = load_xyz(&x_ref[k]);
-  const V dx = sub(x.x, x0.x), dy = sub(x.y, x0.y), dz = sub(x.z, x0.z);
-  return simd::dot(dx, dy, dz, dx, dy, dz);
+  return {sub(x.x, x0.x), sub(x.y, x0.y), sub(x.z, x0.z)};
+}
+// Their squared lengths, each lane norm2's operations in its order.
+[[gnu::always_inline]] inline simd::V squared(const simd::Xyz& d) { return simd::dot(d.x, d.y, d.z, d.x, d.y, d.z); }
+[[gnu::always_inline]] inline simd::V squared_moves(const ParticleStore& p, const std::vector<Vec3>& x_ref, size_t k) {
+  return squared(moves_of(p, x_ref, k));
 }
 #endif
 
-// Whether some particle lies further than sqrt(limit2) from x_ref (as many positions). On
-// the step's thread team, as the kernels' loops; eight at a time, each lane the scalar
-// loop's operations (a dense pack asks at every step, and reads no moves).
-bool some_moved_beyond(const ParticleStore& p, const std::vector<Vec3>& x_ref, double limit2) {
+// The bounds of the moves of particles [0, n) from x_ref; on the step's thread team, as the
+// kernels' loops, eight at a time (a dense pack asks at every step).
+MoveBounds bounds_of_moves(const ParticleStore& p, size_t n, const std::vector<Vec3>& x_ref) {
   return reduce_parts(
-      tbb::blocked_range<size_t>(0, p.size(), 4096), false,
-      [&](const tbb::blocked_range<size_t>& r, bool moved) {
+      tbb::blocked_range<size_t>(0, n, 4096), MoveBounds{},
+      [&](const tbb::blocked_range<size_t>& r, MoveBounds b) {
         size_t k = r.begin();
 #ifdef GRANPACK_SIMD_PAIRS
-        for (; k + 8 <= r.end() && !moved; k += 8)
-          moved = _mm512_cmp_pd_mask(squared_moves(p, x_ref, k), simd::splat(limit2), _CMP_GT_OQ) != 0;
+        simd::MoveLanes lanes;
+        for (; k + 8 <= r.end(); k += 8) {
+          const simd::Xyz d = moves_of(p, x_ref, k);
+          lanes.add(d, squared(d));
+        }
+        lanes.add_into(b);
 #endif
-        for (; k < r.end() && !moved; ++k) moved = norm2(p.position[k] - x_ref[k]) > limit2;
-        return moved;
+        for (; k < r.end(); ++k) b.add(p.position[k] - x_ref[k]);
+        return b;
       },
-      [](bool a, bool b) { return a || b; });
+      [](MoveBounds a, const MoveBounds& b) {
+        a.join(b);
+        return a;
+      });
 }
 
 // Whether one of the first n particles lies further than sqrt(limit2[k]) from x_ref[k]; a
@@ -124,36 +133,50 @@ bool some_moved_past_limits(const ParticleStore& p, size_t n, const std::vector<
 
 }  // namespace
 
-bool measure_moves(const ParticleStore& p, const std::vector<Vec3>& x_ref, std::vector<float>& moved, double limit2) {
+MoveBounds measure_moves(const ParticleStore& p, size_t n, const std::vector<Vec3>& x_ref, std::vector<float>& moved) {
   moved.resize(p.size());
   return reduce_parts(
-      tbb::blocked_range<size_t>(0, p.size(), 4096), false,
-      [&](const tbb::blocked_range<size_t>& r, bool beyond) {
+      tbb::blocked_range<size_t>(0, p.size(), 4096), MoveBounds{},
+      [&](const tbb::blocked_range<size_t>& r, MoveBounds b) {
         size_t k = r.begin();
 #ifdef GRANPACK_SIMD_PAIRS
         // Eight at a time, each lane the scalar loop's operations (a pour: 0.55 -> 0.2 s).
         using namespace simd;
+        MoveLanes lanes;
         for (; k + 8 <= r.end(); k += 8) {
-          const V d2 = squared_moves(p, x_ref, k);
-          beyond = beyond || _mm512_cmp_pd_mask(d2, splat(limit2), _CMP_GT_OQ) != 0;
+          const Xyz d = moves_of(p, x_ref, k);
+          const V d2 = squared(d);
+          lanes.add(d, d2, k + 8 <= n ? 0xFF : static_cast<__mmask8>(k < n ? (1u << (n - k)) - 1u : 0u));
           const V up = add(mul(simd::sqrt(d2), splat(1.0 + kMoveMargin)), splat(kMoveMargin));
           _mm256_storeu_ps(&moved[k], _mm512_maskz_cvtpd_ps(0xFF, up));  // masked: GCC 12 warns on the plain form
         }
+        lanes.add_into(b);
 #endif
         for (; k < r.end(); ++k) {
-          const double d2 = norm2(p.position[k] - x_ref[k]);
-          beyond = beyond || d2 > limit2;
-          moved[k] = static_cast<float>(std::sqrt(d2) * (1.0 + kMoveMargin) + kMoveMargin);
+          const Vec3 d = p.position[k] - x_ref[k];
+          if (k < n) b.add(d);
+          moved[k] = static_cast<float>(std::sqrt(norm2(d)) * (1.0 + kMoveMargin) + kMoveMargin);
         }
-        return beyond;
+        return b;
       },
-      [](bool a, bool b) { return a || b; });
+      [](MoveBounds a, const MoveBounds& b) {
+        a.join(b);
+        return a;
+      });
+}
+
+MoveBounds NeighborFinder::moves_since_build(const ParticleStore& p, size_t n, std::vector<float>* moved) const {
+  if (x_at_build_.size() != p.size()) {
+    MoveBounds b;
+    b.unknown = true;
+    return b;
+  }
+  n = std::min(n, p.size());
+  return moved ? measure_moves(p, n, x_at_build_, *moved) : bounds_of_moves(p, n, x_at_build_);
 }
 
 bool NeighborFinder::needs_rebuild(const ParticleStore& p, std::vector<float>* moved) const {
-  if (x_at_build_.size() != p.size()) return true;
-  const double limit2 = 0.25 * skin_ * skin_;
-  return moved ? measure_moves(p, x_at_build_, *moved, limit2) : some_moved_beyond(p, x_at_build_, limit2);
+  return !keeps_list(moves_since_build(p, p.size(), moved));
 }
 
 namespace {

@@ -9,6 +9,7 @@
 #include "core/contact_history.hpp"
 #include "core/contact_law.hpp"
 #include "core/domain.hpp"
+#include "core/move_bounds.hpp"
 #include "core/particles.hpp"
 
 namespace granpack {
@@ -130,8 +131,13 @@ class NeighborFinder {
   explicit NeighborFinder(double skin) : skin_(skin) {}
 
   double skin() const { return skin_; }
-  // True when some particle moved more than half the skin since the last rebuild. With
-  // `moved` (when not rebuilding), each particle's move since then, rounded up.
+  // The bounds of the moves of particles [0, n) since the last rebuild (unknown where the
+  // store does not match it). With `moved`, each particle's move since then, rounded up,
+  // for every particle of the store.
+  MoveBounds moves_since_build(const ParticleStore& p, size_t n, std::vector<float>* moved = nullptr) const;
+  // Whether the list still holds every pair that may touch, after moves within `b`.
+  bool keeps_list(const MoveBounds& b) const { return b.keep_list(skin_); }
+  // Whether the moves of every particle since the last rebuild call for a new list.
   bool needs_rebuild(const ParticleStore& p, std::vector<float>* moved = nullptr) const;
   // Reorders the particles by cell (unless the store holds ghosts, which must stay
   // behind the n_owned owned particles in their order, or `keep_order`: the caller has
@@ -158,8 +164,8 @@ class NeighborFinder {
 // of a float (6e-8 of a value below the skin) or of the distances.
 constexpr double kMoveMargin = 1e-6;
 // Each particle's move from x_ref, rounded up to a float (moved: resized to p.size());
-// returns whether some particle moved more than sqrt(limit2).
-bool measure_moves(const ParticleStore& p, const std::vector<Vec3>& x_ref, std::vector<float>& moved, double limit2);
+// returns the bounds of the moves of particles [0, n).
+MoveBounds measure_moves(const ParticleStore& p, size_t n, const std::vector<Vec3>& x_ref, std::vector<float>& moved);
 
 // Sorts the particles by cell (z-major), stably: the order depends on positions only.
 void sort_by_cell(ParticleStore& p, double cell);

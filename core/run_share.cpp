@@ -167,7 +167,9 @@ class SlabShare final : public RunShare {
     // for the present positions (the ghosts' are a step old), so only the interior rows,
     // among owned particles alone, use them.
     moves_measured_ = reads_moves(d.pairs);
-    if (agree_on_rebuild(d.neighbors.needs_rebuild(d.particles, moves_measured_ ? &d.pairs.moved : nullptr))) {
+    const MoveBounds owned = d.neighbors.moves_since_build(d.particles, d.n_owned,
+                                                           moves_measured_ ? &d.pairs.moved : nullptr);
+    if (agree_on_rebuild(owned)) {
       refresh(d, nullptr);
       moves_measured_ = true;  // zero at the rebuild's positions
       return true;
@@ -195,11 +197,12 @@ class SlabShare final : public RunShare {
     watch_.add_step(work);
     timing_step_ = false;
     ghost_wait_ = 0;
-    StepAgreement a{max_overlap, t.ok ? 0.0 : 1.0, t.will_move_past_skin ? 1.0 : 0.0, t.kinetic, t.mobile};
+    StepAgreement a{max_overlap, t.ok ? 0.0 : 1.0, t.predicted_moves, t.kinetic, t.mobile};
     domain_.agree(a);
     max_overlap = a.max_overlap;
     t.ok = a.unsound == 0.0;
-    agreed_rebuild_ = a.rebuild != 0.0 || (t.ok && balance_due());
+    agreed_moves_ = a.moves;
+    agreed_rebuild_ = !a.moves.keep_list(skin_) || (t.ok && balance_due());
     t.kinetic = a.kinetic;
     t.mobile = a.mobile;
   }
@@ -224,18 +227,29 @@ class SlabShare final : public RunShare {
     std::fill(keep.begin(), keep.begin() + static_cast<long>(d.n_owned), 1);
     d.particles.filter(keep);
   }
-  // Every rank rebuilds or none does. The decision was agreed at the end of the last step
-  // from the predicted positions, unless something changed the particles since (then it
-  // is agreed now, one more reduction). The local check must agree with the prediction:
-  // a rank that moved too far while the others were told it would not is a bug, and it
-  // stops the run rather than miss a contact.
-  bool agree_on_rebuild(bool local) {
+  // Every rank rebuilds or none does, on the bounds of every rank's moves (`owned`: this
+  // rank's). The decision was agreed at the end of the last step from the predicted
+  // positions, unless something changed the particles since (then it is agreed now, one
+  // more reduction). The moves must be those predicted, to the bit: a rank whose
+  // particles moved beyond the agreed bounds is a bug, and it stops the run rather than
+  // miss a contact.
+  bool agree_on_rebuild(const MoveBounds& owned) {
     const std::optional<bool> agreed = agreed_rebuild_;
     agreed_rebuild_.reset();
-    if (!agreed) return domain_.any(local);
-    if (local && !*agreed)
-      throw std::logic_error("a particle moved past half the skin although the step's prediction said none would");
+    if (!agreed) return !joined_over_ranks(owned).keep_list(skin_);
+    if (!*agreed && !agreed_moves_.holds(owned))
+      throw std::logic_error("the particles moved beyond the bounds the step's prediction agreed on");
     return *agreed;
+  }
+  MoveBounds joined_over_ranks(const MoveBounds& b) const {
+    double v[8] = {-b.lo.x, -b.lo.y, -b.lo.z, b.hi.x, b.hi.y, b.hi.z, b.max_d2, b.unknown ? 1.0 : 0.0};
+    domain_.max(v, 8);  // minima as the maxima of their negatives: exact
+    MoveBounds all;
+    all.lo = {-v[0], -v[1], -v[2]};
+    all.hi = {v[3], v[4], v[5]};
+    all.max_d2 = v[6];
+    all.unknown = v[7] != 0.0;
+    return all;
   }
   // At the end of a step without a rebuild to come: whether the window of the balance
   // check is full and calls for one (two integer reductions, every rank at the same step).
@@ -263,6 +277,7 @@ class SlabShare final : public RunShare {
   bool timing_step_ = false;
   uint64_t ghost_wait_ = 0;
   std::optional<bool> agreed_rebuild_;  // the next step's rebuild, agreed at the end of the last
+  MoveBounds agreed_moves_;             // and the moves it was agreed on
   // Particles whose pairs as i involve no ghost (evaluated while the ghost update is in
   // flight) and the others with pairs (evaluated once it has arrived).
   std::vector<uint32_t> interior_rows_, boundary_rows_;

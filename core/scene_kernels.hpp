@@ -34,8 +34,8 @@ struct SceneKernels {
   std::string body_forces_name;  // body_forces(gravity[,drag]); empty without either
   std::function<void()> first_half;
   // The second half-kick with the step's totals (predicted: the positions of the last
-  // rebuild, for the next step's rebuild decision; null: not predicted).
-  std::function<StepTotals(const std::vector<Vec3>* predicted, double limit2, bool with_kinetic)> second_half;
+  // rebuild, for the bounds of the next step's moves from them; null: not predicted).
+  std::function<StepTotals(const std::vector<Vec3>* predicted, bool with_kinetic)> second_half;
 };
 
 SceneKernels select_kernels(const SceneConfig& scene, KernelData data);

@@ -264,9 +264,11 @@ void Simulation::add_force_stages(StepGraph& g, const SceneKernels& k, StepProdu
            // moved with the particles; touching contacts are recomputed now).
            const bool rebuilt = share_->refresh_neighbors(data());
            if (rebuilt || walls_.size() != particles_.size()) walls_.reset_from_history(particles_);
-           if (rebuilt) {  // the positions of the rebuild: the walls' candidates are chosen from them
+           // The positions of the rebuild: the walls' candidates are chosen from them, within
+           // the skin, the farthest any particle moves before the next rebuild (MoveBounds).
+           if (rebuilt) {
              walls_.choose_candidates = true;
-             walls_.candidate_reach = 0.5 * config_.skin;
+             walls_.candidate_reach = config_.skin;
            }
          }});
   share_->add_contact_stages(g, k, config_.container.has_value(), overlaps_, data());
@@ -302,7 +304,7 @@ void Simulation::build_graph() {
   add_force_stages(*graph_, k, products_);
   graph_->add(
       {"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities", "step_totals"}, [this, half = k.second_half] {
-         products_.totals = half(predicted_build_, rebuild_limit2(), kinetic_each_step_);
+         products_.totals = half(predicted_build_, kinetic_each_step_);
        }});
   graph_->compile();
 

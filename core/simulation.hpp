@@ -204,7 +204,6 @@ class Simulation {
   }
   void forget_step_agreement();
   EnergyLedger ledger_over_ranks() const;
-  double rebuild_limit2() const { return 0.25 * config_.skin * config_.skin; }  // as NeighborFinder
   // The kinetic energy summed by the last step's integration (step -1: none), agreed over
   // the ranks with the step's other totals, so that relax needs no pass and no reduction.
   struct KineticSum {

@@ -167,7 +167,9 @@ namespace {
 // half kick predicts for the next drift: it must equal, to the last bit, the check on the
 // positions the next first half then produces, even for particles within rounding of
 // the threshold.
-TEST(RebuildPrediction, EqualsTheCheckAfterTheNextDrift) {
+// The bounds of the moves the second half kick predicts are those the next drift gives;
+// the trials straddle the classic threshold (half the skin).
+TEST(RebuildPrediction, EqualsTheBoundsAfterTheNextDrift) {
   const double dt = 1e-4, skin = 0.2, limit2 = 0.25 * skin * skin;
   const CounterRandom rng(11, RandomPurpose::test);
   int agreed_moves = 0;
@@ -192,12 +194,15 @@ TEST(RebuildPrediction, EqualsTheCheckAfterTheNextDrift) {
       const double shrink = 1.0 + (static_cast<double>(trial % 7) - 3.0) * 1e-16;
       x_build.push_back(x - Vec3{0.5 * skin * shrink, 0.0, 0.0});
     }
-    const StepTotals t = integrate_second_half<false>(p, dt, nullptr, 0.0, 0.0, p.size(), &x_build, limit2);
+    const StepTotals t = integrate_second_half<false>(p, dt, nullptr, 0.0, 0.0, p.size(), &x_build);
     integrate_first_half<false>(p, dt, p.size());
-    bool moved = false;
-    for (size_t k = 0; k < p.size(); ++k) moved = moved || norm2(p.position[k] - x_build[k]) > limit2;
-    EXPECT_EQ(t.will_move_past_skin, moved) << "trial " << trial;
-    agreed_moves += moved;
+    MoveBounds drifted;
+    for (size_t k = 0; k < p.size(); ++k) drifted.add(p.position[k] - x_build[k]);
+    const MoveBounds& predicted = t.predicted_moves;
+    EXPECT_FALSE(predicted.unknown);
+    EXPECT_TRUE(predicted.lo == drifted.lo && predicted.hi == drifted.hi) << "trial " << trial;
+    EXPECT_EQ(predicted.max_d2, drifted.max_d2) << "trial " << trial;
+    agreed_moves += predicted.max_d2 > limit2;
   }
   // Both outcomes occur: the threshold really is straddled.
   EXPECT_GT(agreed_moves, 0);

@@ -117,16 +117,117 @@ TEST(Neighbor, ClosePairsBackOffAfterSetsThatWentStaleTooSoon) {
   EXPECT_EQ(c.lists_to_skip, 2);
 }
 
-TEST(Neighbor, RebuildNeededOnlyAfterHalfTheSkin) {
+// A rebuild is needed only where both bounds of the moves (MoveBounds) exceed the skin:
+// twice the largest move, and the diagonal of the moves' box with the origin in it.
+TEST(Neighbor, RebuildNeededOnlyWhenBothBoundsOfTheMovesExceedTheSkin) {
   ParticleStore p = random_store(100, 5.0, 4, false, false);
   NeighborFinder f(0.2);
   PairList l;
   f.rebuild(p, l);
+  const std::vector<Vec3> x0 = p.position;
   EXPECT_FALSE(f.needs_rebuild(p));
-  p.position[10].x += 0.099;
+  p.position[10].x += 0.15;  // past half the skin, alone: the box 0.15 long
   EXPECT_FALSE(f.needs_rebuild(p));
-  p.position[10].x += 0.002;
+  p.position[20].y -= 0.12;  // the box's diagonal 0.192
+  EXPECT_FALSE(f.needs_rebuild(p));
+  p.position[20].y -= 0.02;  // 0.205
   EXPECT_TRUE(f.needs_rebuild(p));
+  p.position[20] = x0[20];
+  p.position[10].x += 0.04;  // 0.19 alone
+  EXPECT_FALSE(f.needs_rebuild(p));
+  p.position[10].x += 0.02;  // 0.21: past the skin, which the walls' candidates allow
+  EXPECT_TRUE(f.needs_rebuild(p));
+  // Three moves of 0.099 along the diagonals of three faces: a box 0.24 across, but no
+  // two spheres closer by more than 0.198.
+  p.position = x0;
+  p.position[30] += Vec3{0.07, 0.07, 0.0};
+  p.position[40] += Vec3{-0.07, 0.0, 0.07};
+  p.position[50] += Vec3{0.0, -0.07, -0.07};
+  EXPECT_FALSE(f.needs_rebuild(p));
+  p.position[50] += Vec3{0.0, -0.002, -0.002};
+  EXPECT_TRUE(f.needs_rebuild(p));
+}
+
+// Whatever the moves, a list the bounds keep holds every pair that touches (brute force),
+// and no two spheres came closer by more than the skin, nor one nearer a wall by more
+// than it. Moves that share a drift (a pile falling as one) keep the list past the
+// classic test's half skin.
+TEST(Neighbor, AListTheBoundsKeepHoldsEveryTouchingPair) {
+  const double skin = 0.3;
+  std::mt19937_64 rng(9);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int kept = 0, kept_past_half = 0, rebuilt = 0;
+  for (int trial = 0; trial < 24; ++trial) {
+    ParticleStore p = random_store(900, 10.0, 40 + trial, trial % 3 == 0, trial % 2 == 0);
+    NeighborFinder f(skin);
+    PairList l;
+    f.rebuild(p, l);
+    const std::vector<Vec3> x0 = p.position;
+    const double drift = 0.015 * trial, jitter = 0.01 * (trial % 4);
+    const Vec3 along{0.3 * u(rng), 0.3 * u(rng), -1.0};
+    for (size_t k = 0; k < p.size(); ++k)
+      if (!p.is_frozen(k)) p.position[k] += (drift / norm(along)) * along + jitter * Vec3{u(rng), u(rng), u(rng)};
+    double most = 0.0, closer = 0.0;  // the largest move, and the most two spheres' moves differ
+    for (size_t a = 0; a < p.size(); ++a) {
+      most = std::max(most, norm(p.position[a] - x0[a]));
+      for (size_t b = a + 1; b < p.size(); ++b)
+        closer = std::max(closer, norm((p.position[a] - x0[a]) - (p.position[b] - x0[b])));
+    }
+    if (f.needs_rebuild(p)) {
+      ++rebuilt;
+      continue;
+    }
+    ++kept;
+    kept_past_half += most > 0.5 * skin;
+    EXPECT_LE(closer, skin) << "trial " << trial;
+    EXPECT_LE(most, skin) << "trial " << trial;
+    const auto in_list = listed(p, l);
+    for (const auto& pair : brute_force_pairs(p, 0.0))
+      EXPECT_TRUE(std::binary_search(in_list.begin(), in_list.end(), pair)) << "trial " << trial;
+  }
+  EXPECT_GT(kept_past_half, 2);
+  EXPECT_GT(rebuilt, 2);
+  EXPECT_GT(kept, rebuilt / 4);
+}
+
+TEST(MoveBounds, AreTheSameWhateverTheOrderAndSplitOfTheMoves) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> nd(0.0, 0.1);
+  std::vector<Vec3> d(1000);
+  for (Vec3& x : d) x = {nd(rng), nd(rng), nd(rng) - 0.2};
+  MoveBounds whole;
+  for (const Vec3& x : d) whole.add(x);
+  EXPECT_LT(whole.lo.z, -0.4);
+  EXPECT_GE(whole.hi.z, MoveBounds::kNearMove);  // the cube about the origin is in the box
+  for (size_t cut : {1u, 17u, 500u, 999u}) {
+    MoveBounds a, b;
+    for (size_t k = d.size(); k-- > cut;) b.add(d[k]);  // backwards
+    for (size_t k = 0; k < cut; ++k) a.add(d[k]);
+    b.join(a);
+    EXPECT_TRUE(b.lo == whole.lo && b.hi == whole.hi && b.max_d2 == whole.max_d2) << cut;
+    EXPECT_TRUE(whole.holds(a) && whole.holds(b) && b.holds(whole));
+  }
+  MoveBounds part;
+  part.add(d[0]);
+  EXPECT_FALSE(part.holds(whole));
+}
+
+TEST(MoveBounds, IgnoreMovesThatAreNotNumbersAndRebuildWhereUnknown) {
+  MoveBounds b;
+  b.add({0.05, 0.0, 0.0});
+  const MoveBounds before = b;
+  b.add({NAN, NAN, NAN});
+  EXPECT_TRUE(b.lo == before.lo && b.hi == before.hi && b.max_d2 == before.max_d2);
+  EXPECT_TRUE(b.keep_list(0.2));
+  b.unknown = true;
+  EXPECT_FALSE(b.keep_list(0.2));
+  EXPECT_FALSE(before.holds(b));
+  MoveBounds j = before;
+  j.join(b);
+  EXPECT_TRUE(j.unknown);
+  b.add({INFINITY, 0.0, 0.0});
+  b.unknown = false;
+  EXPECT_FALSE(b.keep_list(0.2));
 }
 
 // The moves the check measures: each at least the particle's distance from where it was
@@ -153,9 +254,20 @@ TEST(Neighbor, MovesAreMeasuredRoundedUpWithTheSameRebuildDecision) {
     EXPECT_GE(l.moved[k], d) << k;
     EXPECT_LE(l.moved[k], d + 3 * kMoveMargin) << k;
   }
-  p.position[97].z += 0.2;  // in the tail of the vector loop
+  p.position[97].z += 0.2;  // in the tail of the vector loop: the box past the skin
   EXPECT_TRUE(f.needs_rebuild(p, &l.moved));
   EXPECT_EQ(f.needs_rebuild(p, &l.moved), f.needs_rebuild(p));
+  // The bounds of the first n only (the owned particles under MPI), as a scalar loop
+  // gives them, vectors straddling n included; the moves of all.
+  for (size_t n : {0u, 5u, 8u, 97u, 98u, 100u}) {
+    MoveBounds expected;
+    for (size_t k = 0; k < n; ++k) expected.add(p.position[k] - x0[k]);
+    for (std::vector<float>* moves : {&l.moved, static_cast<std::vector<float>*>(nullptr)}) {
+      const MoveBounds b = f.moves_since_build(p, n, moves);
+      EXPECT_TRUE(b.lo == expected.lo && b.hi == expected.hi && b.max_d2 == expected.max_d2) << n;
+    }
+  }
+  EXPECT_GE(l.moved[97], 0.15);
 }
 
 TEST(Neighbor, HistoryIsCarriedAcrossRebuildsByPairKey) {

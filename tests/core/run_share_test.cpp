@@ -43,15 +43,22 @@ size_t pair_of(const Rank& r, int64_t a, int64_t b) {
   return r.pairs.size();
 }
 
-TEST(WholeRun, RebuildsTheListOnlyWhenAParticleMovedPastHalfTheSkin) {
+// The moves' bounds (MoveBounds): one sphere past half the skin keeps the list (the box of
+// the moves spans its move alone); two past it the opposite ways do not.
+TEST(WholeRun, RebuildsTheListOnlyWhenTheBoundsOfTheMovesExceedTheSkin) {
   auto share = make_run_share(nullptr, 0.2);
   ASSERT_FALSE(share->parallel());
   Rank r(row_of_spheres());
   EXPECT_TRUE(share->refresh_neighbors(r.data()));  // no list yet
   EXPECT_EQ(r.pairs.size(), 2u);                    // 1-2 and 2-3; 4 has no neighbour
   EXPECT_FALSE(share->refresh_neighbors(r.data()));
-  for (size_t k = 0; k < r.particles.size(); ++k)
-    if (r.particles.id[k] == 4) r.particles.position[k].x -= 0.11;  // more than skin / 2
+  auto move = [&](int64_t id, double dx) {
+    for (size_t k = 0; k < r.particles.size(); ++k)
+      if (r.particles.id[k] == id) r.particles.position[k].x += dx;
+  };
+  move(4, -0.11);  // more than skin / 2
+  EXPECT_FALSE(share->refresh_neighbors(r.data()));
+  move(1, 0.11);  // the box 0.22 wide
   EXPECT_TRUE(share->refresh_neighbors(r.data()));
   EXPECT_EQ(r.n_owned, r.particles.size());
   EXPECT_EQ(share->rebuild_prediction(r.neighbors), nullptr);  // decided at the step itself

@@ -41,8 +41,7 @@ Kicked kicked_pack(double moved) {
 }
 
 // Both kernels on copies of `s` over its first n_owned particles; every output compared.
-StepTotals expect_same_kick(const Kicked& s, const Container* box, size_t n_owned, const std::vector<Vec3>* x_build,
-                            double limit2) {
+StepTotals expect_same_kick(const Kicked& s, const Container* box, size_t n_owned, const std::vector<Vec3>* x_build) {
   if constexpr (!kSimdPairs) {
     ADD_FAILURE() << "no vector kernel";  // not reached: the tests skip first
     return {};
@@ -54,8 +53,8 @@ StepTotals expect_same_kick(const Kicked& s, const Container* box, size_t n_owne
     tbb::task_arena one(1);
     StepTotals ta, tb;
     one.execute([&] {
-      ta = integrate_second_half<false>(a, dt, box, g, drag, n_owned, x_build, limit2, true);
-      tb = integrate_second_half_simd(b, dt, box, g, drag, n_owned, x_build, limit2, true);
+      ta = integrate_second_half<false>(a, dt, box, g, drag, n_owned, x_build, true);
+      tb = integrate_second_half_simd(b, dt, box, g, drag, n_owned, x_build, true);
     });
     for (size_t k = 0; k < a.size(); ++k) {
       EXPECT_TRUE(same_bits(a.velocity[k], b.velocity[k])) << "particle " << k;
@@ -68,7 +67,9 @@ StepTotals expect_same_kick(const Kicked& s, const Container* box, size_t n_owne
     EXPECT_TRUE(same_bits(ta.drag_power, tb.drag_power));
     EXPECT_TRUE(same_bits(ta.kinetic.value(), tb.kinetic.value()));
     EXPECT_EQ(ta.mobile, tb.mobile);
-    EXPECT_EQ(ta.will_move_past_skin, tb.will_move_past_skin);
+    const MoveBounds &ma = ta.predicted_moves, &mb = tb.predicted_moves;
+    EXPECT_TRUE(same_bits(ma.lo, mb.lo) && same_bits(ma.hi, mb.hi) && same_bits(ma.max_d2, mb.max_d2));
+    EXPECT_EQ(ma.unknown, mb.unknown);
     return ta;
   }
 }
@@ -83,28 +84,31 @@ TEST(SimdIntegrate, SecondHalfMatchesTheScalarKernelBitForBit) {
   // A tail of five particles behind the last full vector of the last part (and three
   // particles left out, as ghosts would be).
   const size_t n = s.p.size() - 3;
-  const StepTotals quiet = expect_same_kick(s, &cylinder, n, &s.x_build, 1.0);
+  const StepTotals quiet = expect_same_kick(s, &cylinder, n, &s.x_build);
   EXPECT_TRUE(quiet.ok);
-  EXPECT_FALSE(quiet.will_move_past_skin);
+  // The predicted moves: the build positions 0.01 d off per coordinate, either way.
+  EXPECT_FALSE(quiet.predicted_moves.unknown);
+  EXPECT_GT(quiet.predicted_moves.max_d2, 0.009 * 0.009);
+  EXPECT_LT(quiet.predicted_moves.max_d2, 3 * 0.011 * 0.011);
+  EXPECT_LT(quiet.predicted_moves.lo.x, -0.009);
+  EXPECT_GT(quiet.predicted_moves.hi.z, 0.009);
   EXPECT_EQ(quiet.mobile, static_cast<int64_t>(n));
   EXPECT_GT(quiet.kinetic.value(), 0.0);
   // The exact kinetic sum's two paths: terms below 0.5 fit 64 bits once scaled by 2^64,
   // the others go through the 128-bit conversion; the pack has both after the kick.
   {
     ParticleStore kicked = s.p;
-    integrate_second_half<false>(kicked, 1e-4, &cylinder, 1.0, 0.2, n, nullptr, 0.0, false);
+    integrate_second_half<false>(kicked, 1e-4, &cylinder, 1.0, 0.2, n, nullptr, false);
     size_t large = 0;
     for (size_t k = 0; k < n; ++k) large += kinetic_energy_of(kicked, k) >= 0.5;
     EXPECT_GT(large, 8u);
     EXPECT_LT(large, n / 2);
   }
-  // Some particles predicted past the limit (0.01 d per coordinate off, a limit of 0.005 d).
-  EXPECT_TRUE(expect_same_kick(s, &cylinder, n, &s.x_build, 0.005 * 0.005).will_move_past_skin);
   // Build positions that do not fit the store: a rebuild.
   const std::vector<Vec3> none;
-  EXPECT_TRUE(expect_same_kick(s, &cylinder, n, &none, 1.0).will_move_past_skin);
+  EXPECT_TRUE(expect_same_kick(s, &cylinder, n, &none).predicted_moves.unknown);
   // Without a container or a prediction.
-  EXPECT_TRUE(expect_same_kick(s, nullptr, s.p.size(), nullptr, 0.0).ok);
+  EXPECT_TRUE(expect_same_kick(s, nullptr, s.p.size(), nullptr).ok);
 }
 
 TEST(SimdIntegrate, UnsoundParticlesAreFoundAsTheScalarKernelFindsThem) {
@@ -112,22 +116,22 @@ TEST(SimdIntegrate, UnsoundParticlesAreFoundAsTheScalarKernelFindsThem) {
   const Container cylinder{10.0};
   Kicked nan = kicked_pack(0.0);
   nan.p.velocity[4001].y = NAN;
-  EXPECT_FALSE(expect_same_kick(nan, &cylinder, nan.p.size(), nullptr, 0.0).ok);
+  EXPECT_FALSE(expect_same_kick(nan, &cylinder, nan.p.size(), nullptr).ok);
   Kicked inf = kicked_pack(0.0);
   inf.p.torque[7998].z = INFINITY;  // in the tail
-  EXPECT_FALSE(expect_same_kick(inf, &cylinder, inf.p.size(), nullptr, 0.0).ok);
+  EXPECT_FALSE(expect_same_kick(inf, &cylinder, inf.p.size(), nullptr).ok);
   Kicked out = kicked_pack(0.0);
   out.p.position[17].x = 12.0;  // beyond the side wall by more than a radius
-  EXPECT_FALSE(expect_same_kick(out, &cylinder, out.p.size(), nullptr, 0.0).ok);
-  EXPECT_TRUE(expect_same_kick(out, nullptr, out.p.size(), nullptr, 0.0).ok);  // no container: sound
+  EXPECT_FALSE(expect_same_kick(out, &cylinder, out.p.size(), nullptr).ok);
+  EXPECT_TRUE(expect_same_kick(out, nullptr, out.p.size(), nullptr).ok);  // no container: sound
   Kicked below = kicked_pack(0.0);
   below.p.position[42].z = -0.75;  // under the base by more than a radius
-  EXPECT_FALSE(expect_same_kick(below, &cylinder, below.p.size(), nullptr, 0.0).ok);
+  EXPECT_FALSE(expect_same_kick(below, &cylinder, below.p.size(), nullptr).ok);
   below.p.position[42].z = -0.25;  // under the base by less: still held
-  EXPECT_TRUE(expect_same_kick(below, &cylinder, below.p.size(), nullptr, 0.0).ok);
+  EXPECT_TRUE(expect_same_kick(below, &cylinder, below.p.size(), nullptr).ok);
   Kicked edge = kicked_pack(0.0);
   edge.p.position[43] = Vec3{10.3, 0.0, 5.0};  // beyond the side by less than a radius: held
-  EXPECT_TRUE(expect_same_kick(edge, &cylinder, edge.p.size(), nullptr, 0.0).ok);
+  EXPECT_TRUE(expect_same_kick(edge, &cylinder, edge.p.size(), nullptr).ok);
 }
 
 TEST(SimdIntegrate, InAHopperWithItsOutletOpenMatchesTheScalarKernel) {
@@ -139,9 +143,9 @@ TEST(SimdIntegrate, InAHopperWithItsOutletOpenMatchesTheScalarKernel) {
   hopper.outlet_diameter = 4.0;
   hopper.outlet_open = true;
   const Kicked s = kicked_pack(0.01);
-  EXPECT_FALSE(expect_same_kick(s, &hopper, s.p.size(), &s.x_build, 1.0).ok);
+  EXPECT_FALSE(expect_same_kick(s, &hopper, s.p.size(), &s.x_build).ok);
   hopper.cone_top = 0.5;  // a cone below the pack holds every sphere
-  EXPECT_TRUE(expect_same_kick(s, &hopper, s.p.size(), &s.x_build, 1.0).ok);
+  EXPECT_TRUE(expect_same_kick(s, &hopper, s.p.size(), &s.x_build).ok);
 }
 
 TEST(SimdIntegrate, FirstHalfMatchesTheScalarKernelBitForBit) {

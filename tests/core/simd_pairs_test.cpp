@@ -118,7 +118,7 @@ void expect_same_as_scalar(const Case& cs, CloseUse* close_use = nullptr) {
     for (int step = 0; step < 60; ++step) {
       const bool update = step % 7 != 3;  // the first force evaluation of a run does not update
       if (cs.with_moves) {
-        measure_moves(b.p, b.x_build, b.pl.moved, INFINITY);
+        measure_moves(b.p, b.p.size(), b.x_build, b.pl.moved);
         moved_most = std::max(moved_most, static_cast<double>(*std::max_element(b.pl.moved.begin(), b.pl.moved.end())));
         count_skippable(b.pl, skippable, due);
       }

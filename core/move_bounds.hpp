@@ -1,0 +1,61 @@
+#pragma once
+// How far the particles have moved since the neighbour list was built, as the list's
+// validity test needs it. A pair the list left out was farther apart than its cut plus
+// the skin; it cannot have come within its cut while |d_a - d_b| <= skin for the
+// displacements d of its two particles. Two bounds on |d_a - d_b| are kept: twice the
+// largest |d| (the classic test: no particle moved more than half the skin), and the
+// diagonal of a box holding every d and the origin (the walls and the frozen spheres
+// stand still, and the walls' candidates rely on |d| <= the diagonal). The list holds
+// while either bound is within the skin. Where the particles move together the box is
+// the sharper: a sphere falling onto a pile at rest stretches the box one way only, its
+// diagonal about |d| against the classic 2 |d| (a pour rebuilds 25 % less often,
+// docs/BENCHMARKS.md, "The list's test on the moves' box").
+//
+// The box starts as the cube of half-side kNearMove about the origin, and only the moves
+// longer than that widen it: a settled pack's moves all lie within, and its step skips
+// the box's six minima and maxima (they cost the second half kick 10 % under MPI). A box
+// larger than the moves' own is as safe a bound, and the rule does not depend on which
+// moves were taken together: minima and maxima are exact, so the bounds of a set do not
+// depend on how it was split among threads or ranks, and every rank reaches the same
+// decision. A displacement that is not a number is ignored here (the step's soundness
+// check stops such a run).
+#include <algorithm>
+
+#include "core/vec3.hpp"
+
+namespace granpack {
+
+struct MoveBounds {
+  static constexpr double kNearMove = 1.0 / 256.0;  // in d: 2 % of the default skin
+  static constexpr double kNearMove2 = kNearMove * kNearMove;
+  Vec3 lo{-kNearMove, -kNearMove, -kNearMove}, hi{kNearMove, kNearMove, kNearMove};  // the box
+  double max_d2 = 0.0;   // the largest |d|^2
+  bool unknown = false;  // no positions of the build to compare with: rebuild
+
+  void add(const Vec3& d) {
+    const double d2 = norm2(d);
+    max_d2 = std::max(max_d2, d2);  // (max_d2 < d2 ? d2 : max_d2): a NaN leaves it, as in lanes
+    if (!(d2 > kNearMove2)) return;
+    lo = {std::min(lo.x, d.x), std::min(lo.y, d.y), std::min(lo.z, d.z)};
+    hi = {std::max(hi.x, d.x), std::max(hi.y, d.y), std::max(hi.z, d.z)};
+  }
+  void join(const MoveBounds& o) {
+    lo = {std::min(lo.x, o.lo.x), std::min(lo.y, o.lo.y), std::min(lo.z, o.lo.z)};
+    hi = {std::max(hi.x, o.hi.x), std::max(hi.y, o.hi.y), std::max(hi.z, o.hi.z)};
+    max_d2 = std::max(max_d2, o.max_d2);
+    unknown = unknown || o.unknown;
+  }
+  // Whether every displacement of `o` lies within these bounds.
+  bool holds(const MoveBounds& o) const {
+    return !o.unknown && o.lo.x >= lo.x && o.lo.y >= lo.y && o.lo.z >= lo.z && o.hi.x <= hi.x && o.hi.y <= hi.y &&
+           o.hi.z <= hi.z && o.max_d2 <= max_d2;
+  }
+  // Whether no pair left out of a list with this skin can have come within its cut.
+  bool keep_list(double skin) const {
+    if (unknown) return false;
+    const double skin2 = skin * skin;
+    return !(4.0 * max_d2 > skin2) || !(norm2(hi - lo) > skin2);
+  }
+};
+
+}  // namespace granpack

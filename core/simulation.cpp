@@ -245,6 +245,12 @@ void Simulation::restore(SimulationState s) {
   set_up_ = s.set_up;
 }
 
+bool Simulation::forces_current() const {
+  const bool here =
+      set_up_ && pairs_.i_offsets.size() == particles_.size() + 1 && walls_.size() == particles_.size();
+  return share_->max(int64_t{here ? 0 : 1}) == 0;
+}
+
 void Simulation::set_outlet_open(bool open) {
   if (!config_.container || config_.container->outlet_open == open) return;
   config_.container->outlet_open = open;

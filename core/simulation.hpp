@@ -147,7 +147,11 @@ class Simulation {
 
   int64_t step_count() const { return step_; }
   double time() const { return static_cast<double>(step_) * config_.dt; }
-  bool is_set_up() const { return set_up_; }
+  // Whether the contacts and forces are those of the present particles: set up, and no
+  // particle taken in since the last evaluation (an insertion joins the lists at the next
+  // step's rebuild; a pour ends right after its last one). Collective under MPI: only
+  // rank 0 takes the newcomers in.
+  bool forces_current() const;
 
   double kinetic_energy() const;  // translational + rotational, deterministic sum
   double kinetic_energy_per_particle() const;

@@ -19,7 +19,9 @@ class MeasurePhase : public Phase {
   std::string label() const override { return "measure(" + name_ + ")"; }
 
   void begin(PhaseContext& ctx) override {
-    if (!ctx.sim.is_set_up()) ctx.sim.setup();
+    // The snapshot's contacts are those of the present particles (a measure right after a
+    // pour, whose last group has not yet been stepped, recorded none against the walls).
+    if (!ctx.sim.forces_current()) ctx.sim.setup();
     const Snapshot snap = take_snapshot(ctx.sim, ctx.campaign.filled.dump(), name_);  // gathered to rank 0
     // Rank 0 writes and analyzes; every rank learns whether that worked.
     if (ctx.sim.domain())

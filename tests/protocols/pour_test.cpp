@@ -6,8 +6,12 @@
 
 #include <cmath>
 #include <cstring>
+#include <filesystem>
+#include <set>
 
 #include "campaign_helpers.hpp"
+#include "core/snapshot.hpp"
+#include "protocols/runner.hpp"
 
 namespace granpack {
 namespace {
@@ -118,6 +122,39 @@ TEST(PourFixed, SameSeedSameResultOnOneAndTwoThreads) {
   const auto a = run(1), b = run(2);
   ASSERT_EQ(a.size(), b.size());
   EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * sizeof(Vec3)), 0);
+}
+
+// A measure right after a pour (whose last group was inserted but not yet stepped)
+// records every contact of the snapshot's particles: each overlapping pair and each
+// sphere over the side wall or the base, brute force over the positions, and no other.
+TEST(PourFixed, AMeasureRightAfterThePourRecordsEveryContact) {
+  const std::string dir = (std::filesystem::temp_directory_path() / "granpack-pour-measure-test").string();
+  std::filesystem::remove_all(dir);
+  auto c = test::campaign_from(R"({"name":"pm","seed":2,"container":{"radius":3.0},
+    "phases":[{"type":"pour","mode":"fixed","count":100,"height":8.0,"fill_fraction":0.06},
+              {"type":"measure","name":"m","plots":"none"}],"checkpoint":{"every_steps":0}})");
+  RunOptions o;
+  o.out_dir = dir;
+  ASSERT_EQ(run_campaign(c, o), 0);
+  const Snapshot s = read_snapshot(dir + "/snapshots/m.h5");
+  const ParticleStore& p = s.particles;
+  ASSERT_EQ(p.size(), 100u);
+  std::set<std::pair<int64_t, int64_t>> recorded, expected;
+  for (const ContactRecord& r : s.contacts) recorded.insert({r.i, r.j});
+  const double radius = 3.0;
+  size_t walls = 0;
+  for (size_t a = 0; a < p.size(); ++a) {
+    const double r = 0.5 * p.diameter[a];
+    if (std::hypot(p.position[a].x, p.position[a].y) + r > radius) expected.insert({p.id[a], kSideWallId}), ++walls;
+    if (p.position[a].z - r < 0.0) expected.insert({p.id[a], kBaseId}), ++walls;
+    for (size_t b = 0; b < p.size(); ++b)
+      if (p.id[a] < p.id[b] && norm(p.position[a] - p.position[b]) < 0.5 * (p.diameter[a] + p.diameter[b]))
+        expected.insert({p.id[a], p.id[b]});
+  }
+  EXPECT_GT(walls, 10u);  // the pile touches both walls
+  EXPECT_GT(expected.size(), walls + 10);
+  EXPECT_EQ(recorded, expected);
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

@@ -93,7 +93,7 @@ void combine_agreements(void* in, void* inout, int* len, MPI_Datatype*) {
     std::memcpy(&b, static_cast<std::byte*>(inout) + k * sizeof(StepAgreement), sizeof b);
     b.max_overlap = std::max(a.max_overlap, b.max_overlap);
     b.unsound = std::max(a.unsound, b.unsound);
-    b.moves.join(a.moves);  // minima and maxima: any order of the ranks gives the same bits
+    b.moves.join(a.moves);   // minima and maxima: any order of the ranks gives the same bits
     b.kinetic += a.kinetic;  // exact: any order of the ranks gives the same bits
     b.mobile += a.mobile;
     std::memcpy(static_cast<std::byte*>(inout) + k * sizeof(StepAgreement), &b, sizeof b);

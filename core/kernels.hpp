@@ -30,8 +30,9 @@ struct WallContacts {
   size_t count = 2;
   // Per wall, the particles that may touch it before the next rebuild, ascending: those
   // within `candidate_reach` (the skin: no particle moves farther before the next
-  // rebuild, MoveBounds) and kMoveMargin of touching where they stood at the rebuild. Where valid, the
-  // vector kernel tests those only; every other particle is apart, its flag clear. Chosen
+  // rebuild, MoveBounds) and kMoveMargin of touching where they stood at the rebuild.
+  // Where valid, the vector kernel tests those only; every other particle is apart, its
+  // flag clear. Chosen
   // by the vector kernel at its first evaluation after a rebuild (choose_candidates, set
   // by the neighbour stage: the positions are still the rebuild's); derived state, not
   // checkpointed, dropped when the walls change.
@@ -165,10 +166,10 @@ inline void open_wall_contact(ContactForce& result, uint8_t& touching, std::vect
 // WallContacts::candidates from the present positions (a rebuild's), for the frictional
 // vector kernel: for each wall, the particles of [0, n_owned) whose gap to it (less the
 // radius) is within the reach; the gaps only shrink by the particle's move, which stays
-// within the skin until the next rebuild (MoveBounds). A particle left out that still touched at
-// the last evaluation is apart now, and opened as the full test would open it. The gaps
-// on the team (a square root each for the cylinder), the lists then from a byte per
-// particle in ascending order.
+// within the skin until the next rebuild (MoveBounds). A particle left out that still
+// touched at the last evaluation is apart now, and opened as the full test would open
+// it. The gaps on the team (a square root each for the cylinder), the lists then from a
+// byte per particle in ascending order.
 template <class Walls>
 void choose_wall_candidates(ParticleStore& p, WallContacts& w, const Walls& walls, size_t n_owned) {
   const double reach = w.candidate_reach + kMoveMargin;
@@ -456,10 +457,12 @@ struct StepTotals {
   ExactSum kinetic;            // translational + rotational, as kinetic_energy_of
   int64_t mobile = 0;          // particles integrated (not frozen)
   StepTotals operator+(const StepTotals& o) const {
-    StepTotals t{ok && o.ok,      power + o.power,        gravity_power + o.gravity_power, drag_power + o.drag_power,
-                 predicted_moves, kinetic,                mobile + o.mobile};
+    StepTotals t = *this;
+    t.ok = ok && o.ok;
+    t.power += o.power, t.gravity_power += o.gravity_power, t.drag_power += o.drag_power;
     t.predicted_moves.join(o.predicted_moves);
     t.kinetic += o.kinetic;
+    t.mobile += o.mobile;
     return t;
   }
 };
@@ -528,8 +531,8 @@ struct PowerLanes {
 // there are none). The vector kernel's lanes do these operations in this order
 // (core/integrate_avx512.hpp); its tails call this.
 [[gnu::always_inline]] inline void second_half_one(ParticleStore& p, size_t k, double dtfm, double dtfrot, double dt,
-                                                   const Container* box, double g, double b,
-                                                   const Vec3* x_build, bool with_kinetic, StepTotals& t) {
+                                                   const Container* box, double g, double b, const Vec3* x_build,
+                                                   bool with_kinetic, StepTotals& t) {
   p.velocity[k] += dtfm * p.force[k];
   const double rad = 0.5 * p.diameter[k];
   p.angular_velocity[k] += dtfrot * p.torque[k];

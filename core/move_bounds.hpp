@@ -28,9 +28,11 @@ namespace granpack {
 struct MoveBounds {
   static constexpr double kNearMove = 1.0 / 256.0;  // in d: 2 % of the default skin
   static constexpr double kNearMove2 = kNearMove * kNearMove;
-  Vec3 lo{-kNearMove, -kNearMove, -kNearMove}, hi{kNearMove, kNearMove, kNearMove};  // the box
-  double max_d2 = 0.0;   // the largest |d|^2
-  bool unknown = false;  // no positions of the build to compare with: rebuild
+  // The box, the largest |d|^2, and whether there were positions of the build to compare
+  // with (unknown: rebuild).
+  Vec3 lo{-kNearMove, -kNearMove, -kNearMove}, hi{kNearMove, kNearMove, kNearMove};
+  double max_d2 = 0.0;
+  bool unknown = false;
 
   void add(const Vec3& d) {
     const double d2 = norm2(d);

@@ -167,8 +167,8 @@ class SlabShare final : public RunShare {
     // for the present positions (the ghosts' are a step old), so only the interior rows,
     // among owned particles alone, use them.
     moves_measured_ = reads_moves(d.pairs);
-    const MoveBounds owned = d.neighbors.moves_since_build(d.particles, d.n_owned,
-                                                           moves_measured_ ? &d.pairs.moved : nullptr);
+    const MoveBounds owned =
+        d.neighbors.moves_since_build(d.particles, d.n_owned, moves_measured_ ? &d.pairs.moved : nullptr);
     if (agree_on_rebuild(owned)) {
       refresh(d, nullptr);
       moves_measured_ = true;  // zero at the rebuild's positions

@@ -246,8 +246,7 @@ void Simulation::restore(SimulationState s) {
 }
 
 bool Simulation::forces_current() const {
-  const bool here =
-      set_up_ && pairs_.i_offsets.size() == particles_.size() + 1 && walls_.size() == particles_.size();
+  const bool here = set_up_ && pairs_.i_offsets.size() == particles_.size() + 1 && walls_.size() == particles_.size();
   return share_->max(int64_t{here ? 0 : 1}) == 0;
 }
 

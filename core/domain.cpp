@@ -167,6 +167,18 @@ ExactSum Domain::sum(const ExactSum& local) const {
   return total;
 }
 
+MoveBounds Domain::join(const MoveBounds& b) const {
+  if (!parallel()) return b;
+  double v[8] = {-b.lo.x, -b.lo.y, -b.lo.z, b.hi.x, b.hi.y, b.hi.z, b.max_d2, b.unknown ? 1.0 : 0.0};
+  max(v, 8);  // minima as the maxima of their negatives
+  MoveBounds all;
+  all.lo = {-v[0], -v[1], -v[2]};
+  all.hi = {v[3], v[4], v[5]};
+  all.max_d2 = v[6];
+  all.unknown = v[7] != 0.0;
+  return all;
+}
+
 Domain::Bytes Domain::exchange_sparse(const std::vector<Bytes>& out) const {
   // The NBX algorithm (Hoefler, Siebert, Lumsdaine 2010): synchronous sends to the ranks
   // that get something; receive whatever arrives; once this rank's sends are all taken,

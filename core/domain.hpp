@@ -105,6 +105,7 @@ class Domain {
   int64_t max_int(int64_t local) const;
   double sum(double local) const;  // not exact: for reports only
   ExactSum sum(const ExactSum& local) const;
+  MoveBounds join(const MoveBounds& local) const;  // exact: minima and maxima
 
   // New slab boundaries from every rank's owned particles and their costs (any positive
   // integers; a particle's share of the work).

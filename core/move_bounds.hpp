@@ -47,6 +47,11 @@ struct MoveBounds {
     max_d2 = std::max(max_d2, o.max_d2);
     unknown = unknown || o.unknown;
   }
+  // a joined with b, for reductions.
+  static MoveBounds joined(MoveBounds a, const MoveBounds& b) {
+    a.join(b);
+    return a;
+  }
   // Whether every displacement of `o` lies within these bounds.
   bool holds(const MoveBounds& o) const {
     return !o.unknown && o.lo.x >= lo.x && o.lo.y >= lo.y && o.lo.z >= lo.z && o.hi.x <= hi.x && o.hi.y <= hi.y &&

@@ -104,10 +104,7 @@ MoveBounds bounds_of_moves(const ParticleStore& p, size_t n, const std::vector<V
         for (; k < r.end(); ++k) b.add(p.position[k] - x_ref[k]);
         return b;
       },
-      [](MoveBounds a, const MoveBounds& b) {
-        a.join(b);
-        return a;
-      });
+      MoveBounds::joined);
 }
 
 // Whether one of the first n particles lies further than sqrt(limit2[k]) from x_ref[k]; a
@@ -159,10 +156,7 @@ MoveBounds measure_moves(const ParticleStore& p, size_t n, const std::vector<Vec
         }
         return b;
       },
-      [](MoveBounds a, const MoveBounds& b) {
-        a.join(b);
-        return a;
-      });
+      MoveBounds::joined);
 }
 
 MoveBounds NeighborFinder::moves_since_build(const ParticleStore& p, size_t n, std::vector<float>* moved) const {

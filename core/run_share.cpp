@@ -236,20 +236,10 @@ class SlabShare final : public RunShare {
   bool agree_on_rebuild(const MoveBounds& owned) {
     const std::optional<bool> agreed = agreed_rebuild_;
     agreed_rebuild_.reset();
-    if (!agreed) return !joined_over_ranks(owned).keep_list(skin_);
+    if (!agreed) return !domain_.join(owned).keep_list(skin_);
     if (!*agreed && !agreed_moves_.holds(owned))
       throw std::logic_error("the particles moved beyond the bounds the step's prediction agreed on");
     return *agreed;
-  }
-  MoveBounds joined_over_ranks(const MoveBounds& b) const {
-    double v[8] = {-b.lo.x, -b.lo.y, -b.lo.z, b.hi.x, b.hi.y, b.hi.z, b.max_d2, b.unknown ? 1.0 : 0.0};
-    domain_.max(v, 8);  // minima as the maxima of their negatives: exact
-    MoveBounds all;
-    all.lo = {-v[0], -v[1], -v[2]};
-    all.hi = {v[3], v[4], v[5]};
-    all.max_d2 = v[6];
-    all.unknown = v[7] != 0.0;
-    return all;
   }
   // At the end of a step without a rebuild to come: whether the window of the balance
   // check is full and calls for one (two integer reductions, every rank at the same step).

@@ -169,13 +169,20 @@ ExactSum Domain::sum(const ExactSum& local) const {
 
 MoveBounds Domain::join(const MoveBounds& b) const {
   if (!parallel()) return b;
-  double v[8] = {-b.lo.x, -b.lo.y, -b.lo.z, b.hi.x, b.hi.y, b.hi.z, b.max_d2, b.unknown ? 1.0 : 0.0};
-  max(v, 8);  // minima as the maxima of their negatives
+  // Minima as the maxima of their negatives.
+  const MoveBox& w = b.wide;
+  double v[15] = {-b.lo.x, -b.lo.y,  -b.lo.z, b.hi.x,   b.hi.y,
+                  b.hi.z,  b.max_d2, -w.lo.x, -w.lo.y,  -w.lo.z,
+                  w.hi.x,  w.hi.y,   w.hi.z,  w.max_d2, b.unknown ? 1.0 : 0.0};
+  max(v, 15);
   MoveBounds all;
   all.lo = {-v[0], -v[1], -v[2]};
   all.hi = {v[3], v[4], v[5]};
   all.max_d2 = v[6];
-  all.unknown = v[7] != 0.0;
+  all.wide.lo = {-v[7], -v[8], -v[9]};
+  all.wide.hi = {v[10], v[11], v[12]};
+  all.wide.max_d2 = v[13];
+  all.unknown = v[14] != 0.0;
   return all;
 }
 

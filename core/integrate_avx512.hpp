@@ -41,6 +41,11 @@ inline V round_to_nearest(V x) {
   return _mm512_mask_roundscale_pd(x, 0xFF, x, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
 }
 
+// The lanes of particles [k, k + 8) whose flag (one byte each) is set.
+inline __mmask8 wide_lanes(const uint8_t* flags) {
+  return static_cast<__mmask8>(_mm_mask_cmpneq_epi8_mask(0xFF, _mm_maskz_loadu_epi8(0xFF, flags), _mm_setzero_si128()));
+}
+
 // MoveBounds in lanes: each lane bounds the moves put into it (those of the lanes of
 // mask `m`), as MoveBounds::add would, the box only from the moves beyond kNearMove (a
 // settled pack's blocks skip it); add_into joins the lanes' bounds to `b`. The masked
@@ -58,11 +63,11 @@ struct MoveLanes {
     lo_y = _mm512_mask_min_pd(lo_y, far, d.y, lo_y), hi_y = _mm512_mask_max_pd(hi_y, far, d.y, hi_y);
     lo_z = _mm512_mask_min_pd(lo_z, far, d.z, lo_z), hi_z = _mm512_mask_max_pd(hi_z, far, d.z, hi_z);
   }
-  void add_into(MoveBounds& b) const {  // through memory: GCC 12 warns on the reduce intrinsics
+  void add_into(MoveBox& b) const {  // through memory: GCC 12 warns on the reduce intrinsics
     alignas(64) double v[7][8];
     const V all[7] = {lo_x, lo_y, lo_z, hi_x, hi_y, hi_z, max_d2};
     for (int c = 0; c < 7; ++c) _mm512_store_pd(v[c], all[c]);
-    MoveBounds lanes;
+    MoveBox lanes;
     for (int l = 0; l < 8; ++l) {
       lanes.lo = {std::min(lanes.lo.x, v[0][l]), std::min(lanes.lo.y, v[1][l]), std::min(lanes.lo.z, v[2][l])};
       lanes.hi = {std::max(lanes.hi.x, v[3][l]), std::max(lanes.hi.y, v[4][l]), std::max(lanes.hi.z, v[5][l])};
@@ -171,12 +176,13 @@ __mmask8 held_lanes(const WallSet<Walls...>& set, const ParticleStore& p, size_t
 // container's walls as a WallSet (null: no container), unrolled in the loop.
 template <class Walls>
 StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, const Walls* walls, double g, double b,
-                            size_t n_owned, const std::vector<Vec3>* x_at_build, bool with_kinetic) {
+                            size_t n_owned, const std::vector<Vec3>* x_at_build, bool with_kinetic,
+                            const std::vector<uint8_t>* wide_at) {
   using namespace simd;
-  const SecondHalf h(p, dt, x_at_build);
+  const SecondHalf h(p, dt, x_at_build, wide_at);
   return totals_over_parts(n_owned, h.start(), [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
     V power = _mm512_setzero_pd(), gravity = power, drag = power;
-    MoveLanes moves;
+    MoveLanes moves, wide;
     size_t k = r.begin();
     for (; k + 8 <= r.end(); k += 8) {
       const V m = _mm512_loadu_pd(&p.mass[k]);
@@ -204,10 +210,12 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
         const Xyz xn = kick(x, splat(dt), kick(v, dtfm, f));
         const Xyz xb = load_xyz(&h.x_build[k]);
         const Xyz d{sub(xn.x, xb.x), sub(xn.y, xb.y), sub(xn.z, xb.z)};
-        moves.add(d, dot(d, d));
+        const __mmask8 wl = h.wide ? wide_lanes(h.wide + k) : 0;
+        moves.add(d, dot(d, d), static_cast<__mmask8>(~wl));
+        if (wl) wide.add(d, dot(d, d), wl);
       }
     }
-    if (h.x_build) moves.add_into(t.predicted_moves);
+    if (h.x_build) moves.add_into(t.predicted_moves), wide.add_into(t.predicted_moves.wide);
     PowerLanes lanes;
     _mm512_storeu_pd(lanes.power, power);
     _mm512_storeu_pd(lanes.gravity, gravity);
@@ -216,7 +224,7 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
     KickFactors tail;
     tail.fill(p, k, r.end() - k, h.dtf, h.dtfrotate);
     for (size_t l = 0; k < r.end(); ++k, ++l) {
-      second_half_one(p, k, tail.linear[l], tail.angular[l], dt, box, g, b, h.x_build, with_kinetic, t);
+      second_half_one(p, k, tail.linear[l], tail.angular[l], dt, box, g, b, h.x_build, h.wide, with_kinetic, t);
       add_power(p, k, g, b, t);
     }
     return t;
@@ -225,10 +233,12 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
 
 inline StepTotals integrate_second_half_simd(ParticleStore& p, double dt, const Container* box, double g, double b,
                                              size_t n_owned, const std::vector<Vec3>* x_at_build = nullptr,
-                                             bool with_kinetic = true) {
-  if (!box) return second_half_simd<WallSet<>>(p, dt, nullptr, nullptr, g, b, n_owned, x_at_build, with_kinetic);
-  return box->visit_walls(
-      [&](const auto& walls) { return second_half_simd(p, dt, box, &walls, g, b, n_owned, x_at_build, with_kinetic); });
+                                             bool with_kinetic = true, const std::vector<uint8_t>* wide_at = nullptr) {
+  if (!box)
+    return second_half_simd<WallSet<>>(p, dt, nullptr, nullptr, g, b, n_owned, x_at_build, with_kinetic, wide_at);
+  return box->visit_walls([&](const auto& walls) {
+    return second_half_simd(p, dt, box, &walls, g, b, n_owned, x_at_build, with_kinetic, wide_at);
+  });
 }
 #endif
 

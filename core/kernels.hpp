@@ -40,6 +40,9 @@ struct WallContacts {
   bool candidates_valid = false;
   bool choose_candidates = false;
   double candidate_reach = 0.0;
+  // The wide spheres of the rebuild (NeighborFinder::wide), candidates within wide_reach.
+  std::vector<uint32_t> wide;
+  double wide_reach = 0.0;
   void resize(size_t n) {
     for (size_t w = 0; w < kMaxWalls; ++w) {
       result[w].assign(w < count ? n : 0, ContactForce{});
@@ -185,7 +188,10 @@ void choose_wall_candidates(ParticleStore& p, WallContacts& w, const Walls& wall
       }
     });
   });
-  walls.for_each_wall([&](const auto&, size_t slot) {
+  walls.for_each_wall([&](const auto& wall, size_t slot) {
+    for (uint32_t k : w.wide)
+      if (k < n_owned && !(wall.gap(p.position[k]) - 0.5 * p.diameter[k] >= w.wide_reach + kMoveMargin))
+        near[slot][k] = 1;  // farther than the skin: nothing opened above
     std::vector<uint32_t>& c = w.candidates[slot];
     c.clear();
     for (size_t k = 0; k < n_owned; ++k)
@@ -525,6 +531,16 @@ struct PowerLanes {
 // integrate_first_half, so the same bits) will move some particle more than
 // sqrt(limit2) from where it was at the last rebuild: the next rebuild decision, known
 // one step early so that ranks can agree on it with the step's other totals.
+// Where the next step's first half kick will put particle k, after this step's second
+// half kick (dtfm = 0.5 dt / m: KickFactors): the same operations, so the same bits.
+inline Vec3 next_position(const ParticleStore& p, size_t k, double dtfm, double dt) {
+  Vec3 v_next = p.velocity[k];
+  v_next += dtfm * p.force[k];
+  Vec3 x_next = p.position[k];
+  x_next += dt * v_next;
+  return x_next;
+}
+
 // One particle's second half kick (integrate_second_half), its kick factors given: its
 // velocities, and its share of the totals but the power sums (the caller adds those:
 // PowerLanes); with `predict`, the rebuild prediction (against x_build, or a rebuild where
@@ -532,7 +548,7 @@ struct PowerLanes {
 // (core/integrate_avx512.hpp); its tails call this.
 [[gnu::always_inline]] inline void second_half_one(ParticleStore& p, size_t k, double dtfm, double dtfrot, double dt,
                                                    const Container* box, double g, double b, const Vec3* x_build,
-                                                   bool with_kinetic, StepTotals& t) {
+                                                   const uint8_t* wide, bool with_kinetic, StepTotals& t) {
   p.velocity[k] += dtfm * p.force[k];
   const double rad = 0.5 * p.diameter[k];
   p.angular_velocity[k] += dtfrot * p.torque[k];
@@ -544,11 +560,8 @@ struct PowerLanes {
   if (with_kinetic) t.kinetic.add(kinetic_energy_of(p, k));
   ++t.mobile;
   if (x_build) {
-    Vec3 v_next = p.velocity[k];
-    v_next += dtfm * p.force[k];
-    Vec3 x_next = x;
-    x_next += dt * v_next;
-    t.predicted_moves.add(x_next - x_build[k]);
+    const Vec3 d = next_position(p, k, dtfm, dt) - x_build[k];
+    (wide && wide[k] ? t.predicted_moves.wide : t.predicted_moves).add(d);
   }
 }
 
@@ -559,11 +572,14 @@ struct SecondHalf {
   double dtf, dtfrotate;
   bool predict;
   const Vec3* x_build;
-  SecondHalf(const ParticleStore& p, double dt, const std::vector<Vec3>* x_at_build)
+  const uint8_t* wide;  // the wide spheres' flags (MoveReference), null where none is
+  SecondHalf(const ParticleStore& p, double dt, const std::vector<Vec3>* x_at_build,
+             const std::vector<uint8_t>* wide_at)
       : dtf(0.5 * dt),
         dtfrotate(0.5 * dt / 0.4),
         predict(x_at_build != nullptr),
-        x_build(x_at_build && x_at_build->size() == p.size() ? x_at_build->data() : nullptr) {}
+        x_build(x_at_build && x_at_build->size() == p.size() ? x_at_build->data() : nullptr),
+        wide(x_build && wide_at && wide_at->size() == p.size() ? wide_at->data() : nullptr) {}
   // The totals a part starts from.
   StepTotals start() const {
     StepTotals t;
@@ -587,8 +603,9 @@ StepTotals totals_over_parts(size_t n_owned, const StepTotals& start, Part&& par
 // can agree on it with the step's other totals.
 template <bool kFrozen>
 StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* box, double g, double b, size_t n_owned,
-                                 const std::vector<Vec3>* x_at_build = nullptr, bool with_kinetic = true) {
-  const SecondHalf h(p, dt, x_at_build);
+                                 const std::vector<Vec3>* x_at_build = nullptr, bool with_kinetic = true,
+                                 const std::vector<uint8_t>* wide_at = nullptr) {
+  const SecondHalf h(p, dt, x_at_build, wide_at);
   return totals_over_parts(n_owned, h.start(), [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
     KickFactors f;
     auto kick = [&](size_t k) {  // false for a frozen particle (nothing done)
@@ -597,7 +614,7 @@ StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* b
       if constexpr (kFrozen) {
         if (p.frozen[k]) return false;
       }
-      second_half_one(p, k, f.linear[l], f.angular[l], dt, box, g, b, h.x_build, with_kinetic, t);
+      second_half_one(p, k, f.linear[l], f.angular[l], dt, box, g, b, h.x_build, h.wide, with_kinetic, t);
       return true;
     };
     // The whole blocks of eight into the lanes, the rest one by one (PowerLanes).

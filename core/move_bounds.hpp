@@ -19,20 +19,30 @@
 // depend on how it was split among threads or ranks, and every rank reaches the same
 // decision. A displacement that is not a number is ignored here (the step's soundness
 // check stops such a run).
+//
+// The wide spheres (NeighborFinder: fast, in free flight, listed with every partner within
+// the wide reach of kWideReachOfSkin skins) have bounds of their own: a pair with one of
+// them stays apart while the moves of all spheres, wide or not, keep within the wide
+// reach; a pair of two others while theirs keep within the skin. A sphere falling onto a
+// pile thus calls for a new list after about a wide reach rather than a skin (a pour
+// rebuilds some four times less often, docs/BENCHMARKS.md, "Wide spheres").
 #include <algorithm>
+#include <cstdint>
+#include <vector>
 
 #include "core/vec3.hpp"
 
 namespace granpack {
 
-struct MoveBounds {
+// How far a wide sphere's list reaches, in skins.
+constexpr double kWideReachOfSkin = 3.0;
+
+// A box holding displacements and the origin, and their largest |d|^2.
+struct MoveBox {
   static constexpr double kNearMove = 1.0 / 256.0;  // in d: 2 % of the default skin
   static constexpr double kNearMove2 = kNearMove * kNearMove;
-  // The box, the largest |d|^2, and whether there were positions of the build to compare
-  // with (unknown: rebuild).
   Vec3 lo{-kNearMove, -kNearMove, -kNearMove}, hi{kNearMove, kNearMove, kNearMove};
   double max_d2 = 0.0;
-  bool unknown = false;
 
   void add(const Vec3& d) {
     const double d2 = norm2(d);
@@ -41,10 +51,32 @@ struct MoveBounds {
     lo = {std::min(lo.x, d.x), std::min(lo.y, d.y), std::min(lo.z, d.z)};
     hi = {std::max(hi.x, d.x), std::max(hi.y, d.y), std::max(hi.z, d.z)};
   }
-  void join(const MoveBounds& o) {
+  void join(const MoveBox& o) {
     lo = {std::min(lo.x, o.lo.x), std::min(lo.y, o.lo.y), std::min(lo.z, o.lo.z)};
     hi = {std::max(hi.x, o.hi.x), std::max(hi.y, o.hi.y), std::max(hi.z, o.hi.z)};
     max_d2 = std::max(max_d2, o.max_d2);
+  }
+  bool holds(const MoveBox& o) const {
+    return o.lo.x >= lo.x && o.lo.y >= lo.y && o.lo.z >= lo.z && o.hi.x <= hi.x && o.hi.y <= hi.y && o.hi.z <= hi.z &&
+           o.max_d2 <= max_d2;
+  }
+  // Whether any two of the displacements differ by at most `cut`.
+  bool within(double cut) const {
+    const double cut2 = cut * cut;
+    return !(4.0 * max_d2 > cut2) || !(norm2(hi - lo) > cut2);
+  }
+};
+
+// The moves of the spheres that are not wide (the base: lo, hi, max_d2), of the wide ones
+// (`wide`), and whether there were positions of the build to compare with (unknown:
+// rebuild).
+struct MoveBounds : MoveBox {
+  MoveBox wide;
+  bool unknown = false;
+
+  void join(const MoveBounds& o) {
+    MoveBox::join(o);
+    wide.join(o.wide);
     unknown = unknown || o.unknown;
   }
   // a joined with b, for reductions.
@@ -53,16 +85,22 @@ struct MoveBounds {
     return a;
   }
   // Whether every displacement of `o` lies within these bounds.
-  bool holds(const MoveBounds& o) const {
-    return !o.unknown && o.lo.x >= lo.x && o.lo.y >= lo.y && o.lo.z >= lo.z && o.hi.x <= hi.x && o.hi.y <= hi.y &&
-           o.hi.z <= hi.z && o.max_d2 <= max_d2;
-  }
-  // Whether no pair left out of a list with this skin can have come within its cut.
+  bool holds(const MoveBounds& o) const { return !o.unknown && MoveBox::holds(o) && wide.holds(o.wide); }
+  // Whether no pair left out of a list with this skin (and the wide reach) can have come
+  // within its cut.
   bool keep_list(double skin) const {
     if (unknown) return false;
-    const double skin2 = skin * skin;
-    return !(4.0 * max_d2 > skin2) || !(norm2(hi - lo) > skin2);
+    MoveBox all = *this;
+    all.join(wide);
+    return within(skin) && all.within(kWideReachOfSkin * skin);
   }
+};
+
+// The positions the moves are measured from (the last rebuild's) and which spheres are
+// wide there (a flag per sphere; empty where none is).
+struct MoveReference {
+  const std::vector<Vec3>* x = nullptr;
+  const std::vector<uint8_t>* wide = nullptr;
 };
 
 }  // namespace granpack

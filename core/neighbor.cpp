@@ -86,22 +86,26 @@ namespace {
 }
 #endif
 
-// The bounds of the moves of particles [0, n) from x_ref; on the step's thread team, as the
-// kernels' loops, eight at a time (a dense pack asks at every step).
-MoveBounds bounds_of_moves(const ParticleStore& p, size_t n, const std::vector<Vec3>& x_ref) {
+// The bounds of the moves of particles [0, n) from x_ref (those flagged in `wide`, unless
+// empty, to the wide box); on the step's thread team, as the kernels' loops, eight at a
+// time (a dense pack asks at every step).
+MoveBounds bounds_of_moves(const ParticleStore& p, size_t n, const std::vector<Vec3>& x_ref,
+                           const std::vector<uint8_t>& wide) {
   return reduce_parts(
       tbb::blocked_range<size_t>(0, n, 4096), MoveBounds{},
       [&](const tbb::blocked_range<size_t>& r, MoveBounds b) {
         size_t k = r.begin();
 #ifdef GRANPACK_SIMD_PAIRS
-        simd::MoveLanes lanes;
+        simd::MoveLanes lanes, wide_lanes;
         for (; k + 8 <= r.end(); k += 8) {
           const simd::Xyz d = moves_of(p, x_ref, k);
-          lanes.add(d, squared(d));
+          const __mmask8 wl = wide.empty() ? 0 : simd::wide_lanes(&wide[k]);
+          lanes.add(d, squared(d), static_cast<__mmask8>(~wl));
+          if (wl) wide_lanes.add(d, squared(d), wl);
         }
-        lanes.add_into(b);
+        lanes.add_into(b), wide_lanes.add_into(b.wide);
 #endif
-        for (; k < r.end(); ++k) b.add(p.position[k] - x_ref[k]);
+        for (; k < r.end(); ++k) (!wide.empty() && wide[k] ? b.wide : b).add(p.position[k] - x_ref[k]);
         return b;
       },
       MoveBounds::joined);
@@ -130,7 +134,8 @@ bool some_moved_past_limits(const ParticleStore& p, size_t n, const std::vector<
 
 }  // namespace
 
-MoveBounds measure_moves(const ParticleStore& p, size_t n, const std::vector<Vec3>& x_ref, std::vector<float>& moved) {
+MoveBounds measure_moves(const ParticleStore& p, size_t n, const std::vector<Vec3>& x_ref, std::vector<float>& moved,
+                         const std::vector<uint8_t>& wide) {
   moved.resize(p.size());
   return reduce_parts(
       tbb::blocked_range<size_t>(0, p.size(), 4096), MoveBounds{},
@@ -139,19 +144,22 @@ MoveBounds measure_moves(const ParticleStore& p, size_t n, const std::vector<Vec
 #ifdef GRANPACK_SIMD_PAIRS
         // Eight at a time, each lane the scalar loop's operations (a pour: 0.55 -> 0.2 s).
         using namespace simd;
-        MoveLanes lanes;
+        MoveLanes lanes, wide_moves;
         for (; k + 8 <= r.end(); k += 8) {
           const Xyz d = moves_of(p, x_ref, k);
           const V d2 = squared(d);
-          lanes.add(d, d2, k + 8 <= n ? 0xFF : static_cast<__mmask8>(k < n ? (1u << (n - k)) - 1u : 0u));
+          const auto first_n = k + 8 <= n ? 0xFF : static_cast<__mmask8>(k < n ? (1u << (n - k)) - 1u : 0u);
+          const __mmask8 wl = wide.empty() ? 0 : static_cast<__mmask8>(wide_lanes(&wide[k]) & first_n);
+          lanes.add(d, d2, static_cast<__mmask8>(first_n & ~wl));
+          if (wl) wide_moves.add(d, d2, wl);
           const V up = add(mul(simd::sqrt(d2), splat(1.0 + kMoveMargin)), splat(kMoveMargin));
           _mm256_storeu_ps(&moved[k], _mm512_maskz_cvtpd_ps(0xFF, up));  // masked: GCC 12 warns on the plain form
         }
-        lanes.add_into(b);
+        lanes.add_into(b), wide_moves.add_into(b.wide);
 #endif
         for (; k < r.end(); ++k) {
           const Vec3 d = p.position[k] - x_ref[k];
-          if (k < n) b.add(d);
+          if (k < n) (!wide.empty() && wide[k] ? b.wide : b).add(d);
           moved[k] = static_cast<float>(std::sqrt(norm2(d)) * (1.0 + kMoveMargin) + kMoveMargin);
         }
         return b;
@@ -166,7 +174,36 @@ MoveBounds NeighborFinder::moves_since_build(const ParticleStore& p, size_t n, s
     return b;
   }
   n = std::min(n, p.size());
-  return moved ? measure_moves(p, n, x_at_build_, *moved) : bounds_of_moves(p, n, x_at_build_);
+  return moved ? measure_moves(p, n, x_at_build_, *moved, wide_at_) : bounds_of_moves(p, n, x_at_build_, wide_at_);
+}
+
+void NeighborFinder::choose_wide(const ParticleStore& p, size_t n_owned) {
+  forget_wide();
+  if (!std::isfinite(wide_speed_) || n_owned == 0) return;
+  // Fast against the median velocity (component by component): spheres that fall
+  // together (a sedimentation) keep the moves' box small as they are, and a few fast ones
+  // do not shift the median of a pile at rest.
+  std::vector<double> c(n_owned);
+  auto median = [&](double Vec3::*component) {
+    for (size_t k = 0; k < n_owned; ++k) {
+      const double v = p.velocity[k].*component;
+      c[k] = std::isnan(v) ? 0.0 : v;  // (an unsound run stops at the step's end)
+    }
+    std::nth_element(c.begin(), c.begin() + static_cast<long>(n_owned / 2), c.end());
+    return c[n_owned / 2];
+  };
+  const Vec3 typical{median(&Vec3::x), median(&Vec3::y), median(&Vec3::z)};
+  const double speed2 = wide_speed_ * wide_speed_;
+  const Vec3 none{0.0, 0.0, 0.0};
+  for (size_t k = 0; k < n_owned; ++k) {
+    const bool free_flight = p.torque[k] == none && !p.is_frozen(k);
+    if (free_flight && norm2(p.velocity[k] - typical) > speed2 && (!wide_allowed_ || wide_allowed_(p.position[k])))
+      wide_.push_back(static_cast<uint32_t>(k));
+  }
+  if (static_cast<double>(wide_.size()) > kWideShareLimit * static_cast<double>(n_owned)) wide_.clear();
+  if (wide_.empty()) return;
+  wide_at_.assign(p.size(), 0);
+  for (uint32_t k : wide_) wide_at_[k] = 1;
 }
 
 bool NeighborFinder::needs_rebuild(const ParticleStore& p, std::vector<float>* moved) const {
@@ -294,12 +331,49 @@ class CellOrderFields {
         if (frozen) frozen_[s] = p.frozen[k];
       }
     });
+    for (double d : diameter_) max_diameter_ = std::max(max_diameter_, d);
+  }
+
+  // Marks the wide spheres (storage indices), whom find_partners then leaves out: their
+  // pairs are found by find_wide_partners.
+  void mark_wide(const std::vector<uint8_t>& wide_at) {
+    wide_.resize(index_.size());
+    for (size_t s = 0; s < index_.size(); ++s) wide_[s] = wide_at[index_[s]];
+  }
+
+  // The pairs of wide sphere a (storage index) with every partner within `reach` of
+  // touching (but the wide partners of lower id, flagged in wide_at by storage index,
+  // whose own search finds the pair), each
+  // as (the row of the lower id, the other): the cells within the reach around a's.
+  void find_wide_partners(const CellGrid& grid, const ParticleStore& p, uint32_t a, double reach,
+                          const std::vector<uint8_t>& wide_at, std::vector<std::pair<uint32_t, uint32_t>>& out) const {
+    const Vec3 xa = p.position[a];
+    const double da = p.diameter[a];
+    const int64_t ida = p.id[a];
+    const int span = static_cast<int>(std::ceil((max_diameter_ + reach) / grid.cell));
+    const int cx = grid.coord(xa.x, grid.lo.x, grid.nx);
+    const int cy = grid.coord(xa.y, grid.lo.y, grid.ny);
+    const int cz = grid.coord(xa.z, grid.lo.z, grid.nz);
+    const int x0 = std::max(0, cx - span), x1 = std::min(grid.nx - 1, cx + span);
+    for (int z = std::max(0, cz - span); z <= std::min(grid.nz - 1, cz + span); ++z)
+      for (int y = std::max(0, cy - span); y <= std::min(grid.ny - 1, cy + span); ++y) {
+        const size_t row = (static_cast<size_t>(z) * grid.ny + y) * grid.nx;
+        for (uint32_t s = grid.start[row + x0]; s < grid.start[row + x1 + 1]; ++s) {
+          const uint32_t b = index_[s];
+          if (b == a || (wide_at[b] && id_[s] < ida)) continue;
+          const double dx = xa.x - x_[s], dy = xa.y - y_[s], dz = xa.z - z_[s];
+          const double cut = 0.5 * (da + diameter_[s]) + reach;
+          if (!(dx * dx + dy * dy + dz * dz < cut * cut)) continue;
+          out.push_back(id_[s] > ida ? std::pair{a, b} : std::pair{b, a});
+        }
+      }
   }
 
   // Appends to `out` the pairs (a, b) of particle a (storage index) with the partners of
   // higher id within the cut, in the order met: the 27 cells around a's as 9 runs. Not
-  // between two ghosts (another rank's pair) nor two frozen particles. Branch-free: a
-  // candidate is written, and kept by advancing the end (the tests are unpredictable).
+  // between two ghosts (another rank's pair) nor two frozen particles, nor with a wide
+  // sphere (mark_wide). Branch-free: a candidate is written, and kept by advancing the
+  // end (the tests are unpredictable).
   void find_partners(const CellGrid& grid, const ParticleStore& p, uint32_t a, bool a_ghost, size_t n_owned,
                      double skin, std::vector<std::pair<uint32_t, uint32_t>>& out) const {
     const Vec3 xa = p.position[a];
@@ -347,7 +421,9 @@ class CellOrderFields {
         const uint32_t b = index_[s];
         const bool two_ghosts = a_ghost & (b >= n_owned);
         const bool two_frozen = any_frozen && frozen_[s] != 0;
-        const bool keep = (id_[s] > ida) & (dx * dx + dy * dy + dz * dz < cut * cut) & !two_ghosts & !two_frozen;
+        const bool wide = !wide_.empty() && wide_[s] != 0;
+        const bool keep =
+            (id_[s] > ida) & (dx * dx + dy * dy + dz * dz < cut * cut) & !two_ghosts & !two_frozen & !wide;
         *w = {a, b};
         w += keep;
       }
@@ -370,6 +446,9 @@ class CellOrderFields {
       const __m256i b = _mm256_maskz_loadu_epi32(live, index_.data() + s);
       keep &= _mm256_mask_cmplt_epu32_mask(live, b, _mm256_set1_epi32(static_cast<int>(n_owned)));
     }
+    if (!wide_.empty())
+      keep &= static_cast<__mmask8>(
+          ~_mm_mask_cmpneq_epi8_mask(live, _mm_maskz_loadu_epi8(live, wide_.data() + s), _mm_setzero_si128()));
     return keep;
   }
 #endif
@@ -377,6 +456,8 @@ class CellOrderFields {
   std::vector<int64_t> id_;
   std::vector<uint32_t> index_;
   std::vector<uint8_t> frozen_;  // empty without frozen particles
+  std::vector<uint8_t> wide_;    // empty without wide spheres
+  double max_diameter_ = 0.0;
 };
 
 }  // namespace
@@ -447,18 +528,41 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned, 
     std::vector<uint32_t> fill(grid.start.begin(), grid.start.end() - 1);
     for (size_t k = 0; k < n; ++k) order[fill[cell_of[k]]++] = static_cast<uint32_t>(k);
   }
+  choose_wide(p, n_owned);
   // Pair search in fixed chunks, concatenated in chunk order: thread-count independent.
   constexpr size_t kChunk = 512;
   const size_t nchunks = (n + kChunk - 1) / kChunk;
   std::vector<std::vector<std::pair<uint32_t, uint32_t>>> found(nchunks);
-  const CellOrderFields fields(p, order, in_place);
+  CellOrderFields fields(p, order, in_place);
+  // The wide spheres' pairs first, by the row of their lower id (a handful of spheres in
+  // a pour): the rows then take them with their own.
+  const std::vector<uint8_t>& is_wide = wide_at_;
+  std::vector<std::pair<uint32_t, uint32_t>> wide_pairs;
+  std::vector<uint32_t> wide_offsets;
+  if (!wide_.empty()) {
+    for (uint32_t a : wide_) fields.find_wide_partners(grid, p, a, wide_reach(), is_wide, wide_pairs);
+  }
+  if (static_cast<double>(wide_pairs.size()) > kWidePairsPerSphere * static_cast<double>(n_owned)) {
+    forget_wide();  // crowded: the list would grow more than the rebuilds shrink
+    wide_pairs.clear();
+  }
+  if (!wide_.empty()) {
+    fields.mark_wide(is_wide);
+    std::sort(wide_pairs.begin(), wide_pairs.end());  // by row (then storage index: sorted by id below)
+    wide_offsets.assign(n + 1, 0);
+    for (const auto& [a, b] : wide_pairs) ++wide_offsets[a + 1];
+    std::partial_sum(wide_offsets.begin(), wide_offsets.end(), wide_offsets.begin());
+  }
   // Over the chunks with grain 1: the team, or TBB, takes them one by one.
   parallel_parts(tbb::blocked_range<size_t>(0, nchunks, 1), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t c = r.begin(); c < r.end(); ++c) {
       auto& out = found[c];
       for (size_t a = c * kChunk; a < std::min(n, (c + 1) * kChunk); ++a) {
         const size_t first = out.size();
-        fields.find_partners(grid, p, static_cast<uint32_t>(a), a >= n_owned, n_owned, skin_, out);
+        if (is_wide.empty() || !is_wide[a])
+          fields.find_partners(grid, p, static_cast<uint32_t>(a), a >= n_owned, n_owned, skin_, out);
+        if (!wide_offsets.empty())
+          out.insert(out.end(), wide_pairs.begin() + wide_offsets[a], wide_pairs.begin() + wide_offsets[a + 1]);
         // The particle's pairs by partner id (a handful: insertion sort).
         for (size_t e = first + 1; e < out.size(); ++e)
           for (size_t f = e; f > first && p.id[out[f].second] < p.id[out[f - 1].second]; --f)

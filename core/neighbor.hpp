@@ -3,7 +3,9 @@
 // reordered by cell (z-major), pairs are stored once with the lower id first, and the
 // history of surviving contacts (every channel the list keeps) is carried over.
 #include <array>
+#include <cmath>
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "core/contact_history.hpp"
@@ -126,11 +128,28 @@ struct PairList {
   size_t bytes() const;
 };
 
+// The wide spheres: at a rebuild, a sphere in free flight (no torque: no contact gave it
+// one) whose speed against the mean would carry it half the skin within kWideListSteps
+// steps is listed with every partner within the wide reach (kWideReachOfSkin skins)
+// rather than the skin, and its moves are bounded apart from the others' (MoveBounds): a
+// pour's falling spheres no longer call for a list every skin they fall. None where more
+// than kWideShareLimit of the owned spheres would be wide, or where their pairs would
+// number more than kWidePairsPerSphere per owned sphere (a dense or crowded flow: the
+// longer lists would cost more than the rebuilds saved), nor where the run share says a
+// sphere's partners within the reach might not all be its own (near a face shared with
+// another rank).
+constexpr double kWideListSteps = 1000.0;
+constexpr double kWideShareLimit = 0.5;
+constexpr double kWidePairsPerSphere = 3.0;
+
 class NeighborFinder {
  public:
-  explicit NeighborFinder(double skin) : skin_(skin) {}
+  // dt: the step, for the wide spheres' speed (0: none is wide).
+  explicit NeighborFinder(double skin, double dt = 0.0)
+      : skin_(skin), wide_speed_(dt > 0.0 ? skin / (2.0 * kWideListSteps * dt) : INFINITY) {}
 
   double skin() const { return skin_; }
+  double wide_reach() const { return kWideReachOfSkin * skin_; }
   // The bounds of the moves of particles [0, n) since the last rebuild (unknown where the
   // store does not match it). With `moved`, each particle's move since then, rounded up,
   // for every particle of the store.
@@ -148,15 +167,35 @@ class NeighborFinder {
                const std::vector<PairHistory>* carried = nullptr, bool keep_order = false);
   long rebuild_count() const { return rebuilds_; }
   // Forces a rebuild at the next check (after particles were replaced).
-  void invalidate() { x_at_build_.clear(); }
+  void invalidate() {
+    x_at_build_.clear();
+    forget_wide();
+  }
+  // Where a sphere may be wide at the next rebuilds; null: anywhere.
+  using WideRegion = std::function<bool(const Vec3& x)>;
+  void set_wide_region(WideRegion allowed) { wide_allowed_ = std::move(allowed); }
+  // The wide spheres of the last rebuild: storage indices, ascending.
+  const std::vector<uint32_t>& wide() const { return wide_; }
+  // What the moves are measured from: the rebuild's positions and wide spheres.
+  MoveReference move_reference() const { return {&x_at_build_, &wide_at_}; }
 
-  // Restore the positions of the last rebuild (for an exact resume).
+  // The positions of the last rebuild (for an exact resume), and their restoration (every
+  // sphere then counts as not wide: a wider list than needed is as sound).
   const std::vector<Vec3>& positions_at_build() const { return x_at_build_; }
-  void set_positions_at_build(std::vector<Vec3> x) { x_at_build_ = std::move(x); }
+  void set_positions_at_build(std::vector<Vec3> x) {
+    x_at_build_ = std::move(x);
+    forget_wide();
+  }
 
  private:
+  void choose_wide(const ParticleStore& p, size_t n_owned);
+  void forget_wide() { wide_.clear(), wide_at_.clear(); }
   double skin_;
+  double wide_speed_;
+  WideRegion wide_allowed_;
   std::vector<Vec3> x_at_build_;
+  std::vector<uint32_t> wide_;    // the wide spheres, ascending
+  std::vector<uint8_t> wide_at_;  // per sphere, whether wide (empty where none is)
   long rebuilds_ = 0;
 };
 
@@ -165,7 +204,10 @@ class NeighborFinder {
 constexpr double kMoveMargin = 1e-6;
 // Each particle's move from x_ref, rounded up to a float (moved: resized to p.size());
 // returns the bounds of the moves of particles [0, n).
-MoveBounds measure_moves(const ParticleStore& p, size_t n, const std::vector<Vec3>& x_ref, std::vector<float>& moved);
+// The moves of the wide spheres (flag set in `wide`, empty where none is) go to the
+// bounds' wide box.
+MoveBounds measure_moves(const ParticleStore& p, size_t n, const std::vector<Vec3>& x_ref, std::vector<float>& moved,
+                         const std::vector<uint8_t>& wide = {});
 
 // Sorts the particles by cell (z-major), stably: the order depends on positions only.
 void sort_by_cell(ParticleStore& p, double cell);

@@ -90,7 +90,7 @@ class WholeRun final : public RunShare {
   bool parallel() const override { return false; }
   void keep_initial_share(ParticleStore&) const override {}
   bool take_new_particles(RankData) const override { return true; }
-  const std::vector<Vec3>* rebuild_prediction(const NeighborFinder&) const override { return nullptr; }
+  MoveReference rebuild_prediction(const NeighborFinder&) const override { return {}; }
 
   bool refresh_neighbors(RankData d) override {
     // The moves since the rebuild come with the check where a sparse list will read them
@@ -156,9 +156,7 @@ class SlabShare final : public RunShare {
     drop_ghosts(d);
     return true;
   }
-  const std::vector<Vec3>* rebuild_prediction(const NeighborFinder& n) const override {
-    return &n.positions_at_build();
-  }
+  MoveReference rebuild_prediction(const NeighborFinder& n) const override { return n.move_reference(); }
 
   bool refresh_neighbors(RankData d) override {
     work_from_ = TickClock::now();
@@ -304,6 +302,9 @@ void SlabShare::refresh(RankData d, const std::vector<uint8_t>* leaving) {
   far_rows_ = put_near_faces_last(d.particles, dmax + skin_);
   d.n_owned = d.particles.size();
   domain_.build_ghosts(d.particles, dmax + skin_);
+  // A wide sphere's partners within its reach must all be owned here.
+  const double wide_cut = dmax + d.neighbors.wide_reach();
+  d.neighbors.set_wide_region([this, wide_cut](const Vec3& x) { return !domain_.near_shared_face(x.z, wide_cut); });
   d.neighbors.rebuild(d.particles, d.pairs, d.n_owned, &history, true);  // the order the ghosts were sent in
   split_rows_at_ghosts(d);
   work_from_ = TickClock::now();

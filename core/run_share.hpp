@@ -129,10 +129,10 @@ class RunShare {
   // Whether new particles enter here (every rank computes the same insertion; under MPI
   // rank 0 takes them in, its ghosts dropped first, and the next rebuild distributes them).
   virtual bool take_new_particles(RankData d) const = 0;
-  // The positions the end of a step compares with to decide the next step's rebuild (under
-  // MPI, so that the ranks agree on it with the step's other totals); null: decided at
-  // the step itself.
-  virtual const std::vector<Vec3>* rebuild_prediction(const NeighborFinder& n) const = 0;
+  // The positions (and wide spheres) the end of a step compares with to decide the next
+  // step's rebuild (under MPI, so that the ranks agree on it with the step's other
+  // totals); null positions: decided at the step itself.
+  virtual MoveReference rebuild_prediction(const NeighborFinder& n) const = 0;
 
   // The neighbour stage of a step: whether the list is rebuilt (on every rank or on none),
   // and the rebuild; without one, under MPI, the ghosts' update sets off.

@@ -124,8 +124,8 @@ SceneKernels select_kernels(const SceneConfig& scene, KernelData d) {
   const std::optional<Container> box = scene.container;
   if (frozen) {
     k.first_half = [&p, &n, dt] { integrate_first_half<true>(p, dt, n); };
-    k.second_half = [&p, &n, dt, box, g, b](const std::vector<Vec3>* predicted, bool kinetic) {
-      return integrate_second_half<true>(p, dt, box ? &*box : nullptr, g, b, n, predicted, kinetic);
+    k.second_half = [&p, &n, dt, box, g, b](const MoveReference& predicted, bool kinetic) {
+      return integrate_second_half<true>(p, dt, box ? &*box : nullptr, g, b, n, predicted.x, kinetic, predicted.wide);
     };
   } else {
 #ifdef GRANPACK_SIMD_PAIRS
@@ -133,11 +133,11 @@ SceneKernels select_kernels(const SceneConfig& scene, KernelData d) {
 #else
     k.first_half = [&p, &n, dt] { integrate_first_half<false>(p, dt, n); };
 #endif
-    k.second_half = [&p, &n, dt, box, g, b](const std::vector<Vec3>* predicted, bool kinetic) {
+    k.second_half = [&p, &n, dt, box, g, b](const MoveReference& predicted, bool kinetic) {
 #ifdef GRANPACK_SIMD_PAIRS
-      return integrate_second_half_simd(p, dt, box ? &*box : nullptr, g, b, n, predicted, kinetic);
+      return integrate_second_half_simd(p, dt, box ? &*box : nullptr, g, b, n, predicted.x, kinetic, predicted.wide);
 #else
-      return integrate_second_half<false>(p, dt, box ? &*box : nullptr, g, b, n, predicted, kinetic);
+      return integrate_second_half<false>(p, dt, box ? &*box : nullptr, g, b, n, predicted.x, kinetic, predicted.wide);
 #endif
     };
   }

@@ -34,8 +34,9 @@ struct SceneKernels {
   std::string body_forces_name;  // body_forces(gravity[,drag]); empty without either
   std::function<void()> first_half;
   // The second half-kick with the step's totals (predicted: the positions of the last
-  // rebuild, for the bounds of the next step's moves from them; null: not predicted).
-  std::function<StepTotals(const std::vector<Vec3>* predicted, bool with_kinetic)> second_half;
+  // rebuild and its wide spheres, for the bounds of the next step's moves from them; null
+  // positions: not predicted).
+  std::function<StepTotals(const MoveReference& predicted, bool with_kinetic)> second_half;
 };
 
 SceneKernels select_kernels(const SceneConfig& scene, KernelData data);

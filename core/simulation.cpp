@@ -21,7 +21,7 @@ namespace granpack {
 Simulation::Simulation(SceneConfig config, ParticleStore particles, Domain* domain)
     : config_(std::move(config)),
       particles_(std::move(particles)),
-      neighbors_(config_.skin),
+      neighbors_(config_.skin, config_.dt),
       springs_(config_.contact),
       domain_(domain),
       share_(make_run_share(domain, config_.skin)) {
@@ -270,10 +270,13 @@ void Simulation::add_force_stages(StepGraph& g, const SceneKernels& k, StepProdu
            const bool rebuilt = share_->refresh_neighbors(data());
            if (rebuilt || walls_.size() != particles_.size()) walls_.reset_from_history(particles_);
            // The positions of the rebuild: the walls' candidates are chosen from them, within
-           // the skin, the farthest any particle moves before the next rebuild (MoveBounds).
+           // the skin, the farthest any particle moves before the next rebuild (MoveBounds;
+           // a wide sphere within the wide reach).
            if (rebuilt) {
              walls_.choose_candidates = true;
              walls_.candidate_reach = config_.skin;
+             walls_.wide = neighbors_.wide();
+             walls_.wide_reach = neighbors_.wide_reach();
            }
          }});
   share_->add_contact_stages(g, k, config_.container.has_value(), overlaps_, data());

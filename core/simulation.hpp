@@ -217,7 +217,7 @@ class Simulation {
   } kinetic_;
   bool kinetic_each_step_ = true;
   // The positions the end of a step predicts the next rebuild from (RunShare).
-  const std::vector<Vec3>* predicted_build_ = nullptr;
+  MoveReference predicted_build_;
   SimulationState gathered_state(GatheredContacts g) const;
   EnergyLedger energy_;
   ContactOverlaps overlaps_;  // the contact stages', read by the gather

@@ -194,14 +194,19 @@ TEST(RebuildPrediction, EqualsTheBoundsAfterTheNextDrift) {
       const double shrink = 1.0 + (static_cast<double>(trial % 7) - 3.0) * 1e-16;
       x_build.push_back(x - Vec3{0.5 * skin * shrink, 0.0, 0.0});
     }
-    const StepTotals t = integrate_second_half<false>(p, dt, nullptr, 0.0, 0.0, p.size(), &x_build);
+    std::vector<uint8_t> wide(p.size(), 0);  // half the trials with wide spheres
+    if (trial % 2)
+      for (size_t k = 0; k < wide.size(); k += 3) wide[k] = 1;
+    const StepTotals t = integrate_second_half<false>(p, dt, nullptr, 0.0, 0.0, p.size(), &x_build, true, &wide);
     integrate_first_half<false>(p, dt, p.size());
     MoveBounds drifted;
-    for (size_t k = 0; k < p.size(); ++k) drifted.add(p.position[k] - x_build[k]);
+    for (size_t k = 0; k < p.size(); ++k) (wide[k] ? drifted.wide : drifted).add(p.position[k] - x_build[k]);
     const MoveBounds& predicted = t.predicted_moves;
     EXPECT_FALSE(predicted.unknown);
     EXPECT_TRUE(predicted.lo == drifted.lo && predicted.hi == drifted.hi) << "trial " << trial;
     EXPECT_EQ(predicted.max_d2, drifted.max_d2) << "trial " << trial;
+    EXPECT_TRUE(predicted.wide.lo == drifted.wide.lo && predicted.wide.hi == drifted.wide.hi) << "trial " << trial;
+    EXPECT_EQ(predicted.wide.max_d2, drifted.wide.max_d2) << "trial " << trial;
     agreed_moves += predicted.max_d2 > limit2;
   }
   // Both outcomes occur: the threshold really is straddled.

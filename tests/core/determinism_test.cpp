@@ -4,6 +4,7 @@
 #include <tbb/task_arena.h>
 
 #include <cstring>
+#include <random>
 
 #include "core/exact_sum.hpp"
 #include "core/lammps_data.hpp"
@@ -104,6 +105,53 @@ TEST(Determinism, StorageOrderDoesNotChangeTheTrajectory) {
   EXPECT_TRUE(same_bits(pa.position, pb.position));
   EXPECT_TRUE(same_bits(pa.angular_velocity, pb.angular_velocity));
   EXPECT_EQ(a.kinetic_energy(), b.kinetic_energy());
+}
+
+// Spheres falling fast onto a layer at rest: they are wide (listed within the wide
+// reach), so the list lasts about that reach of their fall rather than the skin's; a run
+// that forgets them at every restore (as a resumed run does) rebuilds more often and
+// ends on the same bits.
+TEST(Determinism, WideSpheresChangeTheRebuildsNotTheBits) {
+  SceneConfig scene;
+  scene.container = Container{5.0};
+  ParticleStore p;
+  int64_t id = 1;
+  for (double x = -3.5; x <= 3.6; x += 1.05)
+    for (double y = -3.5; y <= 3.6; y += 1.05)
+      if (x * x + y * y < 3.8 * 3.8) p.append({id++, {x, y, 0.5}, {}, {}, 1.0, sphere_mass(1.0, 1.909859317), false});
+  const int64_t layer = id - 1;
+  std::mt19937 gen(8);
+  std::uniform_real_distribution<double> u(-2.5, 2.5);
+  for (int k = 0; k < 20; ++k)
+    p.append({id++,
+              {u(gen), u(gen), 4.0 + 1.2 * k},
+              {0.3 * u(gen), 0.3 * u(gen), -6.0},
+              {},
+              1.0,
+              sphere_mass(1.0, 1.909859317),
+              false});
+  // One thrown at the side wall from 0.3 d away: past the skin, within the wide reach.
+  p.append({id++, {4.2, 0.0, 3.0}, {4.0, 0.0, -1.0}, {}, 1.0, sphere_mass(1.0, 1.909859317), false});
+  constexpr int kSteps = 6000;
+  Simulation kept(scene, p), forgetful(scene, p);
+  kept.step(kSteps);
+  for (int s = 0; s < kSteps; s += 200) {
+    forgetful.restore(forgetful.capture());
+    forgetful.step(200);
+  }
+  const auto a = sorted_by_id(kept.particles()), b = sorted_by_id(forgetful.particles());
+  EXPECT_TRUE(same_bits(a.position, b.position));
+  EXPECT_TRUE(same_bits(a.velocity, b.velocity));
+  EXPECT_TRUE(same_bits(a.angular_velocity, b.angular_velocity));
+  // The fallers hit the layer (some of them lie on it at the end) at 6-7 d/tau: a list
+  // per skin (0.2 d) of their fall makes 24 lists (the forgetful run's first stretches),
+  // one per wide reach (0.6 d) 8.
+  size_t landed = 0;
+  for (size_t k = 0; k < a.size(); ++k) landed += a.id[k] > layer && a.position[k].z < 1.6;
+  EXPECT_GT(landed, 0u);
+  EXPECT_LT(a.velocity.back().x, 0.0);  // back from the wall
+  EXPECT_LE(kept.neighbor_rebuilds(), 10);
+  EXPECT_GT(forgetful.neighbor_rebuilds(), kept.neighbor_rebuilds() + 5);
 }
 
 TEST(ExactSum, TermsEitherSideOfTheOneInstructionRangeSumExactly) {

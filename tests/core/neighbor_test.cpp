@@ -190,6 +190,161 @@ TEST(Neighbor, AListTheBoundsKeepHoldsEveryTouchingPair) {
   EXPECT_GT(kept, rebuilt / 4);
 }
 
+// The pairs within the cut plus the skin, or plus the wide reach where one of the two
+// is wide (by id), but none between two frozen particles: brute force.
+std::vector<std::pair<int64_t, int64_t>> brute_force_wide_pairs(const ParticleStore& p, double skin, double reach,
+                                                                const std::set<int64_t>& wide) {
+  std::vector<std::pair<int64_t, int64_t>> out;
+  for (size_t a = 0; a < p.size(); ++a)
+    for (size_t b = a + 1; b < p.size(); ++b) {
+      if (p.is_frozen(a) && p.is_frozen(b)) continue;
+      const bool w = wide.count(p.id[a]) || wide.count(p.id[b]);
+      const double cut = 0.5 * (p.diameter[a] + p.diameter[b]) + (w ? reach : skin);
+      if (norm2(p.position[a] - p.position[b]) < cut * cut)
+        out.emplace_back(std::min(p.id[a], p.id[b]), std::max(p.id[a], p.id[b]));
+    }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+std::set<int64_t> ids_of(const ParticleStore& p, const std::vector<uint32_t>& at) {
+  std::set<int64_t> ids;
+  for (uint32_t k : at) ids.insert(p.id[k]);
+  return ids;
+}
+
+// Spheres in free flight (no torque) faster against the mean velocity than the skin
+// allows over kWideListSteps steps (0.3 / (2 * 1000 * 1e-4) = 1.5 d/tau) are wide: each
+// listed with every partner within the wide reach, the others within the skin, exactly
+// as brute force finds them. A sphere as fast but turning (a contact's torque), or a
+// frozen one, is not wide; nor is any where most spheres would be.
+TEST(Neighbor, WideSpheresAreListedWithEveryPartnerWithinTheWideReach) {
+  const double skin = 0.3, dt = 1e-4;
+  std::mt19937 gen(17);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  auto heading = [&] {
+    const Vec3 v{nd(gen), nd(gen), nd(gen)};
+    return (4.0 / norm(v)) * v;
+  };
+  for (uint32_t seed : {1u, 2u, 3u}) {
+    const bool frozen = seed == 2, poly = seed != 1;
+    ParticleStore p = random_store(1500, 12.0, seed, frozen, poly);
+    std::set<int64_t> fast;
+    for (size_t k = 0; k < p.size(); ++k) {
+      if (p.is_frozen(k)) continue;
+      if (k % 10 == 1 || k % 10 == 2) p.velocity[k] = heading();
+      if (k % 10 == 1) fast.insert(p.id[k]);
+      if (k % 10 == 2) p.torque[k] = {0.0, 0.0, 1e-3};
+    }
+    ASSERT_GE(fast.size(), 90u);
+    NeighborFinder f(skin, dt);
+    PairList l;
+    f.rebuild(p, l);
+    EXPECT_EQ(ids_of(p, f.wide()), fast) << "seed " << seed;
+    EXPECT_TRUE(std::is_sorted(f.wide().begin(), f.wide().end()));
+    EXPECT_EQ(listed(p, l), brute_force_wide_pairs(p, skin, f.wide_reach(), fast)) << "seed " << seed;
+    EXPECT_GT(l.size(), brute_force_pairs(p, skin).size());
+    // Most spheres fast: none is wide, the list the skin's.
+    for (size_t k = 0; k < p.size(); ++k)
+      if (!p.is_frozen(k) && k % 10 < 6) p.torque[k] = {}, p.velocity[k] = heading();
+    f.rebuild(p, l);
+    EXPECT_TRUE(f.wide().empty());
+    EXPECT_EQ(listed(p, l), brute_force_pairs(p, skin)) << "seed " << seed;
+  }
+  // Without a step (dt 0) none is.
+  ParticleStore p = random_store(300, 6.0, 4, false, false);
+  for (size_t k = 0; k < p.size(); k += 10) p.velocity[k] = heading();
+  NeighborFinder f(skin);
+  PairList l;
+  f.rebuild(p, l);
+  EXPECT_TRUE(f.wide().empty());
+}
+
+// Whatever the moves, a list the bounds keep holds every pair that touches (brute force)
+// where some spheres are wide: those may move up to the wide reach (far past the skin)
+// while the others keep within the skin, and none moved farther than its own reach (the
+// walls' candidates rely on it).
+TEST(Neighbor, AListTheWideBoundsKeepHoldsEveryTouchingPair) {
+  const double skin = 0.3, dt = 1e-4;
+  std::mt19937_64 rng(21);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int kept = 0, kept_past_skin = 0, rebuilt = 0;
+  for (int trial = 0; trial < 24; ++trial) {
+    ParticleStore p = random_store(900, 10.0, 60 + trial, trial % 3 == 0, trial % 2 == 0);
+    for (size_t k = 0; k < p.size(); ++k)
+      if (!p.is_frozen(k) && k % 8 == 3) p.velocity[k] = {4.0 * u(rng), 4.0 * u(rng), -6.0};
+    NeighborFinder f(skin, dt);
+    PairList l;
+    f.rebuild(p, l);
+    ASSERT_FALSE(f.wide().empty());
+    const std::vector<Vec3> x0 = p.position;
+    std::vector<uint8_t> wide(p.size(), 0);
+    for (uint32_t k : f.wide()) wide[k] = 1;
+    const double fall = 0.05 * trial, jitter = 0.01 * (trial % 4);
+    for (size_t k = 0; k < p.size(); ++k) {
+      if (p.is_frozen(k)) continue;
+      const Vec3 shake = jitter * Vec3{u(rng), u(rng), u(rng)};
+      p.position[k] += wide[k] ? (fall / norm(p.velocity[k])) * p.velocity[k] + shake : shake;
+    }
+    // The bounds of the first n, split as a scalar loop splits them, with the moves of
+    // all measured or not.
+    for (size_t n : {p.size(), p.size() - 3}) {
+      MoveBounds expected;
+      for (size_t k = 0; k < n; ++k) (wide[k] ? expected.wide : expected).add(p.position[k] - x0[k]);
+      for (std::vector<float>* moves : {&l.moved, static_cast<std::vector<float>*>(nullptr)}) {
+        const MoveBounds b = f.moves_since_build(p, n, moves);
+        EXPECT_TRUE(b.lo == expected.lo && b.hi == expected.hi && b.max_d2 == expected.max_d2) << n;
+        EXPECT_TRUE(b.wide.lo == expected.wide.lo && b.wide.hi == expected.wide.hi &&
+                    b.wide.max_d2 == expected.wide.max_d2)
+            << n;
+      }
+    }
+    if (f.needs_rebuild(p)) {
+      ++rebuilt;
+      continue;
+    }
+    ++kept;
+    double most_wide = 0.0, most = 0.0;  // the largest moves of the wide spheres and of the others
+    for (size_t k = 0; k < p.size(); ++k) {
+      double& m = wide[k] ? most_wide : most;
+      m = std::max(m, norm(p.position[k] - x0[k]));
+    }
+    kept_past_skin += most_wide > skin;
+    EXPECT_LE(most, skin) << "trial " << trial;
+    EXPECT_LE(most_wide, f.wide_reach()) << "trial " << trial;
+    const auto in_list = listed(p, l);
+    for (const auto& pair : brute_force_pairs(p, 0.0))
+      EXPECT_TRUE(std::binary_search(in_list.begin(), in_list.end(), pair)) << "trial " << trial;
+  }
+  EXPECT_GT(kept_past_skin, 2);
+  EXPECT_GT(rebuilt, 2);
+}
+
+// The wide spheres' moves bound apart: the list holds while the others' keep within the
+// skin and all of them within the wide reach.
+TEST(MoveBounds, TheWideSpheresMayMoveUpToTheWideReach) {
+  const double skin = 0.2, reach = kWideReachOfSkin * skin;
+  MoveBounds b;
+  b.wide.add({0.9 * reach, 0.0, 0.0});
+  EXPECT_TRUE(b.keep_list(skin));
+  b.add({-0.09, 0.0, 0.0});  // within the skin; with the wide move 0.9 reach + 0.09 apart
+  EXPECT_EQ(b.keep_list(skin), 0.9 * reach + 0.09 <= reach);
+  MoveBounds c;
+  c.wide.add({1.05 * reach, 0.0, 0.0});
+  EXPECT_FALSE(c.keep_list(skin));
+  MoveBounds d;
+  d.add({0.0, 0.0, -0.21});  // a sphere that is not wide past the skin
+  EXPECT_FALSE(d.keep_list(skin));
+  // Joined and held box by box.
+  MoveBounds e;
+  e.join(b);
+  EXPECT_TRUE(e.holds(b) && b.holds(e));
+  MoveBounds f;
+  f.add({0.9 * reach, 0.0, 0.0});  // the same move, not wide
+  EXPECT_FALSE(f.holds(b));
+  EXPECT_FALSE(b.holds(f));
+}
+
 TEST(MoveBounds, AreTheSameWhateverTheOrderAndSplitOfTheMoves) {
   std::mt19937_64 rng(5);
   std::normal_distribution<double> nd(0.0, 0.1);

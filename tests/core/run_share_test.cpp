@@ -61,7 +61,7 @@ TEST(WholeRun, RebuildsTheListOnlyWhenTheBoundsOfTheMovesExceedTheSkin) {
   move(1, 0.11);  // the box 0.22 wide
   EXPECT_TRUE(share->refresh_neighbors(r.data()));
   EXPECT_EQ(r.n_owned, r.particles.size());
-  EXPECT_EQ(share->rebuild_prediction(r.neighbors), nullptr);  // decided at the step itself
+  EXPECT_EQ(share->rebuild_prediction(r.neighbors).x, nullptr);  // decided at the step itself
 }
 
 // The moves since the rebuild are measured only where a sparse list's evaluation reads
@@ -196,15 +196,15 @@ TEST(MeasuredCost, WeighsTheModelsCostsByTheMeasuredFactorOverTheRanksMean) {
   EXPECT_EQ(m.weights(cost, 0.3), (std::vector<int64_t>{640, 1536, 1088}));  // nothing measured: the model's, in 1/64
   measure(m, cost, 0.2, 100);
   m.end_interval(cost);
-  EXPECT_NEAR(m.factor(), 0.2, 1e-12);  // the first measurement as it is
-  EXPECT_EQ(m.weights(cost, 0.2), (std::vector<int64_t>{640, 1536, 1088}));  // the mean rank's: the model's
+  EXPECT_NEAR(m.factor(), 0.2, 1e-12);                                        // the first measurement as it is
+  EXPECT_EQ(m.weights(cost, 0.2), (std::vector<int64_t>{640, 1536, 1088}));   // the mean rank's: the model's
   EXPECT_EQ(m.weights(cost, 0.1), (std::vector<int64_t>{1280, 3072, 2176}));  // twice the mean
   measure(m, cost, 0.4, 100);
   m.end_interval(cost);
   EXPECT_NEAR(m.factor(), 0.3, 1e-12);  // averaged with the last: (0.2 + 0.4) / 2
   measure(m, cost, 9.0, MeasuredCost::kMinSteps - 1);
   m.end_interval(cost);
-  EXPECT_NEAR(m.factor(), 0.3, 1e-12);  // too few steps: kept
+  EXPECT_NEAR(m.factor(), 0.3, 1e-12);               // too few steps: kept
   EXPECT_EQ(m.weights(cost, 0.01)[0], 10 * 64 * 5);  // 30 times the mean: clamped to 5
   EXPECT_EQ(m.weights(cost, 3.0)[0], 10 * 64 / 5);   // a tenth: clamped to 1/5
 }

@@ -41,7 +41,8 @@ Kicked kicked_pack(double moved) {
 }
 
 // Both kernels on copies of `s` over its first n_owned particles; every output compared.
-StepTotals expect_same_kick(const Kicked& s, const Container* box, size_t n_owned, const std::vector<Vec3>* x_build) {
+StepTotals expect_same_kick(const Kicked& s, const Container* box, size_t n_owned, const std::vector<Vec3>* x_build,
+                            const std::vector<uint8_t>* wide = nullptr) {
   if constexpr (!kSimdPairs) {
     ADD_FAILURE() << "no vector kernel";  // not reached: the tests skip first
     return {};
@@ -53,8 +54,8 @@ StepTotals expect_same_kick(const Kicked& s, const Container* box, size_t n_owne
     tbb::task_arena one(1);
     StepTotals ta, tb;
     one.execute([&] {
-      ta = integrate_second_half<false>(a, dt, box, g, drag, n_owned, x_build, true);
-      tb = integrate_second_half_simd(b, dt, box, g, drag, n_owned, x_build, true);
+      ta = integrate_second_half<false>(a, dt, box, g, drag, n_owned, x_build, true, wide);
+      tb = integrate_second_half_simd(b, dt, box, g, drag, n_owned, x_build, true, wide);
     });
     for (size_t k = 0; k < a.size(); ++k) {
       EXPECT_TRUE(same_bits(a.velocity[k], b.velocity[k])) << "particle " << k;
@@ -69,6 +70,8 @@ StepTotals expect_same_kick(const Kicked& s, const Container* box, size_t n_owne
     EXPECT_EQ(ta.mobile, tb.mobile);
     const MoveBounds &ma = ta.predicted_moves, &mb = tb.predicted_moves;
     EXPECT_TRUE(same_bits(ma.lo, mb.lo) && same_bits(ma.hi, mb.hi) && same_bits(ma.max_d2, mb.max_d2));
+    EXPECT_TRUE(same_bits(ma.wide.lo, mb.wide.lo) && same_bits(ma.wide.hi, mb.wide.hi) &&
+                same_bits(ma.wide.max_d2, mb.wide.max_d2));
     EXPECT_EQ(ma.unknown, mb.unknown);
     return ta;
   }
@@ -94,6 +97,18 @@ TEST(SimdIntegrate, SecondHalfMatchesTheScalarKernelBitForBit) {
   EXPECT_GT(quiet.predicted_moves.hi.z, 0.009);
   EXPECT_EQ(quiet.mobile, static_cast<int64_t>(n));
   EXPECT_GT(quiet.kinetic.value(), 0.0);
+  // With wide spheres (every seventh, one among the last three, left out as a ghost):
+  // their moves in the wide box, in lanes as in the scalar loop.
+  std::vector<uint8_t> wide(s.p.size(), 0);
+  for (size_t k = 0; k < wide.size(); k += 7) wide[k] = 1;
+  wide[s.p.size() - 2] = 1;
+  const MoveBounds split = expect_same_kick(s, &cylinder, n, &s.x_build, &wide).predicted_moves;
+  EXPECT_GT(split.wide.max_d2, 0.009 * 0.009);
+  EXPECT_LE(split.max_d2, quiet.predicted_moves.max_d2);
+  MoveBox joined = split;
+  joined.join(split.wide);
+  EXPECT_TRUE(same_bits(joined.lo, quiet.predicted_moves.lo) && same_bits(joined.hi, quiet.predicted_moves.hi) &&
+              same_bits(joined.max_d2, quiet.predicted_moves.max_d2));
   // The exact kinetic sum's two paths: terms below 0.5 fit 64 bits once scaled by 2^64,
   // the others go through the 128-bit conversion; the pack has both after the kick.
   {

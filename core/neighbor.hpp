@@ -139,8 +139,8 @@ struct PairList {
 // sphere's partners within the reach might not all be its own (near a face shared with
 // another rank).
 constexpr double kWideListSteps = 1000.0;
-constexpr double kWideShareLimit = 0.5;
-constexpr double kWidePairsPerSphere = 3.0;
+constexpr double kWideShareLimit = 0.25;
+constexpr double kWidePairsPerSphere = 2.0;
 
 class NeighborFinder {
  public:

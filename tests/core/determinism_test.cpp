@@ -116,13 +116,13 @@ TEST(Determinism, WideSpheresChangeTheRebuildsNotTheBits) {
   scene.container = Container{5.0};
   ParticleStore p;
   int64_t id = 1;
-  for (double x = -3.5; x <= 3.6; x += 1.05)
-    for (double y = -3.5; y <= 3.6; y += 1.05)
-      if (x * x + y * y < 3.8 * 3.8) p.append({id++, {x, y, 0.5}, {}, {}, 1.0, sphere_mass(1.0, 1.909859317), false});
+  for (double x = -4.2; x <= 4.3; x += 1.05)
+    for (double y = -4.2; y <= 4.3; y += 1.05)
+      if (x * x + y * y < 4.3 * 4.3) p.append({id++, {x, y, 0.5}, {}, {}, 1.0, sphere_mass(1.0, 1.909859317), false});
   const int64_t layer = id - 1;
   std::mt19937 gen(8);
   std::uniform_real_distribution<double> u(-2.5, 2.5);
-  for (int k = 0; k < 20; ++k)
+  for (int k = 0; k < 12; ++k)
     p.append({id++,
               {u(gen), u(gen), 4.0 + 1.2 * k},
               {0.3 * u(gen), 0.3 * u(gen), -6.0},
@@ -144,14 +144,14 @@ TEST(Determinism, WideSpheresChangeTheRebuildsNotTheBits) {
   EXPECT_TRUE(same_bits(a.velocity, b.velocity));
   EXPECT_TRUE(same_bits(a.angular_velocity, b.angular_velocity));
   // The fallers hit the layer (some of them lie on it at the end) at 6-7 d/tau: a list
-  // per skin (0.2 d) of their fall makes 24 lists (the forgetful run's first stretches),
-  // one per wide reach (0.6 d) 8.
+  // per skin (0.2 d) of their fall makes some 25 lists (the forgetful run), one per wide
+  // reach (0.6 d) 9.
   size_t landed = 0;
   for (size_t k = 0; k < a.size(); ++k) landed += a.id[k] > layer && a.position[k].z < 1.6;
   EXPECT_GT(landed, 0u);
   EXPECT_LT(a.velocity.back().x, 0.0);  // back from the wall
-  EXPECT_LE(kept.neighbor_rebuilds(), 10);
-  EXPECT_GT(forgetful.neighbor_rebuilds(), kept.neighbor_rebuilds() + 5);
+  EXPECT_LE(kept.neighbor_rebuilds(), 12);
+  EXPECT_GT(forgetful.neighbor_rebuilds(), kept.neighbor_rebuilds() + 10);
 }
 
 TEST(ExactSum, TermsEitherSideOfTheOneInstructionRangeSumExactly) {

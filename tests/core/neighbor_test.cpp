@@ -232,11 +232,11 @@ TEST(Neighbor, WideSpheresAreListedWithEveryPartnerWithinTheWideReach) {
     std::set<int64_t> fast;
     for (size_t k = 0; k < p.size(); ++k) {
       if (p.is_frozen(k)) continue;
-      if (k % 10 == 1 || k % 10 == 2) p.velocity[k] = heading();
-      if (k % 10 == 1) fast.insert(p.id[k]);
-      if (k % 10 == 2) p.torque[k] = {0.0, 0.0, 1e-3};
+      if (k % 20 == 1 || k % 20 == 2) p.velocity[k] = heading();
+      if (k % 20 == 1) fast.insert(p.id[k]);
+      if (k % 20 == 2) p.torque[k] = {0.0, 0.0, 1e-3};
     }
-    ASSERT_GE(fast.size(), 90u);
+    ASSERT_GE(fast.size(), 45u);
     NeighborFinder f(skin, dt);
     PairList l;
     f.rebuild(p, l);
@@ -272,7 +272,7 @@ TEST(Neighbor, AListTheWideBoundsKeepHoldsEveryTouchingPair) {
   for (int trial = 0; trial < 24; ++trial) {
     ParticleStore p = random_store(900, 10.0, 60 + trial, trial % 3 == 0, trial % 2 == 0);
     for (size_t k = 0; k < p.size(); ++k)
-      if (!p.is_frozen(k) && k % 8 == 3) p.velocity[k] = {4.0 * u(rng), 4.0 * u(rng), -6.0};
+      if (!p.is_frozen(k) && k % 16 == 3) p.velocity[k] = {4.0 * u(rng), 4.0 * u(rng), -6.0};
     NeighborFinder f(skin, dt);
     PairList l;
     f.rebuild(p, l);

@@ -24,8 +24,8 @@
 // the wide reach of kWideReachOfSkin skins) have bounds of their own: a pair with one of
 // them stays apart while the moves of all spheres, wide or not, keep within the wide
 // reach; a pair of two others while theirs keep within the skin. A sphere falling onto a
-// pile thus calls for a new list after about a wide reach rather than a skin (a pour
-// rebuilds some four times less often, docs/BENCHMARKS.md, "Wide spheres").
+// pile thus calls for a new list after about a wide reach rather than a skin (a pour of
+// 1,000 spheres rebuilds 6,678 -> 3,900 times, docs/BENCHMARKS.md, "Wide spheres").
 #include <algorithm>
 #include <cstdint>
 #include <vector>

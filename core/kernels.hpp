@@ -525,12 +525,6 @@ struct PowerLanes {
   }
 };
 
-// Second half kick. ok is false when some particle is not finite (or, with a container,
-// has left it: centre further out than one radius beyond the side wall or base).
-// With x_at_build, also whether the next step's first half (the same operations as
-// integrate_first_half, so the same bits) will move some particle more than
-// sqrt(limit2) from where it was at the last rebuild: the next rebuild decision, known
-// one step early so that ranks can agree on it with the step's other totals.
 // Where the next step's first half kick will put particle k, after this step's second
 // half kick (dtfm = 0.5 dt / m: KickFactors): the same operations, so the same bits.
 inline Vec3 next_position(const ParticleStore& p, size_t k, double dtfm, double dt) {

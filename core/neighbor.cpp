@@ -341,10 +341,10 @@ class CellOrderFields {
     for (size_t s = 0; s < index_.size(); ++s) wide_[s] = wide_at[index_[s]];
   }
 
-  // The pairs of wide sphere a (storage index) with every partner within `reach` of
-  // touching (but the wide partners of lower id, flagged in wide_at by storage index,
-  // whose own search finds the pair), each
-  // as (the row of the lower id, the other): the cells within the reach around a's.
+  // Appends to `out` the pairs of wide sphere a (storage index) with every partner within
+  // `reach` of touching, each as (the row of the lower id, the other), from the cells
+  // within the reach around a's; not those with a wide partner of lower id (flagged in
+  // wide_at by storage index), whose own search finds the pair.
   void find_wide_partners(const CellGrid& grid, const ParticleStore& p, uint32_t a, double reach,
                           const std::vector<uint8_t>& wide_at, std::vector<std::pair<uint32_t, uint32_t>>& out) const {
     const Vec3 xa = p.position[a];

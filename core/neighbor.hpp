@@ -129,15 +129,15 @@ struct PairList {
 };
 
 // The wide spheres: at a rebuild, a sphere in free flight (no torque: no contact gave it
-// one) whose speed against the mean would carry it half the skin within kWideListSteps
-// steps is listed with every partner within the wide reach (kWideReachOfSkin skins)
-// rather than the skin, and its moves are bounded apart from the others' (MoveBounds): a
-// pour's falling spheres no longer call for a list every skin they fall. None where more
-// than kWideShareLimit of the owned spheres would be wide, or where their pairs would
-// number more than kWidePairsPerSphere per owned sphere (a dense or crowded flow: the
-// longer lists would cost more than the rebuilds saved), nor where the run share says a
-// sphere's partners within the reach might not all be its own (near a face shared with
-// another rank).
+// one) whose speed against the median velocity would carry it half the skin within
+// kWideListSteps steps is listed with every partner within the wide reach
+// (kWideReachOfSkin skins) rather than the skin, and its moves are bounded apart from
+// the others' (MoveBounds): a pour's falling spheres no longer call for a list every
+// skin they fall. None where more than kWideShareLimit of the owned spheres would be
+// wide, or where their pairs would number more than kWidePairsPerSphere per owned
+// sphere (a dense or crowded flow: the longer lists would cost more than the rebuilds
+// saved), nor where the run share says a sphere's partners within the reach might not
+// all be its own (near a face shared with another rank).
 constexpr double kWideListSteps = 1000.0;
 constexpr double kWideShareLimit = 0.25;
 constexpr double kWidePairsPerSphere = 2.0;

@@ -180,6 +180,11 @@ MoveBounds NeighborFinder::moves_since_build(const ParticleStore& p, size_t n, s
 void NeighborFinder::choose_wide(const ParticleStore& p, size_t n_owned) {
   forget_wide();
   if (!std::isfinite(wide_speed_) || n_owned == 0) return;
+  const Vec3 none{0.0, 0.0, 0.0};
+  auto free_flight = [&](size_t k) { return p.torque[k] == none && !p.is_frozen(k); };
+  size_t k_free = 0;
+  while (k_free < n_owned && !free_flight(k_free)) ++k_free;
+  if (k_free == n_owned) return;  // every sphere touches something: no medians to take
   // Fast against the median velocity (component by component): spheres that fall
   // together (a sedimentation) keep the moves' box small as they are, and a few fast ones
   // do not shift the median of a pile at rest.
@@ -194,10 +199,8 @@ void NeighborFinder::choose_wide(const ParticleStore& p, size_t n_owned) {
   };
   const Vec3 typical{median(&Vec3::x), median(&Vec3::y), median(&Vec3::z)};
   const double speed2 = wide_speed_ * wide_speed_;
-  const Vec3 none{0.0, 0.0, 0.0};
-  for (size_t k = 0; k < n_owned; ++k) {
-    const bool free_flight = p.torque[k] == none && !p.is_frozen(k);
-    if (free_flight && norm2(p.velocity[k] - typical) > speed2 && (!wide_allowed_ || wide_allowed_(p.position[k])))
+  for (size_t k = k_free; k < n_owned; ++k) {
+    if (free_flight(k) && norm2(p.velocity[k] - typical) > speed2 && (!wide_allowed_ || wide_allowed_(p.position[k])))
       wide_.push_back(static_cast<uint32_t>(k));
   }
   if (static_cast<double>(wide_.size()) > kWideShareLimit * static_cast<double>(n_owned)) wide_.clear();
@@ -331,7 +334,6 @@ class CellOrderFields {
         if (frozen) frozen_[s] = p.frozen[k];
       }
     });
-    for (double d : diameter_) max_diameter_ = std::max(max_diameter_, d);
   }
 
   // Marks the wide spheres (storage indices), whom find_partners then leaves out: their
@@ -343,14 +345,15 @@ class CellOrderFields {
 
   // Appends to `out` the pairs of wide sphere a (storage index) with every partner within
   // `reach` of touching, each as (the row of the lower id, the other), from the cells
-  // within the reach around a's; not those with a wide partner of lower id (flagged in
-  // wide_at by storage index), whose own search finds the pair.
-  void find_wide_partners(const CellGrid& grid, const ParticleStore& p, uint32_t a, double reach,
+  // within the reach plus the largest diameter (dmax) around a's; not those with a wide
+  // partner of lower id (flagged in wide_at by storage index), whose own search finds
+  // the pair.
+  void find_wide_partners(const CellGrid& grid, const ParticleStore& p, uint32_t a, double reach, double dmax,
                           const std::vector<uint8_t>& wide_at, std::vector<std::pair<uint32_t, uint32_t>>& out) const {
     const Vec3 xa = p.position[a];
     const double da = p.diameter[a];
     const int64_t ida = p.id[a];
-    const int span = static_cast<int>(std::ceil((max_diameter_ + reach) / grid.cell));
+    const int span = static_cast<int>(std::ceil((dmax + reach) / grid.cell));
     const int cx = grid.coord(xa.x, grid.lo.x, grid.nx);
     const int cy = grid.coord(xa.y, grid.lo.y, grid.ny);
     const int cz = grid.coord(xa.z, grid.lo.z, grid.nz);
@@ -457,7 +460,6 @@ class CellOrderFields {
   std::vector<uint32_t> index_;
   std::vector<uint8_t> frozen_;  // empty without frozen particles
   std::vector<uint8_t> wide_;    // empty without wide spheres
-  double max_diameter_ = 0.0;
 };
 
 }  // namespace
@@ -540,7 +542,7 @@ void NeighborFinder::rebuild(ParticleStore& p, PairList& pairs, size_t n_owned, 
   std::vector<std::pair<uint32_t, uint32_t>> wide_pairs;
   std::vector<uint32_t> wide_offsets;
   if (!wide_.empty()) {
-    for (uint32_t a : wide_) fields.find_wide_partners(grid, p, a, wide_reach(), is_wide, wide_pairs);
+    for (uint32_t a : wide_) fields.find_wide_partners(grid, p, a, wide_reach(), dmax, is_wide, wide_pairs);
   }
   if (static_cast<double>(wide_pairs.size()) > kWidePairsPerSphere * static_cast<double>(n_owned)) {
     forget_wide();  // crowded: the list would grow more than the rebuilds shrink

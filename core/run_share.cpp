@@ -158,8 +158,15 @@ class SlabShare final : public RunShare {
   }
   MoveReference rebuild_prediction(const NeighborFinder& n) const override { return n.move_reference(); }
 
+  void step_begins() override { step_start_ = TickClock::now(); }
   bool refresh_neighbors(RankData d) override {
-    work_from_ = TickClock::now();
+    // The step's work counts its first half kick, per particle (a pour's top slab holds
+    // the falling spheres: more particles for its pairs than the bottom's, 0.8 s more of
+    // first half kicks on the 2,000-sphere pour).
+    const uint64_t now = TickClock::now();
+    kick_ticks_ = step_start_ != 0 && now > step_start_ ? now - step_start_ : 0;
+    step_start_ = 0;
+    work_from_ = now - kick_ticks_;
     timing_step_ = true;
     // The moves since the rebuild come with the check; those of the owned particles are
     // for the present positions (the ghosts' are a step old), so only the interior rows,
@@ -261,7 +268,9 @@ class SlabShare final : public RunShare {
   MeasuredCost measured_;
   BalanceWatch watch_;
   long balance_rebuilds_ = 0;
-  uint64_t work_from_ = 0;  // TickClock ticks
+  uint64_t work_from_ = 0;   // TickClock ticks
+  uint64_t step_start_ = 0;  // 0: no step begun since the last neighbour stage
+  uint64_t kick_ticks_ = 0;  // the first half kick of the step under way
   bool timing_step_ = false;
   uint64_t ghost_wait_ = 0;
   std::optional<bool> agreed_rebuild_;  // the next step's rebuild, agreed at the end of the last
@@ -307,7 +316,8 @@ void SlabShare::refresh(RankData d, const std::vector<uint8_t>* leaving) {
   d.neighbors.set_wide_region([this, wide_cut](const Vec3& x) { return !domain_.near_shared_face(x.z, wide_cut); });
   d.neighbors.rebuild(d.particles, d.pairs, d.n_owned, &history, true);  // the order the ghosts were sent in
   split_rows_at_ghosts(d);
-  work_from_ = TickClock::now();
+  work_from_ = TickClock::now() - kick_ticks_;  // the rebuild's collectives wait for the others
+  kick_ticks_ = 0;
 }
 
 // The owned particles in two blocks, each still by cell: those far from the faces the

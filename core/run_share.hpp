@@ -134,6 +134,9 @@ class RunShare {
   // totals); null positions: decided at the step itself.
   virtual MoveReference rebuild_prediction(const NeighborFinder& n) const = 0;
 
+  // A step begins (its first half kick comes next): under MPI the rank's measured work
+  // of the step counts from here.
+  virtual void step_begins() {}
   // The neighbour stage of a step: whether the list is rebuilt (on every rank or on none),
   // and the rebuild; without one, under MPI, the ghosts' update sets off.
   virtual bool refresh_neighbors(RankData d) = 0;

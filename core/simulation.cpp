@@ -364,6 +364,7 @@ void Simulation::step(int64_t n) {
   if (!set_up_) setup();
   const double half_dt = 0.5 * config_.dt;
   for (int64_t s = 0; s < n; ++s) {
+    share_->step_begins();
     // A small scene steps on this thread alone (SceneConfig::threads_from_particles: on the
     // shared pack cut to its lowest 1,000 / 2,000 / 3,000 spheres, 2 threads ran at 0.58 /
     // 0.74 / 1.25 of 1 thread's rate, docs/BENCHMARKS.md); no bit depends on the choice.

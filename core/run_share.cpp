@@ -172,9 +172,18 @@ class SlabShare final : public RunShare {
     // for the present positions (the ghosts' are a step old), so only the interior rows,
     // among owned particles alone, use them.
     moves_measured_ = reads_moves(d.pairs);
-    const MoveBounds owned =
-        d.neighbors.moves_since_build(d.particles, d.n_owned, moves_measured_ ? &d.pairs.moved : nullptr);
-    if (agree_on_rebuild(owned)) {
+    // Where the last step agreed that this one keeps the list, the real moves only confirm
+    // its prediction (the same operations, to the bit): unless they are wanted, a pass
+    // over the positions every kConfirmEvery steps, not at every step (1.5 % of a dense
+    // pack's step on 2 ranks).
+    const bool confirm =
+        !agreed_rebuild_ || moves_measured_ || (!*agreed_rebuild_ && ++steps_unconfirmed_ >= kConfirmEvery);
+    std::optional<MoveBounds> owned;
+    if (confirm) {
+      steps_unconfirmed_ = 0;
+      owned = d.neighbors.moves_since_build(d.particles, d.n_owned, moves_measured_ ? &d.pairs.moved : nullptr);
+    }
+    if (agree_on_rebuild(owned ? &*owned : nullptr)) {
       refresh(d, nullptr);
       moves_measured_ = true;  // zero at the rebuild's positions
       return true;
@@ -238,11 +247,12 @@ class SlabShare final : public RunShare {
   // more reduction). The moves must be those predicted, to the bit: a rank whose
   // particles moved beyond the agreed bounds is a bug, and it stops the run rather than
   // miss a contact.
-  bool agree_on_rebuild(const MoveBounds& owned) {
+  // `owned` may be null where the decision was agreed (the prediction not confirmed).
+  bool agree_on_rebuild(const MoveBounds* owned) {
     const std::optional<bool> agreed = agreed_rebuild_;
     agreed_rebuild_.reset();
-    if (!agreed) return !domain_.join(owned).keep_list(skin_);
-    if (!*agreed && !agreed_moves_.holds(owned))
+    if (!agreed) return !domain_.join(*owned).keep_list(skin_);
+    if (!*agreed && owned && !agreed_moves_.holds(*owned))
       throw std::logic_error("the particles moved beyond the bounds the step's prediction agreed on");
     return *agreed;
   }
@@ -273,6 +283,8 @@ class SlabShare final : public RunShare {
   uint64_t kick_ticks_ = 0;  // the first half kick of the step under way
   bool timing_step_ = false;
   uint64_t ghost_wait_ = 0;
+  static constexpr long kConfirmEvery = 16;
+  long steps_unconfirmed_ = 0;          // steps whose agreed prediction was not confirmed
   std::optional<bool> agreed_rebuild_;  // the next step's rebuild, agreed at the end of the last
   MoveBounds agreed_moves_;             // and the moves it was agreed on
   // Particles whose pairs as i involve no ghost (evaluated while the ghost update is in

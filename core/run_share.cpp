@@ -272,9 +272,8 @@ class SlabShare final : public RunShare {
 
   Domain& domain_;
   double skin_;
-  // The rank's work of a step: from its neighbour stage to its agreement, less the
-  // rebuild (whose collectives wait for the others) and the wait for the ghosts; the
-  // first half kick before it is per particle, as the second half kick counted is.
+  // The rank's work of a step: from its first half kick to its agreement, less the
+  // rebuild (whose collectives wait for the others) and the wait for the ghosts.
   MeasuredCost measured_;
   BalanceWatch watch_;
   long balance_rebuilds_ = 0;

@@ -77,6 +77,17 @@ struct MoveLanes {
   }
 };
 
+// MoveLanes of the spheres that are not wide and of the wide ones: the lanes of `m` go
+// to the first, those of `wl` among them to the second (MoveBounds::wide).
+struct SplitMoveLanes {
+  MoveLanes base, wide;
+  void add(const Xyz& d, V d2, __mmask8 wl, __mmask8 m = 0xFF) {
+    base.add(d, d2, static_cast<__mmask8>(m & ~wl));
+    if (wl & m) wide.add(d, d2, static_cast<__mmask8>(wl & m));
+  }
+  void add_into(MoveBounds& b) const { base.add_into(b), wide.add_into(b.wide); }
+};
+
 // Eight particles' kinetic energies (kinetic_energy_of, operation for operation) added to
 // `sum` as ExactSum::add adds each: the same clamp, rounding and integer, in lanes (the
 // scalar form cost the relax's half-kick some 2.6 ns a particle); a lane that does not
@@ -182,7 +193,7 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
   const SecondHalf h(p, dt, x_at_build, wide_at);
   return totals_over_parts(n_owned, h.start(), [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
     V power = _mm512_setzero_pd(), gravity = power, drag = power;
-    MoveLanes moves, wide;
+    SplitMoveLanes moves;
     size_t k = r.begin();
     for (; k + 8 <= r.end(); k += 8) {
       const V m = _mm512_loadu_pd(&p.mass[k]);
@@ -210,12 +221,10 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
         const Xyz xn = kick(x, splat(dt), kick(v, dtfm, f));
         const Xyz xb = load_xyz(&h.x_build[k]);
         const Xyz d{sub(xn.x, xb.x), sub(xn.y, xb.y), sub(xn.z, xb.z)};
-        const __mmask8 wl = h.wide ? wide_lanes(h.wide + k) : 0;
-        moves.add(d, dot(d, d), static_cast<__mmask8>(~wl));
-        if (wl) wide.add(d, dot(d, d), wl);
+        moves.add(d, dot(d, d), h.wide ? wide_lanes(h.wide + k) : 0);
       }
     }
-    if (h.x_build) moves.add_into(t.predicted_moves), wide.add_into(t.predicted_moves.wide);
+    if (h.x_build) moves.add_into(t.predicted_moves);
     PowerLanes lanes;
     _mm512_storeu_pd(lanes.power, power);
     _mm512_storeu_pd(lanes.gravity, gravity);

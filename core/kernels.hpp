@@ -555,7 +555,7 @@ inline Vec3 next_position(const ParticleStore& p, size_t k, double dtfm, double 
   ++t.mobile;
   if (x_build) {
     const Vec3 d = next_position(p, k, dtfm, dt) - x_build[k];
-    (wide && wide[k] ? t.predicted_moves.wide : t.predicted_moves).add(d);
+    t.predicted_moves.box(wide && wide[k]).add(d);
   }
 }
 

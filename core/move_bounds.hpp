@@ -74,6 +74,9 @@ struct MoveBounds : MoveBox {
   MoveBox wide;
   bool unknown = false;
 
+  // The box a sphere's moves go to.
+  MoveBox& box(bool is_wide) { return is_wide ? wide : *this; }
+
   void join(const MoveBounds& o) {
     MoveBox::join(o);
     wide.join(o.wide);

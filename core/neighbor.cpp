@@ -96,16 +96,14 @@ MoveBounds bounds_of_moves(const ParticleStore& p, size_t n, const std::vector<V
       [&](const tbb::blocked_range<size_t>& r, MoveBounds b) {
         size_t k = r.begin();
 #ifdef GRANPACK_SIMD_PAIRS
-        simd::MoveLanes lanes, wide_lanes;
+        simd::SplitMoveLanes lanes;
         for (; k + 8 <= r.end(); k += 8) {
           const simd::Xyz d = moves_of(p, x_ref, k);
-          const __mmask8 wl = wide.empty() ? 0 : simd::wide_lanes(&wide[k]);
-          lanes.add(d, squared(d), static_cast<__mmask8>(~wl));
-          if (wl) wide_lanes.add(d, squared(d), wl);
+          lanes.add(d, squared(d), wide.empty() ? 0 : simd::wide_lanes(&wide[k]));
         }
-        lanes.add_into(b), wide_lanes.add_into(b.wide);
+        lanes.add_into(b);
 #endif
-        for (; k < r.end(); ++k) (!wide.empty() && wide[k] ? b.wide : b).add(p.position[k] - x_ref[k]);
+        for (; k < r.end(); ++k) b.box(!wide.empty() && wide[k]).add(p.position[k] - x_ref[k]);
         return b;
       },
       MoveBounds::joined);
@@ -144,22 +142,20 @@ MoveBounds measure_moves(const ParticleStore& p, size_t n, const std::vector<Vec
 #ifdef GRANPACK_SIMD_PAIRS
         // Eight at a time, each lane the scalar loop's operations (a pour: 0.55 -> 0.2 s).
         using namespace simd;
-        MoveLanes lanes, wide_moves;
+        SplitMoveLanes lanes;
         for (; k + 8 <= r.end(); k += 8) {
           const Xyz d = moves_of(p, x_ref, k);
           const V d2 = squared(d);
           const auto first_n = k + 8 <= n ? 0xFF : static_cast<__mmask8>(k < n ? (1u << (n - k)) - 1u : 0u);
-          const __mmask8 wl = wide.empty() ? 0 : static_cast<__mmask8>(wide_lanes(&wide[k]) & first_n);
-          lanes.add(d, d2, static_cast<__mmask8>(first_n & ~wl));
-          if (wl) wide_moves.add(d, d2, wl);
+          lanes.add(d, d2, wide.empty() ? 0 : wide_lanes(&wide[k]), first_n);
           const V up = add(mul(simd::sqrt(d2), splat(1.0 + kMoveMargin)), splat(kMoveMargin));
           _mm256_storeu_ps(&moved[k], _mm512_maskz_cvtpd_ps(0xFF, up));  // masked: GCC 12 warns on the plain form
         }
-        lanes.add_into(b), wide_moves.add_into(b.wide);
+        lanes.add_into(b);
 #endif
         for (; k < r.end(); ++k) {
           const Vec3 d = p.position[k] - x_ref[k];
-          if (k < n) (!wide.empty() && wide[k] ? b.wide : b).add(d);
+          if (k < n) b.box(!wide.empty() && wide[k]).add(d);
           moved[k] = static_cast<float>(std::sqrt(norm2(d)) * (1.0 + kMoveMargin) + kMoveMargin);
         }
         return b;

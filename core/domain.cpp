@@ -355,6 +355,11 @@ void Domain::build_ghosts(ParticleStore& p, double cut) {
         p.pack_record(k, kGhostFields, out[q]);
       }
   }
+  ghost_send_run_.assign(partners_.size(), 0);
+  for (size_t q = 0; q < partners_.size(); ++q) {
+    const std::vector<uint32_t>& ks = ghost_send_[q];
+    ghost_send_run_[q] = ks.empty() || static_cast<size_t>(ks.back() - ks.front()) + 1 == ks.size();  // ascending
+  }
   const auto in = exchange_with_partners(out);
   const size_t record = p.record_bytes(kGhostFields);
   ghost_recv_.assign(partners_.size(), 0);
@@ -373,16 +378,23 @@ void Domain::begin_ghost_update(const ParticleStore& p) {
   if (!parallel()) return;
   if (mailbox_) {
     // Posted to every partner, with nothing to send too (the mailbox's rule of rounds).
-    // Packed here, then copied whole: the area's lines were last read by the partner's
-    // core, and storing into them field by field waits on those lines one store at a
-    // time (13 % of a pour's samples on 2 ranks against 3 % for the copy).
+    // Copied in whole fields: the area's lines were last read by the partner's core, and
+    // storing into them particle by particle waits on those lines one store at a time (13 %
+    // of a pour's samples on 2 ranks against 3 % for a copy). A run of consecutive
+    // particles (with one partner, the block near the face: put_near_faces_last) is copied
+    // straight from the fields, others packed first.
     mailbox_->begin_round();
     update_out_.resize(1);
     for (size_t q = 0; q < partners_.size(); ++q) {
-      update_out_[0].clear();
-      p.pack_fields(ghost_send_[q], kMotion, update_out_[0]);
-      if (!update_out_[0].empty())
-        std::memcpy(mailbox_->area_to(partners_[q]), update_out_[0].data(), update_out_[0].size());
+      const std::vector<uint32_t>& ks = ghost_send_[q];
+      std::byte* area = mailbox_->area_to(partners_[q]);
+      if (ghost_send_run_[q]) {
+        p.copy_fields(ks.empty() ? 0 : ks.front(), ks.size(), kMotion, area);
+      } else {
+        update_out_[0].clear();
+        p.pack_fields(ks, kMotion, update_out_[0]);
+        if (!update_out_[0].empty()) std::memcpy(area, update_out_[0].data(), update_out_[0].size());
+      }
       mailbox_->post(partners_[q]);
     }
     return;

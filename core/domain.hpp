@@ -178,6 +178,7 @@ class Domain {
   std::vector<int> partners_;
   mutable uint64_t sparse_round_ = 0;              // the same on every rank: all take part in each
   std::vector<std::vector<uint32_t>> ghost_send_;  // per partner: local indices sent
+  std::vector<uint8_t> ghost_send_run_;            // per partner: whether they are consecutive
   std::vector<size_t> ghost_recv_;                 // per partner: ghosts received
   // The update in flight between begin and finish.
   std::vector<Bytes> update_out_;

@@ -41,6 +41,12 @@ inline V round_to_nearest(V x) {
   return _mm512_mask_roundscale_pd(x, 0xFF, x, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
 }
 
+// Eight moves of squared lengths d2 rounded up to floats, as move_bound rounds each.
+inline void store_move_bounds(float* to, V d2) {
+  const V up = add(mul(simd::sqrt(d2), splat(1.0 + kMoveMargin)), splat(kMoveMargin));
+  _mm256_storeu_ps(to, _mm512_maskz_cvtpd_ps(0xFF, up));  // masked: GCC 12 warns on the plain form
+}
+
 // The lanes of particles [k, k + 8) whose flag (one byte each) is set.
 inline __mmask8 wide_lanes(const uint8_t* flags) {
   return static_cast<__mmask8>(_mm_mask_cmpneq_epi8_mask(0xFF, _mm_maskz_loadu_epi8(0xFF, flags), _mm_setzero_si128()));
@@ -188,9 +194,9 @@ __mmask8 held_lanes(const WallSet<Walls...>& set, const ParticleStore& p, size_t
 template <class Walls>
 StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, const Walls* walls, double g, double b,
                             size_t n_owned, const std::vector<Vec3>* x_at_build, bool with_kinetic,
-                            const std::vector<uint8_t>* wide_at) {
+                            const std::vector<uint8_t>* wide_at, std::vector<float>* moved) {
   using namespace simd;
-  const SecondHalf h(p, dt, x_at_build, wide_at);
+  const SecondHalf h(p, dt, x_at_build, wide_at, moved);
   return totals_over_parts(n_owned, h.start(), [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
     V power = _mm512_setzero_pd(), gravity = power, drag = power;
     SplitMoveLanes moves;
@@ -221,7 +227,9 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
         const Xyz xn = kick(x, splat(dt), kick(v, dtfm, f));
         const Xyz xb = load_xyz(&h.x_build[k]);
         const Xyz d{sub(xn.x, xb.x), sub(xn.y, xb.y), sub(xn.z, xb.z)};
-        moves.add(d, dot(d, d), h.wide ? wide_lanes(h.wide + k) : 0);
+        const V d2 = dot(d, d);
+        moves.add(d, d2, h.wide ? wide_lanes(h.wide + k) : 0);
+        if (h.moved) store_move_bounds(h.moved + k, d2);
       }
     }
     if (h.x_build) moves.add_into(t.predicted_moves);
@@ -233,7 +241,8 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
     KickFactors tail;
     tail.fill(p, k, r.end() - k, h.dtf, h.dtfrotate);
     for (size_t l = 0; k < r.end(); ++k, ++l) {
-      second_half_one(p, k, tail.linear[l], tail.angular[l], dt, box, g, b, h.x_build, h.wide, with_kinetic, t);
+      second_half_one(p, k, tail.linear[l], tail.angular[l], dt, box, g, b, h.x_build, h.wide, with_kinetic, t,
+                      h.moved);
       add_power(p, k, g, b, t);
     }
     return t;
@@ -242,11 +251,13 @@ StepTotals second_half_simd(ParticleStore& p, double dt, const Container* box, c
 
 inline StepTotals integrate_second_half_simd(ParticleStore& p, double dt, const Container* box, double g, double b,
                                              size_t n_owned, const std::vector<Vec3>* x_at_build = nullptr,
-                                             bool with_kinetic = true, const std::vector<uint8_t>* wide_at = nullptr) {
+                                             bool with_kinetic = true, const std::vector<uint8_t>* wide_at = nullptr,
+                                             std::vector<float>* moved = nullptr) {
   if (!box)
-    return second_half_simd<WallSet<>>(p, dt, nullptr, nullptr, g, b, n_owned, x_at_build, with_kinetic, wide_at);
+    return second_half_simd<WallSet<>>(p, dt, nullptr, nullptr, g, b, n_owned, x_at_build, with_kinetic, wide_at,
+                                       moved);
   return box->visit_walls([&](const auto& walls) {
-    return second_half_simd(p, dt, box, &walls, g, b, n_owned, x_at_build, with_kinetic, wide_at);
+    return second_half_simd(p, dt, box, &walls, g, b, n_owned, x_at_build, with_kinetic, wide_at, moved);
   });
 }
 #endif

@@ -462,9 +462,11 @@ struct StepTotals {
   MoveBounds predicted_moves;  // see integrate_second_half
   ExactSum kinetic;            // translational + rotational, as kinetic_energy_of
   int64_t mobile = 0;          // particles integrated (not frozen)
+  bool moves_written = false;  // the predicted moves' bounds are in MoveReference::moved
   StepTotals operator+(const StepTotals& o) const {
     StepTotals t = *this;
     t.ok = ok && o.ok;
+    t.moves_written = moves_written && o.moves_written;
     t.power += o.power, t.gravity_power += o.gravity_power, t.drag_power += o.drag_power;
     t.predicted_moves.join(o.predicted_moves);
     t.kinetic += o.kinetic;
@@ -542,7 +544,8 @@ inline Vec3 next_position(const ParticleStore& p, size_t k, double dtfm, double 
 // (core/integrate_avx512.hpp); its tails call this.
 [[gnu::always_inline]] inline void second_half_one(ParticleStore& p, size_t k, double dtfm, double dtfrot, double dt,
                                                    const Container* box, double g, double b, const Vec3* x_build,
-                                                   const uint8_t* wide, bool with_kinetic, StepTotals& t) {
+                                                   const uint8_t* wide, bool with_kinetic, StepTotals& t,
+                                                   float* moved = nullptr) {
   p.velocity[k] += dtfm * p.force[k];
   const double rad = 0.5 * p.diameter[k];
   p.angular_velocity[k] += dtfrot * p.torque[k];
@@ -556,6 +559,7 @@ inline Vec3 next_position(const ParticleStore& p, size_t k, double dtfm, double 
   if (x_build) {
     const Vec3 d = next_position(p, k, dtfm, dt) - x_build[k];
     t.predicted_moves.box(wide && wide[k]).add(d);
+    if (moved) moved[k] = move_bound(norm2(d));
   }
 }
 
@@ -567,17 +571,20 @@ struct SecondHalf {
   bool predict;
   const Vec3* x_build;
   const uint8_t* wide;  // the wide spheres' flags (MoveReference), null where none is
-  SecondHalf(const ParticleStore& p, double dt, const std::vector<Vec3>* x_at_build,
-             const std::vector<uint8_t>* wide_at)
+  float* moved;         // the predicted moves' bounds (MoveReference), null where not asked
+  SecondHalf(ParticleStore& p, double dt, const std::vector<Vec3>* x_at_build, const std::vector<uint8_t>* wide_at,
+             std::vector<float>* moved_at)
       : dtf(0.5 * dt),
         dtfrotate(0.5 * dt / 0.4),
         predict(x_at_build != nullptr),
         x_build(x_at_build && x_at_build->size() == p.size() ? x_at_build->data() : nullptr),
-        wide(x_build && wide_at && wide_at->size() == p.size() ? wide_at->data() : nullptr) {}
+        wide(x_build && wide_at && wide_at->size() == p.size() ? wide_at->data() : nullptr),
+        moved(x_build && moved_at && moved_at->size() == p.size() ? moved_at->data() : nullptr) {}
   // The totals a part starts from.
   StepTotals start() const {
     StepTotals t;
     t.predicted_moves.unknown = predict && !x_build;
+    t.moves_written = moved != nullptr;
     return t;
   }
 };
@@ -598,8 +605,8 @@ StepTotals totals_over_parts(size_t n_owned, const StepTotals& start, Part&& par
 template <bool kFrozen>
 StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* box, double g, double b, size_t n_owned,
                                  const std::vector<Vec3>* x_at_build = nullptr, bool with_kinetic = true,
-                                 const std::vector<uint8_t>* wide_at = nullptr) {
-  const SecondHalf h(p, dt, x_at_build, wide_at);
+                                 const std::vector<uint8_t>* wide_at = nullptr, std::vector<float>* moved = nullptr) {
+  const SecondHalf h(p, dt, x_at_build, wide_at, moved);
   return totals_over_parts(n_owned, h.start(), [&](const tbb::blocked_range<size_t>& r, StepTotals t) {
     KickFactors f;
     auto kick = [&](size_t k) {  // false for a frozen particle (nothing done)
@@ -608,7 +615,7 @@ StepTotals integrate_second_half(ParticleStore& p, double dt, const Container* b
       if constexpr (kFrozen) {
         if (p.frozen[k]) return false;
       }
-      second_half_one(p, k, f.linear[l], f.angular[l], dt, box, g, b, h.x_build, h.wide, with_kinetic, t);
+      second_half_one(p, k, f.linear[l], f.angular[l], dt, box, g, b, h.x_build, h.wide, with_kinetic, t, h.moved);
       return true;
     };
     // The whole blocks of eight into the lanes, the rest one by one (PowerLanes).

@@ -27,6 +27,7 @@
 // pile thus calls for a new list after about a wide reach rather than a skin (a pour of
 // 1,000 spheres rebuilds 6,678 -> 3,900 times, docs/BENCHMARKS.md, "Wide spheres").
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -99,11 +100,21 @@ struct MoveBounds : MoveBox {
   }
 };
 
+// What the gaps and moves of PairList are rounded by, in d: far more than the rounding
+// of a float (6e-8 of a value below the skin) or of the distances.
+constexpr double kMoveMargin = 1e-6;
+// A move of squared length d2 rounded up to a float, as PairList::moved holds it.
+inline float move_bound(double d2) { return static_cast<float>(std::sqrt(d2) * (1.0 + kMoveMargin) + kMoveMargin); }
+
 // The positions the moves are measured from (the last rebuild's) and which spheres are
-// wide there (a flag per sphere; empty where none is).
+// wide there (a flag per sphere; empty where none is). With `moved`, the second half
+// kick also writes there each owned particle's predicted move, rounded as measure_moves
+// rounds it (the next step's list, sparse, reads them: its neighbour stage need not
+// measure them again).
 struct MoveReference {
   const std::vector<Vec3>* x = nullptr;
   const std::vector<uint8_t>* wide = nullptr;
+  std::vector<float>* moved = nullptr;
 };
 
 }  // namespace granpack

@@ -148,15 +148,14 @@ MoveBounds measure_moves(const ParticleStore& p, size_t n, const std::vector<Vec
           const V d2 = squared(d);
           const auto first_n = k + 8 <= n ? 0xFF : static_cast<__mmask8>(k < n ? (1u << (n - k)) - 1u : 0u);
           lanes.add(d, d2, wide.empty() ? 0 : wide_lanes(&wide[k]), first_n);
-          const V up = add(mul(simd::sqrt(d2), splat(1.0 + kMoveMargin)), splat(kMoveMargin));
-          _mm256_storeu_ps(&moved[k], _mm512_maskz_cvtpd_ps(0xFF, up));  // masked: GCC 12 warns on the plain form
+          store_move_bounds(&moved[k], d2);
         }
         lanes.add_into(b);
 #endif
         for (; k < r.end(); ++k) {
           const Vec3 d = p.position[k] - x_ref[k];
           if (k < n) b.box(!wide.empty() && wide[k]).add(d);
-          moved[k] = static_cast<float>(std::sqrt(norm2(d)) * (1.0 + kMoveMargin) + kMoveMargin);
+          moved[k] = move_bound(norm2(d));
         }
         return b;
       },

@@ -199,9 +199,6 @@ class NeighborFinder {
   long rebuilds_ = 0;
 };
 
-// What the gaps and moves of PairList are rounded by, in d: far more than the rounding
-// of a float (6e-8 of a value below the skin) or of the distances.
-constexpr double kMoveMargin = 1e-6;
 // Each particle's move from x_ref, rounded up to a float (moved: resized to p.size());
 // returns the bounds of the moves of particles [0, n).
 // The moves of the wide spheres (flag set in `wide`, empty where none is) go to the

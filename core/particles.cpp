@@ -148,6 +148,17 @@ void ParticleStore::pack_fields(const std::vector<uint32_t>& ks, FieldMask roles
   });
 }
 
+size_t ParticleStore::copy_fields(size_t first, size_t count, FieldMask roles, std::byte* out) const {
+  size_t written = 0;
+  for_each_field([&](const char*, unsigned role, const auto& field) {
+    if (!(role & roles) || count == 0) return;
+    const size_t bytes = count * sizeof(field[0]);
+    std::memcpy(out + written, &field[first], bytes);
+    written += bytes;
+  });
+  return written;
+}
+
 void ParticleStore::read_fields(size_t first, size_t count, const std::byte*& in, FieldMask roles) {
   for_each_field([&](const char*, unsigned role, auto& field) {
     if (!(role & roles)) return;

@@ -103,6 +103,9 @@ struct ParticleStore {
   // The fields of `roles` of particles `ks`, field by field (one field of all of them, then
   // the next): the layout of the ghost updates, one visit per field instead of per particle.
   void pack_fields(const std::vector<uint32_t>& ks, FieldMask roles, std::vector<std::byte>& out) const;
+  // pack_fields of the particles [first, first + count), straight into `out` (one copy a
+  // field); returns the bytes written.
+  size_t copy_fields(size_t first, size_t count, FieldMask roles, std::byte* out) const;
   // Overwrites the fields of `roles` of particles [first, first + count) from pack_fields'
   // layout; advances `in`.
   void read_fields(size_t first, size_t count, const std::byte*& in, FieldMask roles);

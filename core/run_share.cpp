@@ -157,6 +157,12 @@ class SlabShare final : public RunShare {
     return true;
   }
   MoveReference rebuild_prediction(const NeighborFinder& n) const override { return n.move_reference(); }
+  // A sparse list reads the moves: the second half kick writes them with its prediction
+  // (where that prediction stands, the next neighbour stage need not measure them; a
+  // 1,000-sphere pour on 2 ranks spent 2 % of its time measuring them).
+  std::vector<float>* predicted_moves_into(PairList& pairs) const override {
+    return reads_moves(pairs) ? &pairs.moved : nullptr;
+  }
 
   void step_begins() override { step_start_ = TickClock::now(); }
   bool refresh_neighbors(RankData d) override {
@@ -173,11 +179,13 @@ class SlabShare final : public RunShare {
     // among owned particles alone, use them.
     moves_measured_ = reads_moves(d.pairs);
     // Where the last step agreed that this one keeps the list, the real moves only confirm
-    // its prediction (the same operations, to the bit): unless they are wanted, a pass
-    // over the positions every kConfirmEvery steps, not at every step (1.5 % of a dense
-    // pack's step on 2 ranks).
-    const bool confirm =
-        !agreed_rebuild_ || moves_measured_ || (!*agreed_rebuild_ && ++steps_unconfirmed_ >= kConfirmEvery);
+    // its prediction (the same operations, to the bit): a pass over the positions every
+    // kConfirmEvery steps, not at every step (1.5 % of a dense pack's step on 2 ranks),
+    // unless the list reads the moves and the prediction did not write them.
+    const bool moves_written = moves_predicted_;
+    moves_predicted_ = false;
+    const bool confirm = !agreed_rebuild_ || (moves_measured_ && !moves_written) ||
+                         (!*agreed_rebuild_ && ++steps_unconfirmed_ >= kConfirmEvery);
     std::optional<MoveBounds> owned;
     if (confirm) {
       steps_unconfirmed_ = 0;
@@ -216,11 +224,15 @@ class SlabShare final : public RunShare {
     max_overlap = a.max_overlap;
     t.ok = a.unsound == 0.0;
     agreed_moves_ = a.moves;
+    moves_predicted_ = t.moves_written;
     agreed_rebuild_ = !a.moves.keep_list(skin_) || (t.ok && balance_due());
     t.kinetic = a.kinetic;
     t.mobile = a.mobile;
   }
-  void forget_agreement() override { agreed_rebuild_.reset(); }
+  void forget_agreement() override {
+    agreed_rebuild_.reset();
+    moves_predicted_ = false;
+  }
   long balance_rebuilds() const override { return balance_rebuilds_; }
 
   ParticleStore particles_between(const ParticleStore& p, size_t n_owned, double zlo, double zhi) const override {
@@ -291,7 +303,8 @@ class SlabShare final : public RunShare {
   std::vector<uint32_t> interior_rows_, boundary_rows_;
   size_t far_rows_ = 0;  // the owned particles far from the shared faces come first
   bool ghost_update_pending_ = false;
-  bool moves_measured_ = false;  // at this step's neighbour stage
+  bool moves_measured_ = false;   // at this step's neighbour stage
+  bool moves_predicted_ = false;  // by the last step's second half kick, into PairList::moved
 };
 
 // Migration, balancing and new ghosts at a rebuild: the history of every touching pair

@@ -133,6 +133,9 @@ class RunShare {
   // step's rebuild (under MPI, so that the ranks agree on it with the step's other
   // totals); null positions: decided at the step itself.
   virtual MoveReference rebuild_prediction(const NeighborFinder& n) const = 0;
+  // Where the end of a step also writes its predicted moves for the next step's pair
+  // evaluation (MoveReference::moved): null where that step measures them itself.
+  virtual std::vector<float>* predicted_moves_into(PairList&) const { return nullptr; }
 
   // A step begins (its first half kick comes next): under MPI the rank's measured work
   // of the step counts from here.

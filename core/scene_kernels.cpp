@@ -125,7 +125,8 @@ SceneKernels select_kernels(const SceneConfig& scene, KernelData d) {
   if (frozen) {
     k.first_half = [&p, &n, dt] { integrate_first_half<true>(p, dt, n); };
     k.second_half = [&p, &n, dt, box, g, b](const MoveReference& predicted, bool kinetic) {
-      return integrate_second_half<true>(p, dt, box ? &*box : nullptr, g, b, n, predicted.x, kinetic, predicted.wide);
+      return integrate_second_half<true>(p, dt, box ? &*box : nullptr, g, b, n, predicted.x, kinetic, predicted.wide,
+                                         predicted.moved);
     };
   } else {
 #ifdef GRANPACK_SIMD_PAIRS
@@ -135,9 +136,11 @@ SceneKernels select_kernels(const SceneConfig& scene, KernelData d) {
 #endif
     k.second_half = [&p, &n, dt, box, g, b](const MoveReference& predicted, bool kinetic) {
 #ifdef GRANPACK_SIMD_PAIRS
-      return integrate_second_half_simd(p, dt, box ? &*box : nullptr, g, b, n, predicted.x, kinetic, predicted.wide);
+      return integrate_second_half_simd(p, dt, box ? &*box : nullptr, g, b, n, predicted.x, kinetic, predicted.wide,
+                                        predicted.moved);
 #else
-      return integrate_second_half<false>(p, dt, box ? &*box : nullptr, g, b, n, predicted.x, kinetic, predicted.wide);
+      return integrate_second_half<false>(p, dt, box ? &*box : nullptr, g, b, n, predicted.x, kinetic, predicted.wide,
+                                          predicted.moved);
 #endif
     };
   }

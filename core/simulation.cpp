@@ -312,7 +312,9 @@ void Simulation::build_graph() {
   add_force_stages(*graph_, k, products_);
   graph_->add(
       {"final_integrate", {"forces"}, {"rolling_torques"}, {"velocities", "step_totals"}, [this, half = k.second_half] {
-         products_.totals = half(predicted_build_, kinetic_each_step_);
+         MoveReference predicted = predicted_build_;
+         if (predicted.x) predicted.moved = share_->predicted_moves_into(pairs_);
+         products_.totals = half(predicted, kinetic_each_step_);
        }});
   graph_->compile();
 

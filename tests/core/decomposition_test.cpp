@@ -2,12 +2,14 @@
 // histogram and the particle records that every message between ranks is made of.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <numeric>
 
 #include "core/domain.hpp"
 #include "core/kernels.hpp"
+#include "core/neighbor.hpp"
 #include "core/random.hpp"
 #include "core/particles.hpp"
 
@@ -157,6 +159,19 @@ TEST(ParticleRecords, FieldByFieldUpdatesCarryTheMotionOfTheChosenParticles) {
   EXPECT_EQ(q.position[0], p.position[0]);  // the particles before the run untouched
 }
 
+// A run of consecutive particles copied straight from the fields has pack_fields' bytes.
+TEST(ParticleRecords, ACopiedRunOfParticlesHasThePackedLayout) {
+  ParticleStore p = two_particles(true, true);
+  p.append({7, {0.5, 0.25, 2.0}, {0.1, -0.2, 0.3}, {1.0, 2.0, 3.0}, 0.9, 1.2, false});
+  std::vector<std::byte> packed;
+  p.pack_fields({1, 2}, kMotion, packed);
+  std::vector<std::byte> copied(packed.size() + 8, std::byte{0x5a});
+  EXPECT_EQ(p.copy_fields(1, 2, kMotion, copied.data()), packed.size());
+  EXPECT_TRUE(std::equal(packed.begin(), packed.end(), copied.begin()));
+  EXPECT_EQ(copied.back(), std::byte{0x5a});  // nothing written past the run
+  EXPECT_EQ(p.copy_fields(1, 0, kMotion, copied.data()), 0u);
+}
+
 }  // namespace
 }  // namespace granpack
 
@@ -197,8 +212,15 @@ TEST(RebuildPrediction, EqualsTheBoundsAfterTheNextDrift) {
     std::vector<uint8_t> wide(p.size(), 0);  // half the trials with wide spheres
     if (trial % 2)
       for (size_t k = 0; k < wide.size(); k += 3) wide[k] = 1;
-    const StepTotals t = integrate_second_half<false>(p, dt, nullptr, 0.0, 0.0, p.size(), &x_build, true, &wide);
+    std::vector<float> predicted_moved(p.size(), -1.0f);
+    const StepTotals t =
+        integrate_second_half<false>(p, dt, nullptr, 0.0, 0.0, p.size(), &x_build, true, &wide, &predicted_moved);
+    EXPECT_TRUE(t.moves_written);
     integrate_first_half<false>(p, dt, p.size());
+    // Each move's bound as the next neighbour stage would measure it, to the bit.
+    std::vector<float> measured;
+    measure_moves(p, p.size(), x_build, measured, wide);
+    EXPECT_EQ(predicted_moved, measured) << "trial " << trial;
     MoveBounds drifted;
     for (size_t k = 0; k < p.size(); ++k) (wide[k] ? drifted.wide : drifted).add(p.position[k] - x_build[k]);
     const MoveBounds& predicted = t.predicted_moves;

@@ -53,10 +53,23 @@ StepTotals expect_same_kick(const Kicked& s, const Container* box, size_t n_owne
     // them, which on several threads may differ between two calls.
     tbb::task_arena one(1);
     StepTotals ta, tb;
+    // The predicted moves' bounds, written where the prediction is asked for (the rest
+    // keep their fill).
+    std::vector<float> moved_a(s.p.size(), -1.0f), moved_b = moved_a;
     one.execute([&] {
-      ta = integrate_second_half<false>(a, dt, box, g, drag, n_owned, x_build, true, wide);
-      tb = integrate_second_half_simd(b, dt, box, g, drag, n_owned, x_build, true, wide);
+      ta = integrate_second_half<false>(a, dt, box, g, drag, n_owned, x_build, true, wide, &moved_a);
+      tb = integrate_second_half_simd(b, dt, box, g, drag, n_owned, x_build, true, wide, &moved_b);
     });
+    const bool predicted = x_build && x_build->size() == s.p.size();  // else the prediction is a rebuild
+    EXPECT_EQ(ta.moves_written, predicted);
+    EXPECT_EQ(tb.moves_written, predicted);
+    EXPECT_EQ(moved_a, moved_b);
+    if (predicted) {
+      EXPECT_GE(moved_a[n_owned - 1], 0.0f);
+    }
+    if (n_owned < moved_a.size()) {
+      EXPECT_EQ(moved_a.back(), -1.0f);  // not owned: not predicted
+    }
     for (size_t k = 0; k < a.size(); ++k) {
       EXPECT_TRUE(same_bits(a.velocity[k], b.velocity[k])) << "particle " << k;
       EXPECT_TRUE(same_bits(a.angular_velocity[k], b.angular_velocity[k])) << "particle " << k;

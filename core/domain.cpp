@@ -358,7 +358,8 @@ void Domain::build_ghosts(ParticleStore& p, double cut) {
   ghost_send_run_.assign(partners_.size(), 0);
   for (size_t q = 0; q < partners_.size(); ++q) {
     const std::vector<uint32_t>& ks = ghost_send_[q];
-    ghost_send_run_[q] = ks.empty() || static_cast<size_t>(ks.back() - ks.front()) + 1 == ks.size();  // ascending
+    // Ascending: its values span its size only where they are consecutive.
+    ghost_send_run_[q] = ks.empty() || static_cast<size_t>(ks.back() - ks.front()) + 1 == ks.size();
   }
   const auto in = exchange_with_partners(out);
   const size_t record = p.record_bytes(kGhostFields);

@@ -572,8 +572,8 @@ struct SecondHalf {
   const Vec3* x_build;
   const uint8_t* wide;  // the wide spheres' flags (MoveReference), null where none is
   float* moved;         // the predicted moves' bounds (MoveReference), null where not asked
-  SecondHalf(ParticleStore& p, double dt, const std::vector<Vec3>* x_at_build, const std::vector<uint8_t>* wide_at,
-             std::vector<float>* moved_at)
+  SecondHalf(const ParticleStore& p, double dt, const std::vector<Vec3>* x_at_build,
+             const std::vector<uint8_t>* wide_at, std::vector<float>* moved_at)
       : dtf(0.5 * dt),
         dtfrotate(0.5 * dt / 0.4),
         predict(x_at_build != nullptr),

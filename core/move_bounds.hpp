@@ -110,7 +110,8 @@ inline float move_bound(double d2) { return static_cast<float>(std::sqrt(d2) * (
 // wide there (a flag per sphere; empty where none is). With `moved`, the second half
 // kick also writes there each owned particle's predicted move, rounded as measure_moves
 // rounds it (the next step's list, sparse, reads them: its neighbour stage need not
-// measure them again).
+// measure them again). A frozen sphere's entry is left as it was: it has not moved since
+// it was last measured or zeroed at the rebuild, so that value still bounds its move.
 struct MoveReference {
   const std::vector<Vec3>* x = nullptr;
   const std::vector<uint8_t>* wide = nullptr;

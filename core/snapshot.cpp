@@ -35,8 +35,9 @@ std::vector<Vec3> unflatten(const std::vector<double>& v) {
 }
 
 bool snapshots_identical(const Snapshot& a, const Snapshot& b) {
+  // Empty arrays compare without memcmp: their data() may be null, which memcmp may not take.
   auto same = [](const auto& x, const auto& y) {
-    return x.size() == y.size() && std::memcmp(x.data(), y.data(), x.size() * sizeof(x[0])) == 0;
+    return x.size() == y.size() && (x.empty() || std::memcmp(x.data(), y.data(), x.size() * sizeof(x[0])) == 0);
   };
   const auto& p = a.particles;
   const auto& q = b.particles;
